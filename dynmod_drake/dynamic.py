@@ -1,0 +1,179 @@
+"""The dynamic loop: adaptively scaled dynamic compensation (one block for all
+controller variants).
+
+Velocity-command form (inner PI velocity loop, eq. (6)):
+
+    q_c' + K_I_hat q_c = q_r' + K_I_hat q_r + diag(w_hat) [Y_d(q, q', q_r', q_r'') a_d_hat + tau_extra]
+                                                                              (eqs. (11)/(23))
+    q_r = q_r(0) + int q_r'                                                   (eq. (12))
+    w_hat'   = -Lambda diag(Y_d a_d_hat + tau_extra) s                        (eqs. (15)/(25))
+    a_d_hat' = -Gamma_d Y_d^T s                                               (eq. (16))
+    w_I_hat' =  Lambda_I diag(q_c - q_r) s                                    (eq. (17))
+
+with s = q' - q_r' (eq. (9)), K_I_hat = diag(w_I_hat) (eq. (13)) kept above a
+positive floor by projection (Remark 2). ``tau_extra`` is the optional extra
+compensation term, e.g. -alpha J_hat^T Delta x of eq. (11); without it the
+block is eqs. (23), (25), (16), (17).
+
+The block is sampled: at each outer tick t_j it samples q, q', q_r', q_r''
+(and tau_extra), outputs the velocity command q_c'(t_j), held until t_{j+1},
+and integrates its own states q_r, q_c, w_hat, a_d_hat, w_I_hat by forward
+Euler over the outer period (shared/FACTS.md section 2).
+"""
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class DivergedError(RuntimeError):
+    """Raised inside a simulation when a run has diverged (non-finite values or
+    an error beyond the scenario's limit)."""
+
+    def __init__(self, time, reason):
+        super().__init__(f"diverged at t = {time:.4f} s: {reason}")
+        self.time = time
+        self.reason = reason
+
+
+def _diag_gain(value, size, name):
+    """A diagonal gain as a vector of ``size`` (a scalar is broadcast)."""
+    v = np.asarray(value, float).ravel()
+    if v.size == 1:
+        v = np.full(size, v[0])
+    if v.shape != (size,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+        raise ValueError(f"{name} must be a positive scalar or {size} positive numbers, got {value!r}")
+    return v
+
+
+def _spd_gain(value, size, name):
+    """A symmetric positive definite gain matrix (scalar or vector -> diagonal)."""
+    G = np.asarray(value, float)
+    if G.ndim < 2:
+        return np.diag(_diag_gain(G, size, name))
+    if G.shape != (size, size) or not np.allclose(G, G.T) or np.any(np.linalg.eigvalsh(G) <= 0):
+        raise ValueError(f"{name} must be a symmetric positive definite {size}x{size} matrix")
+    return G
+
+
+def adaptation_rates(*, Y, a_d_hat, tau_extra, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I):
+    """Right-hand sides of the adaptation laws, eqs. (15)/(25), (16), (17).
+
+    Returns (w_hat_dot, a_d_hat_dot, w_I_hat_dot)."""
+    tau_hat = Y @ a_d_hat + tau_extra
+    w_hat_dot = -Lambda * tau_hat * s                 # eq. (15) / (25)
+    a_d_hat_dot = -Gamma_d @ (Y.T @ s)                # eq. (16)
+    w_I_hat_dot = Lambda_I * q_c_minus_q_r * s        # eq. (17)
+    return w_hat_dot, a_d_hat_dot, w_I_hat_dot
+
+
+class DynamicLoop(LeafSystem):
+    """Adaptively scaled dynamic compensation for an inner PI velocity loop.
+
+    .. pydrake_system::
+
+        name: DynamicLoop
+        input_ports:
+        - state
+        - q_r_dot
+        - q_r_ddot
+        - tau_extra (optional)
+        output_ports:
+        - velocity_command
+        - q_c
+        - q_r
+        - w_hat
+        - w_I_hat
+        - a_d_hat
+
+    Parameters (keyword-only)
+    -------------------------
+    regressor : DynamicRegressor (Y_d; its ``a_true`` is never read here).
+    period : outer period T (s).
+    Lambda, Lambda_I : diagonal gains (scalar or n-vector).
+    Gamma_d : scalar, vector (diagonal) or SPD matrix over the regressor's parameters.
+    q0 : initial joint position; q_r(0) = q_c(0) = q0 (so the outer q_c and the
+        vendor's integral of q_c' start equal).
+    w0, w_I0, a_d0 : initial estimates (default 0, 1, 0).
+    w_I_floor : projection floor of w_I_hat (Remark 2).
+    """
+
+    def __init__(self, *, regressor, period, Lambda, Gamma_d, Lambda_I, q0,
+                 w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3):
+        super().__init__()
+        n, p = regressor.n, regressor.num_params
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period must be positive, got {period!r}")
+        self.n, self.p, self.period = n, p, float(period)
+        self._Y = regressor
+        self._Lambda = _diag_gain(Lambda, n, "Lambda")
+        self._Lambda_I = _diag_gain(Lambda_I, n, "Lambda_I")
+        self._Gamma_d = _spd_gain(Gamma_d, p, "Gamma_d")
+        if not (np.isfinite(w_I_floor) and w_I_floor > 0):
+            raise ValueError("w_I_floor must be positive (K_I_hat uniformly positive definite, Remark 2)")
+        self._w_I_floor = float(w_I_floor)
+        q0 = np.asarray(q0, float)
+        if q0.shape != (n,):
+            raise ValueError(f"q0 must have {n} entries, got shape {q0.shape}")
+        w0 = np.broadcast_to(np.asarray(w0, float), (n,))
+        w_I0 = np.maximum(np.broadcast_to(np.asarray(w_I0, float), (n,)), self._w_I_floor)
+        a_d0 = np.zeros(p) if a_d0 is None else np.asarray(a_d0, float)
+        if a_d0.shape != (p,):
+            raise ValueError(f"a_d0 must have {p} entries, got shape {a_d0.shape}")
+        # Discrete state: [q_r, q_c, w_hat, a_d_hat, w_I_hat, q_c_dot (held command)].
+        self._slices = {}
+        k = 0
+        for name, size in (("q_r", n), ("q_c", n), ("w_hat", n), ("a_d_hat", p),
+                           ("w_I_hat", n), ("velocity_command", n)):
+            self._slices[name] = slice(k, k + size)
+            k += size
+        x0 = np.concatenate([q0, q0, w0, a_d0, w_I0, np.zeros(n)])
+        self._xd = self.DeclareDiscreteState(BasicVector(x0))
+        self._state = self.DeclareVectorInputPort("state", 2 * n)
+        self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
+        self._q_r_ddot = self.DeclareVectorInputPort("q_r_ddot", n)
+        self._tau_extra = self.DeclareVectorInputPort("tau_extra", n)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
+                                                update=self._update)
+        for name in ("velocity_command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat"):
+            sl = self._slices[name]
+            self.DeclareVectorOutputPort(
+                name, sl.stop - sl.start,
+                lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xd).value()[sl]),
+                prerequisites_of_calc={self.xd_ticket()})
+
+    def unpack(self, x):
+        """Split a discrete state vector (or a log of them, columns = time)
+        into a dict of named parts."""
+        return {name: x[sl] for name, sl in self._slices.items()}
+
+    def _update(self, context, discrete_state):
+        n, T = self.n, self.period
+        x = context.get_discrete_state(self._xd).value()
+        st = self.unpack(x)
+        qv = self._state.Eval(context)
+        q, v = qv[:n], qv[n:]
+        q_r_dot = self._q_r_dot.Eval(context)
+        q_r_ddot = self._q_r_ddot.Eval(context)
+        tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else np.zeros(n)
+        if not (np.all(np.isfinite(qv)) and np.all(np.isfinite(q_r_dot))
+                and np.all(np.isfinite(q_r_ddot)) and np.all(np.isfinite(tau_extra))):
+            raise DivergedError(context.get_time(), "non-finite measurement or reference")
+        Y = self._Y(q, v, q_r_dot, q_r_ddot)
+        s = v - q_r_dot                                                      # eq. (9)
+        w_hat, w_I_hat, a_d_hat = st["w_hat"], st["w_I_hat"], st["a_d_hat"]
+        q_r, q_c = st["q_r"], st["q_c"]
+        tau_hat = Y @ a_d_hat + tau_extra
+        q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat          # eqs. (11)/(23)
+        w_dot, a_dot, wI_dot = adaptation_rates(
+            Y=Y, a_d_hat=a_d_hat, tau_extra=tau_extra, s=s, q_c_minus_q_r=q_c - q_r,
+            Lambda=self._Lambda, Gamma_d=self._Gamma_d, Lambda_I=self._Lambda_I)
+        new = np.concatenate([
+            q_r + T * q_r_dot,                                               # eq. (12)
+            q_c + T * q_c_dot,
+            w_hat + T * w_dot,
+            a_d_hat + T * a_dot,
+            np.maximum(w_I_hat + T * wI_dot, self._w_I_floor),               # projection, Remark 2
+            q_c_dot,
+        ])
+        if not np.all(np.isfinite(new)):
+            raise DivergedError(context.get_time(), "non-finite controller state")
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(new)

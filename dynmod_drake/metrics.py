@@ -1,0 +1,57 @@
+"""Metrics of a run (the metrics.json contract of DESIGN.md)."""
+import math
+
+import numpy as np
+
+UNITS = {"joint": "deg", "task": "m"}
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def error_norms(log, error_kind):
+    """Norm of the tracking error at each logged time, in the report's units."""
+    e = np.asarray(log["error"], float)
+    if error_kind == "joint":
+        e = np.degrees(e)
+    return np.linalg.norm(e, axis=1) if e.size else np.zeros(0)
+
+
+def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
+                    diverged, diverged_at=None, reason=""):
+    t = np.asarray(log.get("t", []), float)
+    norms = error_norms(log, error_kind)
+    ok = np.isfinite(norms)
+    t_ok, n_ok = t[ok], norms[ok]
+
+    def window_max(lo, hi):
+        sel = (t_ok >= lo) & (t_ok <= hi)
+        return _finite_or_none(n_ok[sel].max()) if np.any(sel) else None
+
+    t_end = float(sim_seconds)
+    m = {
+        "error_kind": error_kind,
+        "units": UNITS[error_kind],
+        "final_error": _finite_or_none(n_ok[-1]) if n_ok.size else None,
+        "max_error_last_5s": window_max(t_end - 5.0 - 1e-9, t_end),
+        "max_error_first_5s": window_max(0.0, 5.0),
+        "rms_error": _finite_or_none(np.sqrt(np.mean(n_ok ** 2))) if n_ok.size else None,
+        "sim_seconds": t_end,
+        "duration": float(duration),
+        "wall_seconds": float(wall_seconds),
+        "diverged": bool(diverged),
+        "diverged_at": None if diverged_at is None else float(diverged_at),
+        "diverged_reason": reason,
+    }
+    if "q_c" in log and "q_r" in log:
+        d = np.abs(np.asarray(log["q_c"]) - np.asarray(log["q_r"]))
+        d = d[np.all(np.isfinite(d), axis=1)]
+        m["max_abs_qc_minus_qr"] = _finite_or_none(d.max()) if d.size else None
+    for name in ("w_hat", "w_I_hat", "a_d_hat"):
+        if name in log:
+            x = np.asarray(log[name])
+            x = x[np.all(np.isfinite(x), axis=1)]
+            m[f"max_abs_{name}"] = _finite_or_none(np.abs(x).max()) if x.size else None
+    return m

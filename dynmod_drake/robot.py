@@ -1,0 +1,132 @@
+"""The closed-architecture robot: what a user of a commercial robot gets.
+
+A Diagram holding the MultibodyPlant, the vendor's joint servo loop, the motor
+gain K (u = armature voltage, torque = K u, eq. (3)) and the sensors. It
+exports only the command input and the measurements; the vendor gains and K
+stay inside (tests may read them through ``hidden_truth()`` to check
+estimates, controllers never do).
+"""
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, MatrixGain
+
+from .vendor import PIDPositionVendor, PIVelocityVendor
+
+
+class TaskSpaceSensor(LeafSystem):
+    """Task-space sensor (a camera in practice): the world position of a frame
+    of the plant, read from the true plant state.
+
+    .. pydrake_system::
+
+        name: TaskSpaceSensor
+        input_ports:
+        - state
+        output_ports:
+        - x_measured
+    """
+
+    def __init__(self, plant, frame_name):
+        super().__init__()
+        if not plant.HasFrameNamed(frame_name):
+            raise ValueError(f"the model has no frame named {frame_name!r}")
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._frame = plant.GetFrameByName(frame_name)
+        nx = plant.num_multibody_states()
+        self._nq = plant.num_positions()
+        self._state = self.DeclareVectorInputPort("state", nx)
+        self.DeclareVectorOutputPort("x_measured", 3, self._calc_x)
+
+    def _calc_x(self, context, output):
+        q = self._state.Eval(context)[: self._nq]
+        self._plant.SetPositions(self._plant_context, q)
+        output.SetFromVector(self._frame.CalcPoseInWorld(self._plant_context).translation())
+
+
+class ClosedArchitectureRobot(Diagram):
+    """Plant + vendor loop + motor gain + sensors, with only the user's ports.
+
+    .. pydrake_system::
+
+        name: ClosedArchitectureRobot
+        input_ports:
+        - command
+        output_ports:
+        - position_measured
+        - velocity_measured
+        - state_measured
+        - x_measured
+
+    ``command`` is the joint velocity command q_c' (vendor type
+    ``pi_velocity``, eq. (6)) or the joint position command q_c (vendor type
+    ``pid_position``, eq. (42)), held by the sender between outer ticks.
+
+    Parameters
+    ----------
+    plant : a finalized continuous MultibodyPlant, not yet in a builder (the
+        robot takes ownership).
+    motor_gain : K, one entry per joint.
+    vendor : dict with ``type`` ("pi_velocity" or "pid_position") and the
+        vendor's keyword arguments (K_P, K_I[, K_D], period, ...).
+    task_frame : name of the frame whose position is x, or None.
+    """
+
+    def __init__(self, plant, *, motor_gain, vendor, task_frame=None):
+        super().__init__()
+        n = plant.num_velocities()
+        K = np.asarray(motor_gain, float)
+        if K.shape != (n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
+            raise ValueError(f"motor_gain must be {n} positive numbers, got {motor_gain!r}")
+        B_u = plant.MakeActuationMatrix()
+        if B_u.shape != (n, n):
+            raise ValueError("ClosedArchitectureRobot needs one actuator per joint")
+        vendor = dict(vendor)
+        kind = vendor.pop("type")
+        makers = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
+        if kind not in makers:
+            raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(makers)}")
+        self.vendor_type = kind
+        self.n = n
+        self._K = K
+        self._vendor_args = vendor
+
+        builder = DiagramBuilder()
+        builder.AddSystem(plant)
+        plant.set_name("plant")
+        self._plant = plant
+        self._vendor = builder.AddNamedSystem("vendor", makers[kind](**vendor))
+        # Motor: torque = K u, mapped from joints to actuators (B_u^-1).
+        motor = builder.AddNamedSystem("motor_gain", MatrixGain(np.linalg.solve(B_u, np.diag(K))))
+        builder.Connect(self._vendor.GetOutputPort("voltage"), motor.get_input_port())
+        builder.Connect(motor.get_output_port(), plant.get_actuation_input_port())
+        builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
+        demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
+        builder.Connect(plant.get_state_output_port(), demux.get_input_port())
+        builder.ExportInput(self._vendor.GetInputPort("command"), "command")
+        builder.ExportOutput(demux.get_output_port(0), "position_measured")
+        builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
+        builder.ExportOutput(plant.get_state_output_port(), "state_measured")
+        if task_frame is not None:
+            sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
+            builder.Connect(plant.get_state_output_port(), sensor.get_input_port())
+            builder.ExportOutput(sensor.get_output_port(), "x_measured")
+        builder.BuildInto(self)
+
+    def plant(self):
+        """The simulated plant (for building regressors and for tests)."""
+        return self._plant
+
+    def set_initial_state(self, context, q0, v0=None):
+        """Put the plant at (q0, v0) and the vendor's command integral at q0."""
+        q0 = np.asarray(q0, float)
+        v0 = np.zeros(self.n) if v0 is None else np.asarray(v0, float)
+        plant_context = self.GetMutableSubsystemContext(self._plant, context)
+        self._plant.SetPositions(plant_context, q0)
+        self._plant.SetVelocities(plant_context, v0)
+        self._vendor.set_initial_command_position(
+            self.GetMutableSubsystemContext(self._vendor, context), q0)
+
+    def hidden_truth(self):
+        """The vendor gains and motor gain, for tests and Lyapunov checks only."""
+        return dict(type=self.vendor_type, motor_gain=self._K.copy(), **self._vendor_args)

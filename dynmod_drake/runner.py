@@ -1,0 +1,71 @@
+"""Run one scenario: build its recipe, simulate, collect logs and metrics.
+
+A run that diverges (DivergedError raised by a block, or a Drake failure) is
+a result, not a crash: its logs up to that time are kept and its metrics say
+``diverged: true`` and when.
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+from .dynamic import DivergedError
+from .metrics import compute_metrics
+from .recipes import ERROR_KIND, RECIPES
+
+
+@dataclass
+class RunResult:
+    name: str
+    metrics: dict
+    log: dict = field(default_factory=dict)    # name -> array (rows = samples), plus "t"
+
+
+def build(scn):
+    """Build the recipe of a scenario (raises ValueError for an unknown one)."""
+    if scn.controller not in RECIPES:
+        raise ValueError(f"unknown controller {scn.controller!r}; valid: {sorted(RECIPES)}")
+    return RECIPES[scn.controller](scn)
+
+
+def make_simulator(scn, built):
+    """A Simulator for a built scenario, initial state set, initialized."""
+    sim = Simulator(built.diagram)
+    ApplySimulatorConfig(scn.simulator, sim)
+    context = sim.get_mutable_context()
+    robot_context = built.robot.GetMyMutableContextFromRoot(context)
+    built.robot.set_initial_state(robot_context, scn.q0)
+    sim.Initialize()
+    return sim
+
+
+def collect_logs(built, context):
+    """Logged signals as arrays with one row per outer tick."""
+    logs = {name: sink.FindLog(context) for name, sink in built.logs.items()}
+    # A run stopped inside a publish event may leave one logger a sample ahead.
+    k = min(data.num_samples() for data in logs.values())
+    log = {name: data.data()[:, :k].T.copy() for name, data in logs.items()}
+    log["t"] = next(iter(logs.values())).sample_times()[:k].copy()
+    return log
+
+
+def run(scn):
+    """Simulate a scenario for ``scn.duration`` seconds and return a RunResult."""
+    built = build(scn)
+    sim = make_simulator(scn, built)
+    diverged, diverged_at, reason = False, None, ""
+    start = time.perf_counter()
+    try:
+        sim.AdvanceTo(scn.duration)
+    except DivergedError as e:
+        diverged, diverged_at, reason = True, e.time, e.reason
+    except RuntimeError as e:           # e.g. a Drake integrator failure
+        diverged, diverged_at, reason = True, sim.get_context().get_time(), str(e)
+    wall = time.perf_counter() - start
+    log = collect_logs(built, sim.get_context())
+    metrics = compute_metrics(
+        log, error_kind=ERROR_KIND[scn.controller], duration=scn.duration,
+        sim_seconds=sim.get_context().get_time(), wall_seconds=wall,
+        diverged=diverged, diverged_at=diverged_at, reason=reason)
+    return RunResult(name=scn.name, metrics=metrics, log=log)

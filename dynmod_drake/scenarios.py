@@ -1,0 +1,141 @@
+"""Scenarios: dataclasses whose defaults are the paper's values, loaded from
+YAML with Drake's ``yaml_load_typed`` (unknown or malformed fields are errors
+naming the field).
+
+One scenario file defines one experiment; ``variants`` derives its four runs
+(the pattern of the foundation issue):
+
+* ``NAME``: the outer period of ``gains`` with ``retuned`` applied (gains
+  that are stable at that period; the reason is recorded in the file);
+* ``NAME_kinematic``: the conventional kinematic controller on the same task
+  (same kinematic loop and period as ``NAME``, the vendor gets q_r' only);
+* ``NAME_paper_gains``: the paper's gains as they are at the paper's period;
+* ``NAME_fast``: the paper's gains with the outer period ``fast_period``.
+"""
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import List, Optional
+
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
+
+from .trajectories import Sinusoid
+
+EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+
+
+@dataclass
+class VendorConfig:
+    """The vendor's joint servo loop (hidden from the outer controller)."""
+    type: str = "pi_velocity"          # "pi_velocity" (eq. 6) or "pid_position" (eq. 42)
+    period: float = 0.0005             # vendor sampling period (s)
+    K_P: List[float] = field(default_factory=lambda: [30.0])   # one value (all joints) or one per joint
+    K_I: List[float] = field(default_factory=lambda: [15.0])
+    K_D: List[float] = field(default_factory=list)             # pid_position only
+    velocity_reference: str = "difference"   # pid_position: "difference", "interpolate" or "zero"
+    command_period: float = 0.0        # pid_position "interpolate": 0 means the outer period
+    command_delay_steps: int = 0       # command delay in vendor ticks (default off)
+    voltage_limit: List[float] = field(default_factory=list)   # empty: no limit
+
+
+@dataclass
+class RobotConfig:
+    """The closed-architecture robot."""
+    model: str = "models/arm3.sdf"     # SDFormat or URDF file
+    task_frame: str = "tool_tip"       # frame whose position is the task-space x
+    motor_gain: List[float] = field(default_factory=lambda: [60.0, 30.0, 10.0])   # K (torque = K u)
+    vendor: VendorConfig = field(default_factory=VendorConfig)
+
+
+@dataclass
+class Gains:
+    """Outer-loop gains and initial estimates (scalars are broadcast)."""
+    period: float = 0.02               # outer sampling period T (s)
+    alpha_bar: float = 2.0             # eq. (60)
+    Lambda: List[float] = field(default_factory=lambda: [0.5])     # w_hat law, eq. (15)
+    Gamma_d: List[float] = field(default_factory=lambda: [0.5])    # a_d_hat law, eq. (16)
+    Lambda_I: List[float] = field(default_factory=lambda: [100.0])  # w_I_hat law, eq. (17)
+    w0: List[float] = field(default_factory=lambda: [0.0])
+    w_I0: List[float] = field(default_factory=lambda: [1.0])
+    w_I_floor: float = 1e-3            # projection floor of w_I_hat (Remark 2)
+
+
+@dataclass
+class Retune:
+    """Changes to the paper's gains for the main run (empty: none)."""
+    period: Optional[float] = None
+    alpha_bar: Optional[float] = None
+    Lambda: Optional[List[float]] = None
+    Gamma_d: Optional[List[float]] = None
+    Lambda_I: Optional[List[float]] = None
+    reason: str = ""
+
+
+def _default_simulator():
+    return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=0.0005,
+                           use_error_control=False, target_realtime_rate=0.0,
+                           publish_every_time_step=False)
+
+
+@dataclass
+class Scenario:
+    """One experiment of the paper."""
+    name: str = ""
+    figures: str = ""                  # the paper's figures it reproduces
+    description: str = ""
+    controller: str = "joint_direct"   # recipe name, see dynmod_drake.recipes
+    kinematic_baseline: bool = False   # true: the vendor gets q_r' (or q_r) only
+    duration: float = 20.0             # simulated seconds
+    q0: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    simulator: SimulatorConfig = field(default_factory=_default_simulator)
+    desired: Sinusoid = field(default_factory=Sinusoid)
+    gains: Gains = field(default_factory=Gains)        # the paper's gains
+    retuned: Retune = field(default_factory=Retune)    # for the main run
+    fast_period: float = 0.002         # outer period of the NAME_fast run
+    divergence_limit: float = 3.14     # error norm (rad or m) beyond which a run is "diverged"
+
+
+def load_scenario(path):
+    """Load a Scenario from a YAML file (errors name the offending field)."""
+    path = Path(path)
+    try:
+        scn = yaml_load_typed(schema=Scenario, filename=str(path))
+    except RuntimeError as e:
+        raise ValueError(f"{path}: {e}") from None
+    if not scn.name:
+        scn.name = path.stem
+    return scn
+
+
+def loads_scenario(text):
+    """Load a Scenario from a YAML string."""
+    return yaml_load_typed(schema=Scenario, data=text)
+
+
+def experiment_files():
+    """The experiment scenarios shipped in experiments/, by name."""
+    return {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.yaml"))}
+
+
+VARIANT_SUFFIXES = ("", "_kinematic", "_paper_gains", "_fast")
+
+
+def variants(scn):
+    """The four runs of a scenario, as {run name: Scenario}."""
+    main = copy.deepcopy(scn)
+    changes = {k: v for k, v in dataclasses.asdict(scn.retuned).items()
+               if k != "reason" and v is not None}
+    main.gains = dataclasses.replace(scn.gains, **changes)
+    kinematic = copy.deepcopy(main)
+    kinematic.kinematic_baseline = True
+    paper = copy.deepcopy(scn)
+    fast = copy.deepcopy(scn)
+    fast.gains = dataclasses.replace(scn.gains, period=scn.fast_period)
+    runs = {scn.name: main, scn.name + "_kinematic": kinematic,
+            scn.name + "_paper_gains": paper, scn.name + "_fast": fast}
+    for name, run in runs.items():
+        run.name = name
+    return runs

@@ -1,0 +1,43 @@
+"""Desired trajectories q_d(t) / x_d(t) with their first two derivatives."""
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+
+
+@dataclass
+class Sinusoid:
+    """Per-coordinate sinusoid y_d(t) = bias + amplitude * sin(omega t + phase).
+
+    The paper's joint trajectory q_d = 36 [1 - cos(pi t), sin(pi t), sin(pi t)] deg
+    is bias = [36, 0, 0], amplitude = [36, 36, 36], omega = pi,
+    phase = [-pi/2, 0, 0], degrees = true.
+    """
+    bias: List[float] = field(default_factory=list)
+    amplitude: List[float] = field(default_factory=list)
+    omega: float = 1.0             # rad/s, shared by all coordinates
+    phase: List[float] = field(default_factory=list)   # rad
+    degrees: bool = False          # bias and amplitude are in degrees
+
+    def _arrays(self):
+        size = max(len(self.bias), len(self.amplitude), len(self.phase))
+        def arr(v, name):
+            a = np.asarray(v, float)
+            if a.size == 0:
+                return np.zeros(size)
+            if a.shape != (size,):
+                raise ValueError(f"Sinusoid.{name} must have {size} entries, got {list(v)}")
+            return a
+        scale = np.pi / 180.0 if self.degrees else 1.0
+        return scale * arr(self.bias, "bias"), scale * arr(self.amplitude, "amplitude"), arr(self.phase, "phase")
+
+    @property
+    def size(self):
+        return self._arrays()[0].size
+
+    def __call__(self, t):
+        """Return (y_d, y_d', y_d'') at time t."""
+        b, a, ph = self._arrays()
+        w = self.omega
+        arg = w * t + ph
+        return b + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg)
