@@ -54,11 +54,11 @@ def _spd_gain(value, size, name):
     return G
 
 
-def adaptation_rates(*, Y, a_d_hat, tau_extra, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I):
-    """Right-hand sides of the adaptation laws, eqs. (15)/(25), (16), (17).
+def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I):
+    """Right-hand sides of the adaptation laws, eqs. (15)/(25), (16), (17),
+    with tau_hat = Y_d a_d_hat (+ tau_extra) the compensation being scaled.
 
     Returns (w_hat_dot, a_d_hat_dot, w_I_hat_dot)."""
-    tau_hat = Y @ a_d_hat + tau_extra
     w_hat_dot = -Lambda * tau_hat * s                 # eq. (15) / (25)
     a_d_hat_dot = -Gamma_d @ (Y.T @ s)                # eq. (16)
     w_I_hat_dot = Lambda_I * q_c_minus_q_r * s        # eq. (17)
@@ -83,6 +83,11 @@ class DynamicLoop(LeafSystem):
         - w_hat
         - w_I_hat
         - a_d_hat
+        - tau_hat
+
+    ``tau_hat`` is the compensation Y_d a_d_hat + tau_extra of the last tick
+    (for the sampled-data check T Lambda tau_hat^2 < 2 of shared/FACTS.md
+    section 6).
 
     Parameters (keyword-only)
     -------------------------
@@ -122,10 +127,10 @@ class DynamicLoop(LeafSystem):
         self._slices = {}
         k = 0
         for name, size in (("q_r", n), ("q_c", n), ("w_hat", n), ("a_d_hat", p),
-                           ("w_I_hat", n), ("velocity_command", n)):
+                           ("w_I_hat", n), ("velocity_command", n), ("tau_hat", n)):
             self._slices[name] = slice(k, k + size)
             k += size
-        x0 = np.concatenate([q0, q0, w0, a_d0, w_I0, np.zeros(n)])
+        x0 = np.concatenate([q0, q0, w0, a_d0, w_I0, np.zeros(n), np.zeros(n)])
         self._xd = self.DeclareDiscreteState(BasicVector(x0))
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
@@ -133,7 +138,7 @@ class DynamicLoop(LeafSystem):
         self._tau_extra = self.DeclareVectorInputPort("tau_extra", n)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
                                                 update=self._update)
-        for name in ("velocity_command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat"):
+        for name in ("velocity_command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat"):
             sl = self._slices[name]
             self.DeclareVectorOutputPort(
                 name, sl.stop - sl.start,
@@ -161,19 +166,21 @@ class DynamicLoop(LeafSystem):
         s = v - q_r_dot                                                      # eq. (9)
         w_hat, w_I_hat, a_d_hat = st["w_hat"], st["w_I_hat"], st["a_d_hat"]
         q_r, q_c = st["q_r"], st["q_c"]
-        tau_hat = Y @ a_d_hat + tau_extra
-        q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat          # eqs. (11)/(23)
-        w_dot, a_dot, wI_dot = adaptation_rates(
-            Y=Y, a_d_hat=a_d_hat, tau_extra=tau_extra, s=s, q_c_minus_q_r=q_c - q_r,
-            Lambda=self._Lambda, Gamma_d=self._Gamma_d, Lambda_I=self._Lambda_I)
-        new = np.concatenate([
-            q_r + T * q_r_dot,                                               # eq. (12)
-            q_c + T * q_c_dot,
-            w_hat + T * w_dot,
-            a_d_hat + T * a_dot,
-            np.maximum(w_I_hat + T * wI_dot, self._w_I_floor),               # projection, Remark 2
-            q_c_dot,
-        ])
+        with np.errstate(over="ignore", invalid="ignore"):   # checked below
+            tau_hat = Y @ a_d_hat + tau_extra
+            q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat      # eqs. (11)/(23)
+            w_dot, a_dot, wI_dot = adaptation_rates(
+                Y=Y, tau_hat=tau_hat, s=s, q_c_minus_q_r=q_c - q_r,
+                Lambda=self._Lambda, Gamma_d=self._Gamma_d, Lambda_I=self._Lambda_I)
+            new = np.concatenate([
+                q_r + T * q_r_dot,                                           # eq. (12)
+                q_c + T * q_c_dot,
+                w_hat + T * w_dot,
+                a_d_hat + T * a_dot,
+                np.maximum(w_I_hat + T * wI_dot, self._w_I_floor),           # projection, Remark 2
+                q_c_dot,
+                tau_hat,
+            ])
         if not np.all(np.isfinite(new)):
             raise DivergedError(context.get_time(), "non-finite controller state")
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)

@@ -130,7 +130,7 @@ def joint_direct(scn):
         builder.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
         builder.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
         builder.Connect(dyn.GetOutputPort("velocity_command"), robot.GetInputPort("command"))
-        for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat"):
+        for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat"):
             built.logs[name] = LogVectorOutput(dyn.GetOutputPort(name), builder, T)
         built.controller, built.regressor = dyn, regressor
     monitor = builder.AddNamedSystem("divergence_monitor", DivergenceMonitor(

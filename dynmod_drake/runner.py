@@ -68,4 +68,12 @@ def run(scn):
         log, error_kind=ERROR_KIND[scn.controller], duration=scn.duration,
         sim_seconds=sim.get_context().get_time(), wall_seconds=wall,
         diverged=diverged, diverged_at=diverged_at, reason=reason)
+    dyn = built.controller
+    if dyn is not None and "tau_hat" in log and len(log["t"]) > 1:
+        # Sampled-data index of shared/FACTS.md section 6: the Euler-discretized
+        # w_hat loop needs T Lambda_i tau_hat_i^2 < 2.
+        tau = log["tau_hat"][1:]
+        tau = tau[np.all(np.isfinite(tau), axis=1)]
+        if tau.size:
+            metrics["sampled_data_index"] = float(np.max(dyn.period * dyn._Lambda * tau ** 2))
     return RunResult(name=scn.name, metrics=metrics, log=log)

@@ -14,10 +14,12 @@ One scenario file defines one experiment; ``variants`` derives its four runs
 """
 import copy
 import dataclasses
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional
 
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -64,12 +66,12 @@ class Gains:
 
 @dataclass
 class Retune:
-    """Changes to the paper's gains for the main run (empty: none)."""
+    """Changes to the paper's gains for the main run (unset or empty: unchanged)."""
     period: Optional[float] = None
     alpha_bar: Optional[float] = None
-    Lambda: Optional[List[float]] = None
-    Gamma_d: Optional[List[float]] = None
-    Lambda_I: Optional[List[float]] = None
+    Lambda: List[float] = field(default_factory=list)
+    Gamma_d: List[float] = field(default_factory=list)
+    Lambda_I: List[float] = field(default_factory=list)
     reason: str = ""
 
 
@@ -98,21 +100,58 @@ class Scenario:
     divergence_limit: float = 3.14     # error norm (rad or m) beyond which a run is "diverged"
 
 
-def load_scenario(path):
-    """Load a Scenario from a YAML file (errors name the offending field)."""
-    path = Path(path)
+def _check_fields(schema, data, where):
+    """Check ``data`` (parsed YAML) against a dataclass schema, naming the
+    dotted path of any unknown or ill-typed field."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{where or 'scenario'}: expected a mapping of fields, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    for key, value in data.items():
+        path = f"{where}.{key}" if where else key
+        if key not in fields:
+            raise ValueError(f"unknown field {path!r} (valid: {', '.join(sorted(fields))})")
+        ftype = typing.get_type_hints(schema)[key]
+        if typing.get_origin(ftype) is typing.Union:      # Optional[X]
+            if value is None:
+                continue
+            ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
+        if dataclasses.is_dataclass(ftype):
+            _check_fields(ftype, value, path)
+        elif typing.get_origin(ftype) is list:
+            if not isinstance(value, list) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ValueError(f"field {path!r} must be a list of numbers, got {value!r}")
+        elif ftype is float and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ValueError(f"field {path!r} must be a number, got {value!r}")
+        elif ftype is int and (isinstance(value, bool) or not isinstance(value, int)):
+            raise ValueError(f"field {path!r} must be an integer, got {value!r}")
+        elif ftype is bool and not isinstance(value, bool):
+            raise ValueError(f"field {path!r} must be true or false, got {value!r}")
+        elif ftype is str and not isinstance(value, str):
+            raise ValueError(f"field {path!r} must be a string, got {value!r}")
+
+
+def loads_scenario(text, *, source="<string>"):
+    """Load a Scenario from a YAML string; a malformed document or an unknown
+    or ill-typed field is a ValueError naming the field."""
     try:
-        scn = yaml_load_typed(schema=Scenario, filename=str(path))
-    except RuntimeError as e:
-        raise ValueError(f"{path}: {e}") from None
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ValueError(f"{source}: malformed YAML: {e}") from None
+    try:
+        _check_fields(Scenario, data if data is not None else {}, "")
+        return yaml_load_typed(schema=Scenario, data=text)
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise ValueError(f"{source}: {e}") from None
+
+
+def load_scenario(path):
+    """Load a Scenario from a YAML file (see ``loads_scenario``)."""
+    path = Path(path)
+    scn = loads_scenario(path.read_text(), source=str(path))
     if not scn.name:
         scn.name = path.stem
     return scn
-
-
-def loads_scenario(text):
-    """Load a Scenario from a YAML string."""
-    return yaml_load_typed(schema=Scenario, data=text)
 
 
 def experiment_files():
@@ -127,7 +166,7 @@ def variants(scn):
     """The four runs of a scenario, as {run name: Scenario}."""
     main = copy.deepcopy(scn)
     changes = {k: v for k, v in dataclasses.asdict(scn.retuned).items()
-               if k != "reason" and v is not None}
+               if k != "reason" and v is not None and v != []}
     main.gains = dataclasses.replace(scn.gains, **changes)
     kinematic = copy.deepcopy(main)
     kinematic.kinematic_baseline = True

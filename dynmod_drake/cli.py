@@ -1,0 +1,152 @@
+"""The ``dynmod`` command line (DESIGN.md contract).
+
+    dynmod list
+    dynmod reproduce [NAME ...] [--out DIR] [--jobs N] [--duration SECONDS]
+    dynmod bench [--out FILE]
+"""
+import argparse
+import json
+import multiprocessing
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from .scenarios import VARIANT_SUFFIXES, experiment_files, load_scenario, variants
+
+
+class UsageError(Exception):
+    pass
+
+
+def _resolve(names):
+    """Map requested names to [(scenario file, [run names])], in order."""
+    files = experiment_files()
+    if not names:
+        return [(path, None) for path in files.values()]
+    valid = {}
+    for exp, path in files.items():
+        for suffix in VARIANT_SUFFIXES:
+            valid[exp + suffix] = (path, exp)
+    plan = {}
+    for name in names:
+        p = Path(name)
+        if p.suffix in (".yaml", ".yml") and p.is_file():
+            plan.setdefault(p.resolve(), None)
+            continue
+        if name not in valid:
+            raise UsageError(
+                f"unknown experiment {name!r}. Valid names:\n  " + "\n  ".join(sorted(valid))
+                + "\n(or the path of a scenario .yaml file)")
+        path, exp = valid[name]
+        if name == exp:
+            plan[path] = None
+        elif plan.get(path, []) is not None:
+            plan.setdefault(path, []).append(name)
+    return list(plan.items())
+
+
+def _run_one(job):
+    """Worker: run one variant, write its plots and log, return its metrics and log."""
+    path, run_name, out, duration = job
+    from .plotting import plot_run
+    from .runner import run
+    scn = variants(load_scenario(path))[run_name]
+    if duration is not None:
+        scn.duration = duration
+    result = run(scn)
+    outdir = Path(out) / run_name
+    outdir.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(outdir / "log.npz", **result.log)
+    from .recipes import ERROR_KIND
+    result.metrics["figures"] = plot_run(result.log, title=run_name,
+                                         error_kind=ERROR_KIND[scn.controller], outdir=outdir)
+    return result
+
+
+def cmd_list(_args):
+    for name, path in experiment_files().items():
+        scn = load_scenario(path)
+        print(f"{name:24s} {scn.figures:14s} {scn.description}")
+        print(f"{'':24s} runs: " + ", ".join(name + s for s in VARIANT_SUFFIXES))
+    return 0
+
+
+def cmd_reproduce(args):
+    from .plotting import plot_comparison
+    from .recipes import ERROR_KIND
+    from .report import write_report
+    plan = _resolve(args.names)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs, experiments = [], []
+    for path, runs in plan:
+        scn = load_scenario(path)
+        all_runs = list(variants(scn))
+        for run_name in runs or all_runs:
+            jobs.append((str(path), run_name, str(out), args.duration))
+        experiments.append((path, scn))
+    if args.jobs > 1 and len(jobs) > 1:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as ex:
+            results = list(ex.map(_run_one, jobs))
+    else:
+        results = [_run_one(job) for job in jobs]
+    metrics_file = out / "metrics.json"
+    metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    for r in results:
+        metrics[r.name] = r.metrics
+        m = r.metrics
+        status = f"diverged at {m['diverged_at']:.3f} s" if m["diverged"] else "ok"
+        fmt = (lambda x: "n/a" if x is None else f"{x:.4g}")
+        print(f"{r.name:32s} {status:22s} final {fmt(m['final_error'])} {m['units']}, "
+              f"max last 5 s {fmt(m['max_error_last_5s'])}, wall {m['wall_seconds']:.1f} s")
+    by_name = {r.name: r for r in results}
+    for path, scn in experiments:
+        runs = [by_name[n] for n in variants(scn) if n in by_name]
+        if len(runs) > 1:
+            metrics.setdefault("_comparisons", {})[scn.name] = plot_comparison(
+                runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
+                outfile=out / scn.name / "comparison.png")
+    metrics_file.write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    write_report(out, metrics, [scn for _, scn in experiments])
+    print(f"wrote {metrics_file} and {out / 'report.md'}")
+    return 0
+
+
+def cmd_bench(args):
+    from .bench import run_bench
+    run_bench(args.out)
+    return 0
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="dynmod", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="every experiment with its paper figures").set_defaults(func=cmd_list)
+    rep = sub.add_parser("reproduce", help="run experiments and write plots, metrics and a report")
+    rep.add_argument("names", nargs="*", help="experiments or single runs (default: all)")
+    rep.add_argument("--out", default="results", help="output folder (default: results/)")
+    rep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    rep.add_argument("--duration", type=float, default=None,
+                     help="override the simulated seconds (quick checks)")
+    rep.set_defaults(func=cmd_reproduce)
+    bench = sub.add_parser("bench", help="performance benchmark (ratios measured in one run)")
+    bench.add_argument("--out", default="bench.json", help="JSON output file (default bench.json)")
+    bench.set_defaults(func=cmd_bench)
+    args = parser.parse_args(argv)
+    if getattr(args, "jobs", 1) < 1:
+        parser.error("--jobs must be at least 1")
+    try:
+        return args.func(args)
+    except UsageError as e:
+        print(f"dynmod: {e}", file=sys.stderr)
+        return 2
+    except (ValueError, FileNotFoundError) as e:
+        print(f"dynmod: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""The paper's plots of a run, and the side-by-side comparison of the four runs
+of an experiment. Each function writes PNG files and returns their names."""
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import UNITS, error_norms  # noqa: E402
+
+_ERROR_LABELS = {"joint": "joint error q - q_d", "task": "task error x - x_d"}
+
+
+def _series(ax, t, y, label, ylabel, units=""):
+    y = np.atleast_2d(np.asarray(y).T).T
+    for i in range(y.shape[1]):
+        ax.plot(t, y[:, i], label=f"{label}{i + 1}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel + (f" ({units})" if units else ""))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+
+
+def plot_run(log, *, title, error_kind, outdir):
+    """Errors, w_hat, w_I_hat, a_d_hat and q_c - q_r of one run."""
+    outdir.mkdir(parents=True, exist_ok=True)
+    t = log["t"]
+    written = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        fig.savefig(outdir / name, dpi=110)
+        plt.close(fig)
+        written.append(name)
+
+    e = np.degrees(log["error"]) if error_kind == "joint" else log["error"]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    _series(ax, t, e, "e", _ERROR_LABELS[error_kind], UNITS[error_kind])
+    ax.set_title(f"{title}: tracking errors")
+    save(fig, "errors.png")
+    for key, label, ylabel in (("w_hat", "w", "scale estimate w_hat"),
+                               ("w_I_hat", "wI", "estimate w_I_hat"),
+                               ("a_d_hat", "a", "dynamic parameter estimate a_d_hat")):
+        if key in log:
+            fig, ax = plt.subplots(figsize=(7, 3.6))
+            _series(ax, t, log[key], label, ylabel)
+            if key == "a_d_hat":
+                ax.get_legend().remove()
+            ax.set_title(f"{title}: {key}")
+            save(fig, f"{key}.png")
+    if "q_c" in log and "q_r" in log:
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+        _series(ax, t, log["q_c"] - log["q_r"], "j", "q_c - q_r", "rad")
+        ax.set_title(f"{title}: injected compensation q_c - q_r")
+        save(fig, "qc_minus_qr.png")
+    return written
+
+
+def plot_comparison(results, *, title, error_kind, outfile):
+    """Error norm of every run of an experiment on one log-scale axis."""
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    for r in results:
+        norms = error_norms(r.log, error_kind)
+        label = r.name + (f" (diverged at {r.metrics['diverged_at']:.2f} s)"
+                          if r.metrics["diverged"] else "")
+        ax.semilogy(r.log["t"], np.maximum(norms, 1e-6), label=label)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"|error| ({UNITS[error_kind]})")
+    ax.set_title(f"{title}: the four runs")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(outfile, dpi=110)
+    plt.close(fig)
+    return outfile.name
