@@ -31,6 +31,7 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
         return _finite_or_none(n_ok[sel].max()) if np.any(sel) else None
 
     t_end = float(sim_seconds)
+    last = t_ok >= t_end - 5.0 - 1e-9
     m = {
         "error_kind": error_kind,
         "units": UNITS[error_kind],
@@ -38,6 +39,7 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
         "max_error_last_5s": window_max(t_end - 5.0 - 1e-9, t_end),
         "max_error_first_5s": window_max(0.0, 5.0),
         "rms_error": _finite_or_none(np.sqrt(np.mean(n_ok ** 2))) if n_ok.size else None,
+        "rms_error_last_5s": _finite_or_none(np.sqrt(np.mean(n_ok[last] ** 2))) if np.any(last) else None,
         "sim_seconds": t_end,
         "duration": float(duration),
         "wall_seconds": float(wall_seconds),

@@ -52,7 +52,12 @@
   Friction: viscous damping per joint (Petrone, Ferrentino, Chiacchio 2025,
   converted to torque) in <dynamics damping>. Coulomb friction is NOT here
   (Drake ignores URDF "friction"); it is added as a separate force element.
-  No rotor inertias or gear ratios: UR publishes none. No geometry.
+  Rotor inertia and gear ratio: UR publishes none. We ASSUME harmonic drives of
+  ratio 101 and rotor inertias whose reflected value (ratio^2 I_r) is
+  [1.0, 1.0, 0.4, 0.1, 0.1, 0.1] kg m^2: a plausible order of magnitude for a
+  harmonic-drive arm, and needed for a physical simulation, since without it the
+  wrist 3 link (3.4e-4 kg m^2) against its 2.78 N m s/rad of damping gives
+  M^-1 B of about 8200 1/s, beyond any real drive. No geometry.
 -->
 <robot name="ur10">
 
@@ -228,6 +233,8 @@
     </joint>
     <actuator name="shoulder_pan_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <drake:gear_ratio value="101.0"/>
+      <drake:rotor_inertia value="9.802960e-05"/>
     </actuator>
   </transmission>
   <transmission name="shoulder_lift_trans">
@@ -237,6 +244,8 @@
     </joint>
     <actuator name="shoulder_lift_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <drake:gear_ratio value="101.0"/>
+      <drake:rotor_inertia value="9.802960e-05"/>
     </actuator>
   </transmission>
   <transmission name="elbow_trans">
@@ -246,6 +255,8 @@
     </joint>
     <actuator name="elbow_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <drake:gear_ratio value="101.0"/>
+      <drake:rotor_inertia value="3.921184e-05"/>
     </actuator>
   </transmission>
   <transmission name="wrist_1_trans">
@@ -255,6 +266,8 @@
     </joint>
     <actuator name="wrist_1_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <drake:gear_ratio value="101.0"/>
+      <drake:rotor_inertia value="9.802960e-06"/>
     </actuator>
   </transmission>
   <transmission name="wrist_2_trans">
@@ -264,6 +277,8 @@
     </joint>
     <actuator name="wrist_2_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <drake:gear_ratio value="101.0"/>
+      <drake:rotor_inertia value="9.802960e-06"/>
     </actuator>
   </transmission>
   <transmission name="wrist_3_trans">
@@ -273,6 +288,8 @@
     </joint>
     <actuator name="wrist_3_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <drake:gear_ratio value="101.0"/>
+      <drake:rotor_inertia value="9.802960e-06"/>
     </actuator>
   </transmission>
 

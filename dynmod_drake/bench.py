@@ -1,0 +1,204 @@
+"""Performance benchmark (``dynmod bench``): every ratio measured in one run.
+
+Three closed-loop simulations of the main ``joint_direct`` run
+(``experiments/joint_direct.yaml``) over the same bench duration, with the
+scenario's simulator config and from the scenario's q(0):
+
+* ``scenario``: the full recipe (outer loop, kinematic loop, loggers,
+  divergence monitor, closed-architecture robot), built with
+  :func:`dynmod_drake.runner.build`;
+* ``robot``: the same ClosedArchitectureRobot alone, with a constant zero
+  velocity command and no outer controller;
+* ``plant``: the MultibodyPlant alone, with a constant zero actuation torque.
+
+Only ``Simulator.AdvanceTo`` is timed (not the build, nor ``Initialize``).
+The three runs are repeated ``repeats`` times, interleaved, and the minimum
+of each is kept (robust to a noisy shared machine); the ratios are computed
+from the minima:
+
+* ``outer_overhead_ratio = scenario_wall_s / robot_only_wall_s`` (target <= 1.2),
+* ``vendor_overhead_ratio = robot_only_wall_s / plant_only_wall_s`` (target <= 1.3).
+
+Also measured: the mean cost of one base-regressor evaluation
+``DynamicRegressor(plant)(q, v, zeta, zeta_dot)`` on arm3 and on the UR10
+(best of 5 batches of 200 calls at random states).
+"""
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from .models import ARM3_SDF, UR10_URDF, load_plant
+from .recipes import add_robot
+from .regressors import DynamicRegressor
+from .runner import build, make_simulator
+from .scenarios import EXPERIMENTS_DIR, load_scenario, variants
+
+SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
+RUN_NAME = "joint_direct"
+
+#: name -> (comparison, bound); "<=" / "<" checked against the measured value.
+TARGETS = {
+    "outer_overhead_ratio": ("<=", 1.2),
+    "vendor_overhead_ratio": ("<=", 1.3),
+    "yd_eval_us_ur10": ("<", 5000.0),
+}
+
+
+def bench_scenario(duration):
+    """The main joint_direct Scenario with its duration set to ``duration``."""
+    scn = variants(load_scenario(SCENARIO_FILE))[RUN_NAME]
+    scn.duration = float(duration)
+    return scn
+
+
+def _timed_advance(sim, duration):
+    start = time.perf_counter()
+    sim.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+def time_scenario(scn):
+    """Wall seconds of AdvanceTo(scn.duration) for the full scenario, and
+    the number of outer ticks taken."""
+    built = build(scn)
+    sim = make_simulator(scn, built)
+    wall = _timed_advance(sim, scn.duration)
+    # The loggers publish at every outer tick (same period and offset as the
+    # DynamicLoop's update), so their sample count is the number of ticks.
+    log = built.logs["q_c"].FindLog(sim.get_context()) if "q_c" in built.logs else None
+    ticks = log.num_samples() if log is not None else int(math.floor(scn.duration / built.period)) + 1
+    return wall, ticks
+
+
+def time_robot_only(scn):
+    """Wall seconds of the ClosedArchitectureRobot alone, zero velocity command."""
+    builder = DiagramBuilder()
+    robot = add_robot(builder, scn, scn.gains.period)
+    command = builder.AddNamedSystem("zero_command", ConstantVectorSource(np.zeros(robot.n)))
+    builder.Connect(command.get_output_port(), robot.GetInputPort("command"))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ApplySimulatorConfig(scn.simulator, sim)
+    root = sim.get_mutable_context()
+    robot.set_initial_state(robot.GetMyMutableContextFromRoot(root), scn.q0)
+    sim.Initialize()
+    return _timed_advance(sim, scn.duration)
+
+
+def time_plant_only(scn):
+    """Wall seconds of the MultibodyPlant alone, constant zero actuation."""
+    builder = DiagramBuilder()
+    plant = load_plant(scn.robot.model, builder=builder)
+    torque = builder.AddNamedSystem(
+        "zero_torque", ConstantVectorSource(np.zeros(plant.num_actuators())))
+    builder.Connect(torque.get_output_port(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ApplySimulatorConfig(scn.simulator, sim)
+    root = sim.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(root)
+    plant.SetPositions(plant_context, np.asarray(scn.q0, float))
+    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
+    sim.Initialize()
+    return _timed_advance(sim, scn.duration)
+
+
+def time_regressor(model_file, *, calls=200, batches=5, seed=0):
+    """Mean microseconds of one base-regressor call (best of ``batches``
+    batches of ``calls`` calls, each call at a different random state)."""
+    Y = DynamicRegressor(load_plant(model_file))
+    n = Y.n
+    rng = np.random.default_rng(seed)
+    states = [(rng.uniform(-np.pi, np.pi, n), rng.normal(size=n), rng.normal(size=n),
+               rng.normal(size=n)) for _ in range(calls)]
+    Y(*states[0])                                       # warm-up (caches, imports)
+    best = math.inf
+    for _ in range(batches):
+        start = time.perf_counter()
+        for s in states:
+            Y(*s)
+        best = min(best, time.perf_counter() - start)
+    return 1e6 * best / calls
+
+
+def _passes(name, value):
+    if name not in TARGETS:
+        return None
+    op, bound = TARGETS[name]
+    return value <= bound if op == "<=" else value < bound
+
+
+def format_table(result):
+    """The benchmark as a readable text table."""
+    rows = [
+        ("bench_sim_seconds", "s"), ("repeats", ""),
+        ("scenario_wall_s", "s"), ("robot_only_wall_s", "s"), ("plant_only_wall_s", "s"),
+        ("outer_ticks", ""), ("outer_us_per_tick", "us"),
+        ("outer_overhead_ratio", ""), ("vendor_overhead_ratio", ""),
+        ("yd_eval_us_arm3", "us"), ("yd_eval_us_ur10", "us"),
+    ]
+    lines = [f"{'name':24s} {'value':>12s} {'unit':4s} {'target':>10s}  result",
+             "-" * 62]
+    for name, unit in rows:
+        value = result[name]
+        text = f"{value:12d}" if isinstance(value, int) else f"{value:12.4g}"
+        if name in TARGETS:
+            op, bound = TARGETS[name]
+            target = f"{op} {bound:g}"
+            verdict = "PASS" if _passes(name, value) else "FAIL"
+        else:
+            target, verdict = "-", ""
+        lines.append(f"{name:24s} {text} {unit:4s} {target:>10s}  {verdict}")
+    lines.append("")
+    lines.append("all runs (s): " + ", ".join(
+        f"{k} [{', '.join(f'{w:.3f}' for w in result['runs'][k])}]" for k in result["runs"]))
+    return "\n".join(lines)
+
+
+def run_bench(out, *, duration=10.0, repeats=3):
+    """Run the benchmark, print its table, write its JSON to ``out`` and
+    return it as a dict (see the module docstring for the keys)."""
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    if int(repeats) < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats!r}")
+    repeats = int(repeats)
+    scn = bench_scenario(duration)
+    runs = {"scenario": [], "robot_only": [], "plant_only": []}
+    ticks = None
+    for _ in range(repeats):                           # interleaved
+        wall, ticks = time_scenario(scn)
+        runs["scenario"].append(wall)
+        runs["robot_only"].append(time_robot_only(scn))
+        runs["plant_only"].append(time_plant_only(scn))
+    scenario_wall, robot_wall, plant_wall = (min(runs[k]) for k in runs)
+    result = {
+        "bench_sim_seconds": float(duration),
+        "repeats": repeats,
+        "scenario": RUN_NAME,
+        "scenario_wall_s": scenario_wall,
+        "robot_only_wall_s": robot_wall,
+        "plant_only_wall_s": plant_wall,
+        "outer_overhead_ratio": scenario_wall / robot_wall,
+        "vendor_overhead_ratio": robot_wall / plant_wall,
+        "outer_ticks": int(ticks),
+        "outer_us_per_tick": 1e6 * (scenario_wall - robot_wall) / ticks,
+        "yd_eval_us_arm3": time_regressor(ARM3_SDF),
+        "yd_eval_us_ur10": time_regressor(UR10_URDF),
+        "targets": {k: f"{op} {bound:g}" for k, (op, bound) in TARGETS.items()},
+        "runs": runs,
+    }
+    result["pass"] = {k: bool(_passes(k, result[k])) for k in TARGETS}
+    print(format_table(result))
+    out = Path(out)
+    if out.parent != Path(""):
+        out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {out}")
+    return result

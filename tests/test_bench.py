@@ -1,0 +1,49 @@
+"""Quick test of dynmod_drake.bench (shortened; no performance targets asserted,
+the machine is noisy)."""
+import json
+import math
+
+import pytest
+
+from dynmod_drake.bench import run_bench
+
+KEYS = (
+    "bench_sim_seconds", "repeats", "scenario_wall_s", "robot_only_wall_s",
+    "plant_only_wall_s", "outer_overhead_ratio", "vendor_overhead_ratio",
+    "outer_ticks", "outer_us_per_tick", "yd_eval_us_arm3", "yd_eval_us_ur10",
+)
+
+
+def test_run_bench_short(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    result = run_bench(out, duration=1.0, repeats=1)
+    assert out.is_file()
+    written = json.loads(out.read_text())
+    for key in KEYS:
+        assert key in result and key in written, key
+        value = result[key]
+        assert isinstance(value, (int, float)) and not isinstance(value, bool), key
+        assert math.isfinite(value) and value > 0, (key, value)
+        assert written[key] == pytest.approx(value, rel=1e-12), key
+    assert result["bench_sim_seconds"] == 1.0
+    assert result["repeats"] == 1
+    assert result["outer_overhead_ratio"] == pytest.approx(
+        result["scenario_wall_s"] / result["robot_only_wall_s"], rel=1e-12)
+    assert result["vendor_overhead_ratio"] == pytest.approx(
+        result["robot_only_wall_s"] / result["plant_only_wall_s"], rel=1e-12)
+    assert result["outer_us_per_tick"] == pytest.approx(
+        1e6 * (result["scenario_wall_s"] - result["robot_only_wall_s"]) / result["outer_ticks"],
+        rel=1e-12)
+    # Outer ticks at 0, T, ..., duration (T = 20 ms in joint_direct.yaml).
+    assert result["outer_ticks"] == 51
+    assert result["yd_eval_us_ur10"] < 5000.0          # sanity bound only
+    table = capsys.readouterr().out
+    for key in ("outer_overhead_ratio", "vendor_overhead_ratio", "yd_eval_us_arm3"):
+        assert key in table
+
+
+def test_run_bench_rejects_bad_arguments(tmp_path):
+    with pytest.raises(ValueError):
+        run_bench(tmp_path / "b.json", duration=0.0)
+    with pytest.raises(ValueError):
+        run_bench(tmp_path / "b.json", duration=1.0, repeats=0)

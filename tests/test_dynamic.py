@@ -1,0 +1,98 @@
+"""DynamicLoop against the hand-written laws, eqs. (23), (12), (25), (16), (17)."""
+import numpy as np
+import pytest
+
+from dynmod_drake.dynamic import DivergedError, DynamicLoop
+from dynmod_drake.regressors import DynamicRegressor
+
+
+def make_loop(arm3, **kw):
+    Y = DynamicRegressor(arm3)
+    args = dict(regressor=Y, period=0.02, Lambda=[0.5, 0.4, 0.3], Gamma_d=0.5,
+                Lambda_I=[100.0, 90.0, 80.0], q0=[0.1, 0.2, 0.3], w0=[0.01, 0.02, 0.03],
+                w_I0=[1.0, 0.9, 0.8], a_d0=np.linspace(-1, 1, Y.num_params))
+    args.update(kw)
+    return Y, DynamicLoop(**args)
+
+
+def step(loop, context, state, q_r_dot, q_r_ddot, tau_extra=None):
+    loop.GetInputPort("state").FixValue(context, state)
+    loop.GetInputPort("q_r_dot").FixValue(context, q_r_dot)
+    loop.GetInputPort("q_r_ddot").FixValue(context, q_r_ddot)
+    if tau_extra is not None:
+        loop.GetInputPort("tau_extra").FixValue(context, tau_extra)
+    # One tick of the block's periodic update (what the Simulator does at t_j).
+    new = loop.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(new.get_vector(0).value())
+
+
+def test_two_updates_against_hand_written_laws(arm3, rng):
+    Y, loop = make_loop(arm3)
+    ctx = loop.CreateDefaultContext()
+    T = 0.02
+    Lam, LamI, G = np.array([0.5, 0.4, 0.3]), np.array([100.0, 90.0, 80.0]), 0.5
+    q_r = q_c = np.array([0.1, 0.2, 0.3])
+    w, wI, a = np.array([0.01, 0.02, 0.03]), np.array([1.0, 0.9, 0.8]), np.linspace(-1, 1, Y.num_params)
+    for k in range(2):
+        q, v, qrd, qrdd, extra = rng.normal(size=(5, 3))
+        step(loop, ctx, np.r_[q, v], qrd, qrdd, extra if k else None)
+        extra = extra if k else np.zeros(3)
+        Yd = Y(q, v, qrd, qrdd)
+        s = v - qrd
+        tau = Yd @ a + extra
+        q_c_dot = qrd + wI * (q_r - q_c) + w * tau                 # eq. (23) / (11)
+        q_r, q_c, w, a, wI = (q_r + T * qrd, q_c + T * q_c_dot, w - T * Lam * tau * s,
+                              a - T * G * Yd.T @ s, np.maximum(wI + T * LamI * (q_c - q_r) * s, 1e-3))
+        out = {name: loop.GetOutputPort(name).Eval(ctx) for name in
+               ("velocity_command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat")}
+        np.testing.assert_allclose(out["velocity_command"], q_c_dot, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out["tau_hat"], tau, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out["q_r"], q_r, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out["q_c"], q_c, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out["w_hat"], w, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out["a_d_hat"], a, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out["w_I_hat"], wI, rtol=1e-12, atol=1e-14)
+
+
+def test_w_I_projection_keeps_a_positive_floor(arm3):
+    _, loop = make_loop(arm3, w_I0=[0.01, 0.01, 0.01], Lambda_I=1e4, w_I_floor=0.005)
+    ctx = loop.CreateDefaultContext()
+    x = ctx.get_discrete_state_vector().CopyToVector()
+    parts = loop.unpack(x)          # views into x
+    parts["q_c"][:] = parts["q_r"] + np.array([1.0, 1.0, -1.0])
+    ctx.SetDiscreteState(x)
+    # s = q' - q_r' = -1: w_I_hat' = Lambda_I (q_c - q_r) s = -1e4 on joints 1, 2, +1e4 on joint 3.
+    step(loop, ctx, np.r_[np.zeros(3), -np.ones(3)], np.zeros(3), np.zeros(3))
+    w_I = loop.GetOutputPort("w_I_hat").Eval(ctx)
+    np.testing.assert_array_equal(w_I[:2], [0.005, 0.005])     # projected onto the floor
+    np.testing.assert_allclose(w_I[2], 0.01 + 0.02 * 1e4)     # unconstrained
+
+
+def test_nan_measurement_stops_with_a_clear_error(arm3):
+    _, loop = make_loop(arm3)
+    ctx = loop.CreateDefaultContext()
+    with pytest.raises(DivergedError, match="non-finite"):
+        step(loop, ctx, np.r_[np.nan, 0, 0, 0, 0, 0], np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(Lambda=[1.0, 2.0]), "Lambda"),
+    (dict(Lambda_I=-1.0), "Lambda_I"),
+    (dict(Gamma_d=np.ones((2, 2))), "Gamma_d"),
+    (dict(q0=[0.0]), "q0"),
+    (dict(period=0.0), "period"),
+    (dict(w_I_floor=0.0), "w_I_floor"),
+    (dict(a_d0=np.zeros(2)), "a_d0"),
+])
+def test_bad_arguments_are_rejected(arm3, kw, match):
+    with pytest.raises(ValueError, match=match):
+        make_loop(arm3, **kw)
+
+
+def test_wrong_port_size_names_the_port(arm3):
+    _, loop = make_loop(arm3)
+    ctx = loop.CreateDefaultContext()
+    with pytest.raises(Exception, match="q_r_dot"):
+        loop.GetInputPort("q_r_dot").FixValue(ctx, np.zeros(4))
+        loop.GetOutputPort("velocity_command").Eval(ctx)
+        loop.EvalUniquePeriodicDiscreteUpdate(ctx)

@@ -1,0 +1,138 @@
+"""Oracle tests of the regressors against the plant's own dynamics and kinematics."""
+import numpy as np
+import pytest
+from pydrake.multibody.tree import JacobianWrtVariable, JointIndex, MultibodyForces
+
+from dynmod_drake.kinematics import Arm3Kinematics, PlantKinematics
+from dynmod_drake.regressors import DynamicRegressor
+
+
+def plant_side(plant, q, v, zeta, zeta_dot):
+    """M zeta' + C(q, v) zeta + B zeta + g from Drake (C the Christoffel form,
+    from the bias term by polarization), the independent oracle."""
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    M = plant.CalcMassMatrix(ctx)
+    g = -plant.CalcGravityGeneralizedForces(ctx)
+    plant.SetVelocities(ctx, v + zeta)
+    c_plus = plant.CalcBiasTerm(ctx)
+    plant.SetVelocities(ctx, v - zeta)
+    c_minus = plant.CalcBiasTerm(ctx)
+    B = np.zeros(plant.num_velocities())
+    for i in range(plant.num_joints()):
+        j = plant.get_joint(JointIndex(i))
+        if j.num_velocities():
+            B[j.velocity_start():j.velocity_start() + j.num_velocities()] = j.GetDampingVector(ctx)
+    return M @ zeta_dot + (c_plus - c_minus) / 4 + B * zeta + g
+
+
+@pytest.mark.parametrize("model", ["arm3", "ur10"])
+def test_Yd_times_a_d_equals_plant_dynamics(model, request, rng):
+    plant = request.getfixturevalue(model)
+    Y = DynamicRegressor(plant)
+    n = plant.num_velocities()
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, n)
+        v, zeta, zeta_dot = rng.normal(size=(3, n))
+        expected = plant_side(plant, q, v, zeta, zeta_dot)
+        scale = max(1.0, np.abs(expected).max())
+        np.testing.assert_allclose(Y(q, v, zeta, zeta_dot) @ Y.a_true, expected, atol=1e-10 * scale)
+        np.testing.assert_allclose(Y.full(q, v, zeta, zeta_dot) @ Y.a_true_full, expected,
+                                   atol=1e-10 * scale)
+
+
+def test_Yd_reduces_to_inverse_dynamics_when_zeta_is_v(arm3, rng):
+    """With zeta = q', zeta' = q'', Y_d a_d is Drake's inverse dynamics plus
+    gravity and damping."""
+    Y = DynamicRegressor(arm3)
+    ctx = arm3.CreateDefaultContext()
+    forces = MultibodyForces(arm3)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, 3)
+        v, vd = rng.normal(size=(2, 3))
+        arm3.SetPositions(ctx, q)
+        arm3.SetVelocities(ctx, v)
+        arm3.CalcForceElementsContribution(ctx, forces)
+        tau = arm3.CalcInverseDynamics(ctx, vd, forces)
+        np.testing.assert_allclose(Y(q, v, v, vd) @ Y.a_true, tau, atol=1e-10)
+
+
+@pytest.mark.parametrize("model", ["arm3", "ur10"])
+def test_christoffel_C_makes_Mdot_minus_2C_skew(model, request, rng):
+    plant = request.getfixturevalue(model)
+    Y = DynamicRegressor(plant)
+    n = plant.num_velocities()
+    ctx = plant.CreateDefaultContext()
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, n)
+        v = rng.normal(size=n)
+        # C(q, v) column by column from the regressor: Y(q, v, e_j, 0) a - Y(q, 0, e_j, 0) a
+        # (the second term removes g and B e_j).
+        C = np.zeros((n, n))
+        for j in range(n):
+            e = np.eye(n)[j]
+            C[:, j] = (Y(q, v, e, np.zeros(n)) - Y(q, np.zeros(n), e, np.zeros(n))) @ Y.a_true
+        h = 1e-6
+        plant.SetPositions(ctx, q + h * v)
+        Mp = plant.CalcMassMatrix(ctx)
+        plant.SetPositions(ctx, q - h * v)
+        Mm = plant.CalcMassMatrix(ctx)
+        Mdot = (Mp - Mm) / (2 * h)
+        S = Mdot - 2 * C
+        np.testing.assert_allclose(S, -S.T, atol=1e-6 * max(1.0, np.abs(Mdot).max()))
+        # and C q' is the plant's bias term
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        np.testing.assert_allclose(C @ v, plant.CalcBiasTerm(ctx), atol=1e-9 * max(1, np.abs(C).max()))
+
+
+def test_base_parameter_set(arm3, ur10, rng):
+    """Dropped columns are exactly combinations of kept ones, and the counts
+    are smaller than the full sets."""
+    for plant, full in ((arm3, 4 * 10 + 6), (ur10, None)):
+        Y = DynamicRegressor(plant)
+        assert Y.num_full == (full or Y.num_full)
+        assert Y.num_params < Y.num_full
+        n = plant.num_velocities()
+        Ys = np.vstack([Y(*(rng.uniform(-3, 3, n), *rng.normal(size=(3, n)))) for _ in range(30)])
+        assert np.linalg.matrix_rank(Ys) == Y.num_params      # the kept columns are independent
+        assert len(Y.names) == Y.num_params == Y.a_true.size
+    assert DynamicRegressor(arm3).num_params == 19             # 16 inertial (with rotor) + 3 damping
+
+
+def test_coulomb_columns(arm3, rng):
+    D = np.array([1.0, 2.0, 3.0])
+    Y = DynamicRegressor(arm3, coulomb=True, coulomb_true=D)
+    Y0 = DynamicRegressor(arm3)
+    assert Y.num_params == Y0.num_params + 3
+    q, v, zeta, zeta_dot = rng.normal(size=(4, 3))
+    np.testing.assert_allclose(Y(q, v, zeta, zeta_dot) @ Y.a_true,
+                               Y0(q, v, zeta, zeta_dot) @ Y0.a_true + D * np.sign(zeta), atol=1e-10)
+    with pytest.raises(ValueError, match="coulomb_true"):
+        DynamicRegressor(arm3, coulomb=True, coulomb_true=[1.0])
+
+
+def test_kinematic_regressor_against_plant_jacobian(arm3, rng):
+    kin = Arm3Kinematics()
+    known = PlantKinematics(arm3, "tool_tip")
+    ctx = arm3.CreateDefaultContext()
+    frame = arm3.GetFrameByName("tool_tip")
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, 3)
+        psi = rng.normal(size=3)
+        arm3.SetPositions(ctx, q)
+        J = arm3.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, np.zeros(3),
+                                                   arm3.world_frame(), arm3.world_frame())
+        np.testing.assert_allclose(kin.Y_k(q, psi) @ kin.a_true, J @ psi, atol=1e-12)
+        np.testing.assert_allclose(kin.jacobian(q, kin.a_true), J, atol=1e-12)
+        np.testing.assert_allclose(known.jacobian(q), J, atol=1e-12)
+        x = frame.CalcPoseInWorld(ctx).translation()
+        np.testing.assert_allclose(kin.position(q, kin.a_true), x, atol=1e-12)
+        np.testing.assert_allclose(known.position(q), x, atol=1e-12)
+        # J_hat is linear in a_k_hat: J(q; a) psi = Y_k(q, psi) a for any a.
+        a = rng.uniform(0.5, 5, 3)
+        np.testing.assert_allclose(kin.jacobian(q, a) @ psi, kin.Y_k(q, psi) @ a, atol=1e-12)
+    with pytest.raises(ValueError, match="size 3"):
+        kin.Y_k(np.zeros(4), np.zeros(3))
+    with pytest.raises(ValueError, match="no frame"):
+        PlantKinematics(arm3, "nope")
