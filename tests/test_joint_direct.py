@@ -108,7 +108,7 @@ def test_a_sign_error_in_an_adaptation_law_breaks_V_star(law, monkeypatch):
 def test_integration_step_refinement():
     """The plant is integrated by fixed-step RK3 at 0.5 ms (the scenario's
     SimulatorConfig). A 10x finer step changes a 5 s closed-loop joint
-    trajectory by less than 1e-5 rad (1e-3 of the tracking error)."""
+    trajectory by less than 1e-7 rad (measured: about 6e-10 rad)."""
     scn = variants(load_scenario(SCENARIO))["joint_direct"]
     scn.duration = 5.0
     coarse = run(scn)
@@ -118,8 +118,7 @@ def test_integration_step_refinement():
     fine = run(fine_scn)
     n = 3
     dq = np.abs(coarse.log["state"][:, :n] - fine.log["state"][:, :n]).max()
-    assert dq < 1e-5
-    assert dq < 1e-3 * np.abs(coarse.log["error"]).max()
+    assert dq < 1e-7
 
 
 @pytest.mark.slow

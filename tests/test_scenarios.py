@@ -1,0 +1,58 @@
+"""Scenario files: typed loading, errors that name the field, the four runs."""
+import pytest
+
+from dynmod_drake.scenarios import (EXPERIMENTS_DIR, experiment_files, load_scenario,
+                                    loads_scenario, variants)
+
+
+def test_every_shipped_scenario_loads():
+    files = experiment_files()
+    assert "joint_direct" in files
+    for name, path in files.items():
+        scn = load_scenario(path)
+        assert scn.name == name
+        assert scn.figures
+    load_scenario(EXPERIMENTS_DIR / "examples" / "ur10_joint_direct.yaml")
+
+
+def test_paper_values_of_joint_direct():
+    scn = load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml")
+    g = scn.gains
+    assert (g.period, g.alpha_bar, g.Lambda, g.Gamma_d, g.Lambda_I) == (0.02, 2.0, [0.5], [0.5], [100.0])
+    assert scn.robot.vendor.K_P == [30.0] and scn.robot.vendor.K_I == [15.0]
+    assert scn.robot.motor_gain == [60.0, 30.0, 10.0]
+
+
+@pytest.mark.parametrize("text, field", [
+    ("name: x\nbogus: 1", "'bogus'"),
+    ("name: x\ngains: {Lambda: hello}", "'gains.Lambda'"),
+    ("name: x\ngains: {period: fast}", "'gains.period'"),
+    ("name: x\nrobot: {vendor: {K_PP: [1]}}", "'robot.vendor.K_PP'"),
+    ("name: x\nkinematic_baseline: 3", "'kinematic_baseline'"),
+    ("name: x\nrobot: [1, 2]", "robot"),
+])
+def test_bad_fields_are_named(text, field):
+    with pytest.raises(ValueError, match=field):
+        loads_scenario(text)
+
+
+def test_malformed_yaml_is_a_clear_error():
+    with pytest.raises(ValueError, match="malformed YAML"):
+        loads_scenario("name: [1, 2")
+
+
+def test_four_runs_derived_from_one_file():
+    scn = loads_scenario("""
+name: demo
+gains: {period: 0.02, Lambda: [0.5], Gamma_d: [0.5]}
+retuned: {Lambda: [0.01], reason: test}
+fast_period: 0.002
+""")
+    runs = variants(scn)
+    assert list(runs) == ["demo", "demo_kinematic", "demo_paper_gains", "demo_fast"]
+    assert runs["demo"].gains.Lambda == [0.01] and runs["demo"].gains.Gamma_d == [0.5]
+    assert runs["demo_kinematic"].kinematic_baseline and runs["demo_kinematic"].gains.Lambda == [0.01]
+    assert runs["demo_paper_gains"].gains.Lambda == [0.5] and runs["demo_paper_gains"].gains.period == 0.02
+    assert runs["demo_fast"].gains.Lambda == [0.5] and runs["demo_fast"].gains.period == 0.002
+    assert not runs["demo"].kinematic_baseline
+    assert scn.gains.Lambda == [0.5]          # the source scenario is untouched
