@@ -58,26 +58,30 @@ def bench_scenario(duration):
 
 
 def _timed_advance(sim, duration):
+    """(wall seconds of sim.AdvanceTo(duration), integrator steps taken)."""
     start = time.perf_counter()
     sim.AdvanceTo(duration)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, sim.get_num_steps_taken()
 
 
 def time_scenario(scn):
-    """Wall seconds of AdvanceTo(scn.duration) for the full scenario, and
-    the number of outer ticks taken."""
+    """(wall seconds of AdvanceTo(scn.duration), integrator steps, outer
+    ticks) for the full scenario."""
     built = build(scn)
     sim = make_simulator(scn, built)
-    wall = _timed_advance(sim, scn.duration)
-    # The loggers publish at every outer tick (same period and offset as the
-    # DynamicLoop's update), so their sample count is the number of ticks.
-    log = built.logs["q_c"].FindLog(sim.get_context()) if "q_c" in built.logs else None
-    ticks = log.num_samples() if log is not None else int(math.floor(scn.duration / built.period)) + 1
-    return wall, ticks
+    wall, steps = _timed_advance(sim, scn.duration)
+    # Outer ticks = DynamicLoop updates taken. The loggers publish at the same
+    # times (same period, offset 0); AdvanceTo(t_end) also publishes at t_end
+    # but leaves the discrete update due at t_end to the next step, so the
+    # ticks are the logged samples strictly before t_end.
+    times = built.logs["q_c"].FindLog(sim.get_context()).sample_times()
+    ticks = int(np.count_nonzero(times < sim.get_context().get_time()))
+    return wall, steps, ticks
 
 
 def time_robot_only(scn):
-    """Wall seconds of the ClosedArchitectureRobot alone, zero velocity command."""
+    """(wall seconds, integrator steps) of the ClosedArchitectureRobot
+    alone, with a zero velocity command."""
     builder = DiagramBuilder()
     robot = add_robot(builder, scn, scn.gains.period)
     command = builder.AddNamedSystem("zero_command", ConstantVectorSource(np.zeros(robot.n)))
@@ -92,7 +96,8 @@ def time_robot_only(scn):
 
 
 def time_plant_only(scn):
-    """Wall seconds of the MultibodyPlant alone, constant zero actuation."""
+    """(wall seconds, integrator steps) of the MultibodyPlant alone, with a
+    constant zero actuation torque."""
     builder = DiagramBuilder()
     plant = load_plant(scn.robot.model, builder=builder)
     torque = builder.AddNamedSystem(
@@ -158,6 +163,8 @@ def format_table(result):
     lines.append("")
     lines.append("all runs (s): " + ", ".join(
         f"{k} [{', '.join(f'{w:.3f}' for w in result['runs'][k])}]" for k in result["runs"]))
+    lines.append("integrator steps: " + ", ".join(
+        f"{k} {v}" for k, v in result["integrator_steps"].items()))
     return "\n".join(lines)
 
 
@@ -171,12 +178,13 @@ def run_bench(out, *, duration=10.0, repeats=3):
     repeats = int(repeats)
     scn = bench_scenario(duration)
     runs = {"scenario": [], "robot_only": [], "plant_only": []}
-    ticks = None
+    steps = {}
     for _ in range(repeats):                           # interleaved
-        wall, ticks = time_scenario(scn)
+        wall, steps["scenario"], ticks = time_scenario(scn)
         runs["scenario"].append(wall)
-        runs["robot_only"].append(time_robot_only(scn))
-        runs["plant_only"].append(time_plant_only(scn))
+        for name, timer in (("robot_only", time_robot_only), ("plant_only", time_plant_only)):
+            wall, steps[name] = timer(scn)
+            runs[name].append(wall)
     scenario_wall, robot_wall, plant_wall = (min(runs[k]) for k in runs)
     result = {
         "bench_sim_seconds": float(duration),
@@ -193,12 +201,12 @@ def run_bench(out, *, duration=10.0, repeats=3):
         "yd_eval_us_ur10": time_regressor(UR10_URDF),
         "targets": {k: f"{op} {bound:g}" for k, (op, bound) in TARGETS.items()},
         "runs": runs,
+        "integrator_steps": steps,
     }
     result["pass"] = {k: bool(_passes(k, result[k])) for k in TARGETS}
     print(format_table(result))
     out = Path(out)
-    if out.parent != Path(""):
-        out.parent.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
     return result

@@ -34,8 +34,8 @@ def test_run_bench_short(tmp_path, capsys):
     assert result["outer_us_per_tick"] == pytest.approx(
         1e6 * (result["scenario_wall_s"] - result["robot_only_wall_s"]) / result["outer_ticks"],
         rel=1e-12)
-    # Outer ticks at 0, T, ..., duration (T = 20 ms in joint_direct.yaml).
-    assert result["outer_ticks"] == 51
+    # Outer updates at 0, T, ..., duration - T (T = 20 ms in joint_direct.yaml).
+    assert result["outer_ticks"] == 50
     assert result["yd_eval_us_ur10"] < 5000.0          # sanity bound only
     table = capsys.readouterr().out
     for key in ("outer_overhead_ratio", "vendor_overhead_ratio", "yd_eval_us_arm3"):
