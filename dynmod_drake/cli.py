@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenarios import VARIANT_SUFFIXES, experiment_files, load_scenario, variants
+from .scenarios import experiment_files, load_scenario, variants
 
 
 class UsageError(Exception):
@@ -27,8 +27,8 @@ def _resolve(names):
         return [(path, None) for path in files.values()]
     valid = {}
     for exp, path in files.items():
-        for suffix in VARIANT_SUFFIXES:
-            valid[exp + suffix] = (path, exp)
+        for run_name in variants(load_scenario(path)):
+            valid[run_name] = (path, exp)
     plan = {}
     for name in names:
         p = Path(name)
@@ -69,7 +69,7 @@ def cmd_list(_args):
     for name, path in experiment_files().items():
         scn = load_scenario(path)
         print(f"{name:24s} {scn.figures:14s} {scn.description}")
-        print(f"{'':24s} runs: " + ", ".join(name + s for s in VARIANT_SUFFIXES))
+        print(f"{'':24s} runs: " + ", ".join(variants(scn)))
     return 0
 
 

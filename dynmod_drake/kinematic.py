@@ -1,7 +1,11 @@
 """Kinematic loops: reference generators producing q_r', q_r'' for the dynamic
 loop (or, in the conventional kinematic controller, for the vendor directly)."""
+import warnings
+
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from .dynamic import DivergedError, _diag_gain
 
 
 class JointReference(LeafSystem):
@@ -60,3 +64,281 @@ class JointReference(LeafSystem):
     def _calc_error(self, context, out):
         q, _, (q_d, _, _) = self._sample(context)
         out.SetFromVector(q - q_d)
+
+
+# ---------------------------------------------------------------------------
+# Task space (Sec. III): the kinematic parameter estimate and the reference
+# generators fed by the filter (eq. 7) or the observer (eq. 21).
+# ---------------------------------------------------------------------------
+class KnownKinematics:
+    """Known kinematics (paper Sec. VI) with the interface of Arm3Kinematics:
+    the parameter vector is empty and J, x come from the plant itself."""
+
+    num_params = 0
+    names = ()
+    a_true = np.zeros(0)
+
+    def __init__(self, plant_kinematics):
+        self._kin = plant_kinematics
+
+    def jacobian(self, q, a_k=None):
+        return self._kin.jacobian(q)
+
+    def position(self, q, a_k=None):
+        return self._kin.position(q)
+
+
+def jacobian_rate(kin, q, v, a_k, a_k_dot, h=1e-6):
+    """d/dt J(q; a_k) = dJ/dq q' + J(q; a_k') (J is linear in a_k), the first
+    term by a central difference along q' (shared/FACTS.md section 6: the
+    second term makes q_r'' spike when a_k_hat moves fast)."""
+    scale = h / max(1.0, float(np.abs(v).max()))
+    J_dot = (kin.jacobian(q + scale * v, a_k) - kin.jacobian(q - scale * v, a_k)) / (2 * scale)
+    if kin.num_params:
+        J_dot = J_dot + kin.jacobian(q, a_k_dot)
+    return J_dot
+
+
+class AdaptiveJacobian(LeafSystem):
+    """Adaptation of the kinematic parameters with projection onto a box:
+
+        a_k_hat' = Gamma_k Y_k^T(q, q') Delta x                  (eq. (14), filter)
+        a_k_hat' = Gamma_k Y_k^T(q, q') (Delta x - Delta x_o)    (eq. (24), observer)
+
+    with Delta x = x - x_d, Delta x_o = x_o - x. After each Euler step a_k_hat
+    is clipped to [a_k_min, a_k_max] (Remark 2's projection; with a diagonal
+    Gamma_k it is the projection in the Gamma_k^-1 metric, so it never
+    increases the Lyapunov term of a_k).
+
+    .. pydrake_system::
+
+        name: AdaptiveJacobian
+        input_ports:
+        - state
+        - x
+        - x_d
+        - x_o (optional)
+        output_ports:
+        - a_k_hat
+        - a_k_hat_dot
+    """
+
+    def __init__(self, *, kinematics, n, period, Gamma_k, a_k0, a_k_min=None, a_k_max=None):
+        super().__init__()
+        p = kinematics.num_params
+        self._kin, self.n, self.period = kinematics, n, float(period)
+        self._Gamma_k = _diag_gain(Gamma_k, p, "Gamma_k")
+        a_k0 = np.asarray(a_k0, float)
+        if a_k0.shape != (p,):
+            raise ValueError(f"a_k0 must have {p} entries, got {a_k0.tolist()}")
+        self._lo = np.full(p, -np.inf) if a_k_min is None else np.asarray(a_k_min, float)
+        self._hi = np.full(p, np.inf) if a_k_max is None else np.asarray(a_k_max, float)
+        if self._lo.shape != (p,) or self._hi.shape != (p,) or np.any(self._lo > self._hi):
+            raise ValueError(f"the a_k box must be two vectors of {p} entries with min <= max")
+        self._a = self.DeclareDiscreteState(BasicVector(np.clip(a_k0, self._lo, self._hi)))
+        self._state = self.DeclareVectorInputPort("state", 2 * n)
+        self._x = self.DeclareVectorInputPort("x", 3)
+        self._x_d = self.DeclareVectorInputPort("x_d", 3)
+        self._x_o = self.DeclareVectorInputPort("x_o", 3)
+        self.DeclareStateOutputPort("a_k_hat", self._a)
+        self.DeclareVectorOutputPort("a_k_hat_dot", p, self._calc_rate)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
+                                                update=self._update)
+
+    def _rate(self, context):
+        qv = self._state.Eval(context)
+        x = self._x.Eval(context)
+        e = x - self._x_d.Eval(context)                                      # Delta x
+        if self._x_o.HasValue(context):
+            e = e - (self._x_o.Eval(context) - x)                            # Delta x - Delta x_o
+        return self._Gamma_k * (self._kin.Y_k(qv[: self.n], qv[self.n:]).T @ e)
+
+    def _calc_rate(self, context, out):
+        out.SetFromVector(self._rate(context))
+
+    def _update(self, context, discrete_state):
+        a = context.get_discrete_state(self._a).value()
+        new = np.clip(a + self.period * self._rate(context), self._lo, self._hi)
+        if not np.all(np.isfinite(new)):
+            raise DivergedError(context.get_time(), "non-finite kinematic estimate")
+        discrete_state.get_mutable_vector(self._a).SetFromVector(new)
+
+
+class _TaskReference(LeafSystem):
+    """Common part of the task-space reference generators: J_hat from the
+    measured q and a_k_hat, x_d(t), the task error x - x_d."""
+
+    def __init__(self, *, kinematics, n, trajectory):
+        super().__init__()
+        if trajectory.size != 3:
+            raise ValueError(f"the desired task trajectory must have 3 coordinates, got {trajectory.size}")
+        self._kin, self.n, self._trajectory = kinematics, n, trajectory
+        p = kinematics.num_params
+        self._state = self.DeclareVectorInputPort("state", 2 * n)
+        self._x = self.DeclareVectorInputPort("x", 3)
+        self._a_k = self.DeclareVectorInputPort("a_k_hat", p)
+        self._a_k_dot = self.DeclareVectorInputPort("a_k_hat_dot", p)
+        self._time = {self.time_ticket()}
+        self.DeclareVectorOutputPort("x_d", 3, lambda c, o: o.SetFromVector(self._trajectory(c.get_time())[0]),
+                                     prerequisites_of_calc=self._time)
+        self.DeclareVectorOutputPort("error", 3, self._calc_error,
+                                     prerequisites_of_calc=self._deps(self._x) | self._time)
+        self.DeclareVectorOutputPort("J_hat", 3 * n, lambda c, o: o.SetFromVector(self._J(c).ravel()),
+                                     prerequisites_of_calc=self._deps(self._state, self._a_k))
+
+    def _deps(self, *ports):
+        return {self.input_port_ticket(p.get_index()) for p in ports}
+
+    def _q_v(self, context):
+        qv = self._state.Eval(context)
+        if not np.all(np.isfinite(qv)):
+            raise DivergedError(context.get_time(), "non-finite joint measurement")
+        return qv[: self.n], qv[self.n:]
+
+    def _a(self, context, port):
+        return port.Eval(context) if self._kin.num_params else None
+
+    def _J(self, context):
+        q, _ = self._q_v(context)
+        return self._kin.jacobian(q, self._a(context, self._a_k))
+
+    def _J_dot(self, context):
+        q, v = self._q_v(context)
+        return jacobian_rate(self._kin, q, v, self._a(context, self._a_k), self._a(context, self._a_k_dot))
+
+    def _calc_error(self, context, out):
+        x = self._x.Eval(context)
+        if not np.all(np.isfinite(x)):
+            raise DivergedError(context.get_time(), "non-finite task-space measurement")
+        out.SetFromVector(x - self._trajectory(context.get_time())[0])
+
+
+class FilterReference(_TaskReference):
+    """Filter-based task-space regulation, Sec. III-A:
+
+        filter_input = J_hat^T Delta x           (input of eq. (7))
+        q_r'  = -K2 y                            (eq. (8))
+        q_r'' = -K2 y'                           (Remark 3: no task-space velocity)
+        tau_extra = -alpha J_hat^T Delta x       (the extra term of eqs. (11), (15))
+
+    .. pydrake_system::
+
+        name: FilterReference
+        input_ports:
+        - state
+        - x
+        - a_k_hat
+        - a_k_hat_dot
+        - y
+        - y_dot
+        output_ports:
+        - x_d
+        - error
+        - J_hat
+        - filter_input
+        - q_r_dot
+        - q_r_ddot
+        - tau_extra
+    """
+
+    def __init__(self, *, kinematics, n, trajectory, K2, alpha):
+        super().__init__(kinematics=kinematics, n=n, trajectory=trajectory)
+        self._K2 = _diag_gain(K2, n, "K2")
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"alpha must be positive, got {alpha!r}")
+        self._alpha = float(alpha)
+        self._y = self.DeclareVectorInputPort("y", n)
+        self._y_dot = self.DeclareVectorInputPort("y_dot", n)
+        JTdx = self._deps(self._state, self._a_k, self._x) | self._time
+        self.DeclareVectorOutputPort("filter_input", n, lambda c, o: o.SetFromVector(self._JT_dx(c)),
+                                     prerequisites_of_calc=JTdx)
+        self.DeclareVectorOutputPort("tau_extra", n,
+                                     lambda c, o: o.SetFromVector(-self._alpha * self._JT_dx(c)),
+                                     prerequisites_of_calc=JTdx)
+        self.DeclareVectorOutputPort("q_r_dot", n, lambda c, o: o.SetFromVector(-self._K2 * self._y.Eval(c)),
+                                     prerequisites_of_calc=self._deps(self._y))
+        self.DeclareVectorOutputPort("q_r_ddot", n,
+                                     lambda c, o: o.SetFromVector(-self._K2 * self._y_dot.Eval(c)),
+                                     prerequisites_of_calc=self._deps(self._y_dot))
+
+    def _JT_dx(self, context):
+        x = self._x.Eval(context)
+        return self._J(context).T @ (x - self._trajectory(context.get_time())[0])
+
+
+class ObserverReference(_TaskReference):
+    """Observer-based task-space reference, Secs. III-B and III-C:
+
+        q_r' = J_hat^+ x_d' - gamma J_hat^T (x_o - x_d)          (eq. (39); eq. (22) when x_d' = 0)
+
+    with J_hat^+ = J_hat^T (J_hat J_hat^T + mu^2 I)^-1, a damped right inverse:
+    mu = 0 while the smallest singular value of J_hat is above
+    ``singular_threshold`` and mu^2 = mu_max^2 (1 - (sigma_min / threshold)^2)
+    below it, so the feedforward stays bounded near a singular J_hat (a
+    RuntimeWarning is issued once when the damping first acts). q_r'' is the
+    exact time derivative, with J_hat' from ``jacobian_rate`` and x_o' from the
+    observer (no task-space velocity is used).
+
+    .. pydrake_system::
+
+        name: ObserverReference
+        input_ports:
+        - state
+        - x
+        - a_k_hat
+        - a_k_hat_dot
+        - x_o
+        - x_o_dot
+        output_ports:
+        - x_d
+        - error
+        - J_hat
+        - q_r_dot
+        - q_r_ddot
+    """
+
+    def __init__(self, *, kinematics, n, trajectory, gamma, singular_threshold=0.05, mu_max=0.05):
+        super().__init__(kinematics=kinematics, n=n, trajectory=trajectory)
+        if not (np.isfinite(gamma) and gamma > 0):
+            raise ValueError(f"gamma must be positive, got {gamma!r}")
+        self._gamma = float(gamma)
+        self._threshold, self._mu_max = float(singular_threshold), float(mu_max)
+        self._warned = False
+        self._x_o = self.DeclareVectorInputPort("x_o", 3)
+        self._x_o_dot = self.DeclareVectorInputPort("x_o_dot", 3)
+        self.DeclareVectorOutputPort("q_r_dot", n, self._calc_q_r_dot,
+                                     prerequisites_of_calc=self._deps(self._state, self._a_k, self._x_o)
+                                     | self._time)
+        self.DeclareVectorOutputPort("q_r_ddot", n, self._calc_q_r_ddot,
+                                     prerequisites_of_calc=self._deps(
+                                         self._state, self._a_k, self._a_k_dot, self._x_o, self._x_o_dot)
+                                     | self._time)
+
+    def _damped_inverse_gram(self, J):
+        """(J J^T + mu^2 I)^-1 with the damping rule of the class docstring."""
+        sigma_min = np.linalg.svd(J, compute_uv=False).min()
+        mu2 = 0.0
+        if sigma_min < self._threshold:
+            mu2 = self._mu_max ** 2 * (1.0 - (sigma_min / self._threshold) ** 2)
+            if not self._warned:
+                warnings.warn(f"ObserverReference: J_hat is near singular (sigma_min = {sigma_min:.3g}); "
+                              "using a damped inverse for the feedforward", RuntimeWarning)
+                self._warned = True
+        return np.linalg.inv(J @ J.T + mu2 * np.eye(J.shape[0]))
+
+    def _calc_q_r_dot(self, context, out):
+        J = self._J(context)
+        x_d, x_d_dot, _ = self._trajectory(context.get_time())
+        e_o = self._x_o.Eval(context) - x_d
+        out.SetFromVector(J.T @ (self._damped_inverse_gram(J) @ x_d_dot) - self._gamma * J.T @ e_o)
+
+    def _calc_q_r_ddot(self, context, out):
+        J, J_dot = self._J(context), self._J_dot(context)
+        x_d, x_d_dot, x_d_ddot = self._trajectory(context.get_time())
+        G = self._damped_inverse_gram(J)
+        # d/dt [J^T G x_d'] with G' = -G (J' J^T + J J'^T) G (damping held over the tick)
+        ff = J_dot.T @ (G @ x_d_dot) - J.T @ (G @ ((J_dot @ J.T + J @ J_dot.T) @ (G @ x_d_dot))) \
+            + J.T @ (G @ x_d_ddot)
+        e_o = self._x_o.Eval(context) - x_d
+        e_o_dot = self._x_o_dot.Eval(context) - x_d_dot
+        out.SetFromVector(ff - self._gamma * (J_dot.T @ e_o + J.T @ e_o_dot))

@@ -40,7 +40,8 @@ def plot_run(log, *, title, error_kind, outdir):
     save(fig, "errors.png")
     for key, label, ylabel in (("w_hat", "w", "scale estimate w_hat"),
                                ("w_I_hat", "wI", "estimate w_I_hat"),
-                               ("a_d_hat", "a", "dynamic parameter estimate a_d_hat")):
+                               ("a_d_hat", "a", "dynamic parameter estimate a_d_hat"),
+                               ("a_k_hat", "ak", "kinematic estimate a_k_hat (m)")):
         if key in log:
             fig, ax = plt.subplots(figsize=(7, 3.6))
             _series(ax, t, log[key], label, ylabel)
@@ -63,7 +64,7 @@ def plot_comparison(results, *, title, error_kind, outfile):
         norms = error_norms(r.log, error_kind)
         label = r.name + (f" (diverged at {r.metrics['diverged_at']:.2f} s)"
                           if r.metrics["diverged"] else "")
-        ax.semilogy(r.log["t"], np.maximum(norms, 1e-6), label=label)
+        ax.semilogy(r.log["t"], np.maximum(norms, 1e-10), label=label)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"|error| ({UNITS[error_kind]})")
     ax.set_title(f"{title}: the four runs")

@@ -6,8 +6,11 @@ experiment plots.
 Registered recipes (``Scenario.controller``):
 
 * ``joint_direct``: joint-space direct adaptive control, Sec. IV-A
-  (eq. (60) with (23), (12), (25), (16), (17)); with
-  ``kinematic_baseline: true`` the vendor gets q_r' only.
+  (eq. (60) with (23), (12), (25), (16), (17));
+* ``filter_regulation``, ``observer_regulation``, ``observer_tracking``:
+  the task-space loops of Sec. III-A to III-C.
+
+With ``kinematic_baseline: true`` the vendor gets q_r' only.
 """
 from dataclasses import dataclass, field
 
@@ -16,8 +19,11 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 from .dynamic import DivergedError, DynamicLoop
-from .kinematic import JointReference
+from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
+                        ObserverReference)
+from .kinematics import Arm3Kinematics, PlantKinematics
 from .models import load_plant
+from .observers import AdaptiveFilter, TaskSpaceObserver, sampled_data_check
 from .regressors import DynamicRegressor
 from .robot import ClosedArchitectureRobot
 
@@ -56,6 +62,8 @@ class Built:
     controller: object = None                     # the DynamicLoop, if any
     regressor: object = None
     period: float = 0.0
+    kinematics: object = None                     # task space: the outer loop's kinematic model
+    sampled_data_index: float = None              # observer: T (beta + gamma) lambda_max at q0
 
 
 def _per_joint(values, n, name):
@@ -99,21 +107,13 @@ def add_robot(builder, scn, outer_period):
     return robot
 
 
-def joint_direct(scn):
-    """Joint-space direct adaptive outer loop (paper Sec. IV-A) or its
-    kinematic baseline."""
-    g = scn.gains
+def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
+    """The part every recipe shares: the dynamic loop (or, for the kinematic
+    baseline, a hold of q_r' straight to the vendor), the divergence monitor
+    and the loggers of the dynamic loop and the error."""
+    g, n = scn.gains, robot.n
     T = g.period
-    if scn.robot.vendor.type != "pi_velocity":
-        raise ValueError("joint_direct needs a pi_velocity vendor")
-    builder = DiagramBuilder()
-    robot = add_robot(builder, scn, T)
-    n = robot.n
     state = robot.GetOutputPort("state_measured")
-    ref = builder.AddNamedSystem("kinematic_loop", JointReference(
-        n=n, alpha_bar=g.alpha_bar, trajectory=scn.desired))
-    builder.Connect(state, ref.GetInputPort("state"))
-    built = Built(diagram=None, robot=robot, period=T)
     if scn.kinematic_baseline:
         hold = builder.AddNamedSystem("kinematic_baseline", ZeroOrderHold(T, n))
         builder.Connect(ref.GetOutputPort("q_r_dot"), hold.get_input_port())
@@ -129,19 +129,113 @@ def joint_direct(scn):
         builder.Connect(state, dyn.GetInputPort("state"))
         builder.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
         builder.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
+        if tau_extra is not None:
+            builder.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
         builder.Connect(dyn.GetOutputPort("velocity_command"), robot.GetInputPort("command"))
         for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat"):
             built.logs[name] = LogVectorOutput(dyn.GetOutputPort(name), builder, T)
         built.controller, built.regressor = dyn, regressor
     monitor = builder.AddNamedSystem("divergence_monitor", DivergenceMonitor(
-        size=n, period=T, limit=scn.divergence_limit))
-    builder.Connect(ref.GetOutputPort("error"), monitor.get_input_port())
-    built.logs["error"] = LogVectorOutput(ref.GetOutputPort("error"), builder, T)
-    built.logs["q_d"] = LogVectorOutput(ref.GetOutputPort("q_d"), builder, T)
+        size=error_port.size(), period=T, limit=scn.divergence_limit))
+    builder.Connect(error_port, monitor.get_input_port())
+    built.logs["error"] = LogVectorOutput(error_port, builder, T)
     built.logs["state"] = LogVectorOutput(state, builder, T)
     built.diagram = builder.Build()
     return built
 
 
-RECIPES = {"joint_direct": joint_direct}
-ERROR_KIND = {"joint_direct": "joint"}
+def joint_direct(scn):
+    """Joint-space direct adaptive outer loop (paper Sec. IV-A) or its
+    kinematic baseline."""
+    g = scn.gains
+    if scn.robot.vendor.type != "pi_velocity":
+        raise ValueError("joint_direct needs a pi_velocity vendor")
+    builder = DiagramBuilder()
+    robot = add_robot(builder, scn, g.period)
+    ref = builder.AddNamedSystem("kinematic_loop", JointReference(
+        n=robot.n, alpha_bar=g.alpha_bar, trajectory=scn.desired))
+    builder.Connect(robot.GetOutputPort("state_measured"), ref.GetInputPort("state"))
+    built = Built(diagram=None, robot=robot, period=g.period)
+    built.logs["q_d"] = LogVectorOutput(ref.GetOutputPort("q_d"), builder, g.period)
+    return _outer_loop(builder, scn, robot, ref, ref.GetOutputPort("error"), built)
+
+
+def _kinematics(scn):
+    if scn.kinematics == "arm3":
+        return Arm3Kinematics()
+    if scn.kinematics == "known":
+        return KnownKinematics(PlantKinematics(load_plant(scn.robot.model), scn.robot.task_frame))
+    raise ValueError(f"unknown kinematics {scn.kinematics!r}; valid: 'arm3' (a_k = [l2, l3, lE] "
+                     "estimated) or 'known' (the model's own)")
+
+
+def taskspace(scn):
+    """Task-space regulation/tracking over a PI velocity vendor (Sec. III-A to
+    III-C): ``filter_regulation`` (eqs. 7, 8, 11, 14-17, Thm 1),
+    ``observer_regulation`` (eqs. 21-25, 16, 17, Thm 2) and
+    ``observer_tracking`` (eq. 39, Thm 3)."""
+    g = scn.gains
+    T = g.period
+    if scn.robot.vendor.type != "pi_velocity":
+        raise ValueError(f"{scn.controller} needs a pi_velocity vendor")
+    observer = scn.controller != "filter_regulation"
+    if observer and not g.beta > 4.0 * g.gamma / 9.0:
+        raise ValueError(f"Theorem 2 needs beta > 4 gamma / 9 (eq. 30); got beta = {g.beta}, "
+                         f"gamma = {g.gamma} (4 gamma / 9 = {4 * g.gamma / 9:.4g})")
+    builder = DiagramBuilder()
+    robot = add_robot(builder, scn, T)
+    n = robot.n
+    state, x = robot.GetOutputPort("state_measured"), robot.GetOutputPort("x_measured")
+    kin = _kinematics(scn)
+    if observer:
+        ref = ObserverReference(kinematics=kin, n=n, trajectory=scn.desired, gamma=g.gamma)
+    else:
+        ref = FilterReference(kinematics=kin, n=n, trajectory=scn.desired, K2=g.K2, alpha=g.alpha)
+    builder.AddNamedSystem("kinematic_loop", ref)
+    builder.Connect(state, ref.GetInputPort("state"))
+    builder.Connect(x, ref.GetInputPort("x"))
+    built = Built(diagram=None, robot=robot, period=T, kinematics=kin)
+    q0 = np.asarray(scn.q0, float)
+    x0 = PlantKinematics(load_plant(scn.robot.model), scn.robot.task_frame).position(q0)
+    if kin.num_params:
+        aj = builder.AddNamedSystem("kinematic_adaptation", AdaptiveJacobian(
+            kinematics=kin, n=n, period=T, Gamma_k=g.Gamma_k, a_k0=g.a_k0,
+            a_k_min=(g.a_k_min or None) if g.a_k_projection else None,
+            a_k_max=(g.a_k_max or None) if g.a_k_projection else None))
+        builder.Connect(state, aj.GetInputPort("state"))
+        builder.Connect(x, aj.GetInputPort("x"))
+        builder.Connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
+        builder.Connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
+        builder.Connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
+        built.logs["a_k_hat"] = LogVectorOutput(aj.GetOutputPort("a_k_hat"), builder, T)
+    a_k0 = np.asarray(g.a_k0, float) if kin.num_params else None
+    if observer:
+        obs = builder.AddNamedSystem("observer", TaskSpaceObserver(
+            m=3, n=n, beta=g.beta, period=T, x_o0=x0))
+        built.sampled_data_index = sampled_data_check(
+            period=T, beta=g.beta, gamma=g.gamma, J_hat=kin.jacobian(q0, a_k0))
+        builder.Connect(ref.GetOutputPort("J_hat"), obs.GetInputPort("J_hat"))
+        builder.Connect(ref.GetOutputPort("q_r_dot"), obs.GetInputPort("q_r_dot"))
+        builder.Connect(x, obs.GetInputPort("x"))
+        builder.Connect(obs.GetOutputPort("x_o"), ref.GetInputPort("x_o"))
+        builder.Connect(obs.GetOutputPort("x_o_dot"), ref.GetInputPort("x_o_dot"))
+        if kin.num_params:
+            builder.Connect(obs.GetOutputPort("x_o"), aj.GetInputPort("x_o"))
+        built.logs["x_o"] = LogVectorOutput(obs.GetOutputPort("x_o"), builder, T)
+        tau_extra = None
+    else:
+        filt = builder.AddNamedSystem("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, period=T))
+        builder.Connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
+        builder.Connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
+        builder.Connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))
+        built.logs["y"] = LogVectorOutput(filt.GetOutputPort("y"), builder, T)
+        tau_extra = ref.GetOutputPort("tau_extra")
+    built.logs["x"] = LogVectorOutput(x, builder, T)
+    built.logs["x_d"] = LogVectorOutput(ref.GetOutputPort("x_d"), builder, T)
+    return _outer_loop(builder, scn, robot, ref, ref.GetOutputPort("error"), built, tau_extra)
+
+
+RECIPES = {"joint_direct": joint_direct, "filter_regulation": taskspace,
+           "observer_regulation": taskspace, "observer_tracking": taskspace}
+ERROR_KIND = {"joint_direct": "joint", "filter_regulation": "task",
+              "observer_regulation": "task", "observer_tracking": "task"}

@@ -18,42 +18,107 @@ How it is computed (no symbolic algebra, no hand-typed model):
 
       n = I alpha + w x (I w) + (m c) x a,    f = m a + alpha x (m c) + w x (w x (m c)),
 
-  and the generalized force is sum_B J_B^T [n; f] (J_B the body Jacobian).
+  and the generalized force is sum_B J_B^T [n; f], with J_B the body Jacobian
+  expressed in the body frame (spatial velocity [w; v] of the body origin in
+  the world, in body coordinates), so that Jacobians and wrenches need no
+  rotation.
+* [n; f] is linear in the 15 features phi_B = [alpha, a, vec(w w^T)]
+  (w x (w x mc) = (W - tr(W) 1) mc and w x (I w) = eps_ijk (I W)_kj with
+  W = w w^T), so the 6 x 10 body block is Y_B = reshape(phi_B^T G) with one
+  constant 15 x 60 matrix G, built once from the two equations above.
 * The Christoffel C(q, q') zeta is the symmetric bilinear form of the bias
   term c(q, v) = C(q, v) v, obtained by polarization:
-  C(q, q') zeta = (c(q, q' + zeta) - c(q, q' - zeta)) / 4. Drake supplies the
-  kinematics (poses, Jacobians, bias spatial accelerations); the regressor is
-  assembled in numpy.
+  C(q, q') zeta = (c(q, q' + zeta) - c(q, q' - zeta)) / 4, applied body by
+  body. Drake's spatial accelerations of the bodies, A(v, v') = J_W v' + A_bias(q, v)
+  (in the world frame; affine in v'), give
+  [alpha; a] = (A(q' + zeta, 2 zeta') - A(q' - zeta, -2 zeta')) / 4
+             = J_W zeta' + (A_bias(q, q' + zeta) - A_bias(q, q' - zeta)) / 4,
+  rotated into the body frame; gravity enters as an upward acceleration -g.
+  The quadratic term is polarized alike: (w+ w+^T - w- w-^T) / 4 =
+  (w_v w_z^T + w_z w_v^T) / 2 with w_v = J_B,w q', w_z = J_B,w zeta; G's
+  w-rows are built on symmetrized unit matrices, so vec(w_v w_z^T) is fed as is.
+  Drake supplies the kinematics (poses, Jacobians, spatial accelerations);
+  the regressor is assembled in numpy.
 * Columns for the reflected rotor inertia (zeta'_j on joint j) and viscous
   damping (zeta_j) are appended, then optionally Coulomb columns sgn(zeta_j).
 * The base (identifiable) set is found numerically once, from the regressor at
   random states: columns that are zero or linear combinations of earlier
   columns are dropped and their parameters folded into the kept ones
-  (a_base = a_kept + beta a_dropped with Y_dropped = Y_kept beta).
+  (a_base = a_kept + beta a_dropped with Y_dropped = Y_kept beta). The
+  normalized columns are scanned once (massive bodies' columns first) with
+  incremental Gram-Schmidt: a column is kept iff its residual off the span of
+  the columns kept so far is not negligible, i.e. iff it increases the rank.
+  The base regressor only evaluates the bodies that own a base column (a
+  massless hub or tool frame welded to a link, or a body welded to the world,
+  has none).
 """
 import numpy as np
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, JointActuatorIndex, JointIndex
 
 _BODY_PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 
+# Levi-Civita symbol eps_ijk, and the unit inertia matrices E_p with
+# I = sum_p E_p [Ixx, Ixy, Ixz, Iyy, Iyz, Izz]_p.
+_EPS = np.zeros((3, 3, 3))
+_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
+_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0
+_INERTIA_BASIS = []
+for _i, _j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
+    _E = np.zeros((3, 3))
+    _E[_i, _j] = _E[_j, _i] = 1.0
+    _INERTIA_BASIS.append(_E)
+del _i, _j, _E
+
 
 def _skew(v):
-    """Stack of skew matrices [v]x for v of shape (N, 3)."""
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
+    """Skew matrix [v]x of a 3-vector."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def _inertia_map(w):
-    """L(w) with L(w) [Ixx, Ixy, Ixz, Iyy, Iyz, Izz] = I w, for w of shape (N, 3)."""
-    L = np.zeros(w.shape[:-1] + (3, 6))
-    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
-    L[..., 0, 0], L[..., 0, 1], L[..., 0, 2] = wx, wy, wz
-    L[..., 1, 1], L[..., 1, 3], L[..., 1, 4] = wx, wy, wz
-    L[..., 2, 2], L[..., 2, 4], L[..., 2, 5] = wx, wy, wz
-    return L
+def _body_wrench_map(alpha, a, W):
+    """The 6 x 10 map p_B -> [n; f] of one body (module docstring), with W in
+    place of w w^T; linear in (alpha, a, W)."""
+    Y = np.zeros((6, 10))
+    Y[0:3, 1:4] = -_skew(a)                                          # (m c) x a
+    for p, E in enumerate(_INERTIA_BASIS):
+        Y[0:3, 4 + p] = E @ alpha + np.einsum("ijk,kj->i", _EPS, E @ W)  # I alpha + w x (I w)
+    Y[3:6, 0] = a                                                    # m a
+    Y[3:6, 1:4] = _skew(alpha) + W - np.trace(W) * np.eye(3)         # alpha x mc + w x (w x mc)
+    return Y
+
+
+def _feature_map():
+    """G (15 x 60) with Y_B = reshape(phi_B^T G, (6, 10)) for
+    phi_B = [alpha, a, vec(P)], any P whose symmetric part is w w^T."""
+    e, z, Z = np.eye(3), np.zeros(3), np.zeros((3, 3))
+    rows = [_body_wrench_map(e[k], z, Z) for k in range(3)]
+    rows += [_body_wrench_map(z, e[k], Z) for k in range(3)]
+    rows += [_body_wrench_map(z, z, 0.5 * (np.outer(e[i], e[j]) + np.outer(e[j], e[i])))
+             for i in range(3) for j in range(3)]
+    return np.array([r.ravel() for r in rows])
+
+
+class _Columns:
+    """What evaluating a subset ``columns`` (sorted) of full()'s columns needs:
+    the bodies owning one of them, where each lands in the output, and the
+    rotor / damping / Coulomb entries."""
+
+    def __init__(self, reg, columns):
+        n, nb = reg.n, 10 * len(reg._bodies)
+        columns = np.asarray(columns, dtype=int)
+        inertial, extra = columns[columns < nb], columns[columns >= nb] - nb
+        owners = np.unique(inertial // 10)
+        self.bodies = [reg._bodies[k] for k in owners]
+        self.frames = [b.body_frame() for b in self.bodies]
+        self.body_idx = [int(b.index()) for b in self.bodies]
+        self.num_cols = len(columns)
+        # Output (r, m) of an inertial column is entry (body, r, param) of the
+        # (bodies, n, 10) array of the J_B^T Y_B.
+        body = np.searchsorted(owners, inertial // 10)
+        self.take = (body * (10 * n))[None, :] + 10 * np.arange(n)[:, None] + (inertial % 10)[None, :]
+        # Extra column m: kind (0 zeta', 1 zeta, 2 sgn zeta) on row dof.
+        self.extra_kind, self.extra_dof = extra // n, extra % n
+        self.extra_col = len(inertial) + np.arange(len(extra))
 
 
 class DynamicRegressor:
@@ -128,6 +193,8 @@ class DynamicRegressor:
         self.full_names = names
         self.a_true_full = np.array(values)
         self.num_full = len(names)
+        self._G = _feature_map()
+        self._full_cols = _Columns(self, np.arange(self.num_full))
 
         if base:
             self._find_base(n_samples, seed)
@@ -136,6 +203,7 @@ class DynamicRegressor:
             self.names = list(names)
             self.a_true = self.a_true_full.copy()
             self.base_map = np.eye(self.num_full)
+        self._base_cols = _Columns(self, self._base_idx)
 
     # ------------------------------------------------------------------
     def _find_base(self, n_samples, seed):
@@ -145,25 +213,36 @@ class DynamicRegressor:
                                     for k in range(4))) for _ in range(n_samples)])
         norms = np.linalg.norm(Ys, axis=0)
         tol = 1e-9 * max(norms.max(), 1.0)
-        kept = []
-        rank = 0
+        rank_tol = 1e-8 * np.sqrt(Ys.shape[0])
         # Prefer the columns of bodies that carry mass, so that a massless
         # helper body welded to a link (a URDF hub, a tool frame) is folded
-        # into the link and not the other way round.
+        # into the link and not the other way round. Keep a column iff it
+        # increases the rank: incremental Gram-Schmidt (re-orthogonalized
+        # once) of the normalized columns against the kept ones, Q^T rows.
         massive = [j for j in range(Ys.shape[1]) if not self._massless_column(j)]
-        for j in massive + [j for j in range(Ys.shape[1]) if j not in massive]:
+        massless = [j for j in range(Ys.shape[1]) if self._massless_column(j)]
+        Qt = np.zeros((Ys.shape[1], Ys.shape[0]))
+        kept = []
+        for j in massive + massless:
             if norms[j] <= tol:
                 continue
-            trial = Ys[:, kept + [j]] / norms[kept + [j]]
-            r = np.linalg.matrix_rank(trial, tol=1e-8 * np.sqrt(trial.shape[0]))
-            if r > rank:
+            r = Ys[:, j] / norms[j]
+            Q = Qt[:len(kept)]
+            for _ in range(2):
+                r = r - Q.T @ (Q @ r)
+            res = np.linalg.norm(r)
+            if res > rank_tol:
+                Qt[len(kept)] = r / res
                 kept.append(j)
-                rank = r
+        Q = Qt[:len(kept)]                       # orthonormal basis of span(Y_kept)
         kept.sort()
         dropped = [j for j in range(Ys.shape[1]) if j not in kept]
         beta = np.zeros((len(kept), len(dropped)))
         if dropped:
-            beta = np.linalg.lstsq(Ys[:, kept], Ys[:, dropped], rcond=None)[0]
+            # Least squares Y_kept beta = Y_dropped, in that basis (a square,
+            # invertible system; no SVD, which is slow under a threaded BLAS
+            # on a busy machine).
+            beta = np.linalg.solve(Q @ Ys[:, kept], Q @ Ys[:, dropped])
             beta[np.abs(beta) < 1e-9] = 0.0
         # a_base = P a_full with P = [I beta] in (kept, dropped) column order.
         P = np.zeros((len(kept), self.num_full))
@@ -184,46 +263,43 @@ class DynamicRegressor:
         return len(self._base_idx)
 
     # ------------------------------------------------------------------
-    def full(self, q, v, zeta, zeta_dot):
-        """Regressor over the full (non-reduced) parameter list, n x num_full."""
-        plant, ctx = self._plant, self._context
+    def _evaluate(self, cols, q, v, zeta, zeta_dot):
+        """The columns ``cols`` (a _Columns) of full(q, v, zeta, zeta_dot)."""
+        plant, ctx, n = self._plant, self._context, self.n
         q, v = np.asarray(q, float), np.asarray(v, float)
         zeta, zeta_dot = np.asarray(zeta, float), np.asarray(zeta_dot, float)
-        plant.SetPositions(ctx, q)
-        J = np.array([plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kV, b.body_frame(), np.zeros(3), self._world, self._world)
-            for b in self._bodies])                                  # (N, 6, n), [w; v] in W
-        R = np.array([plant.EvalBodyPoseInWorld(ctx, b).rotation().matrix() for b in self._bodies])
-        zero = np.zeros(self.n)
-        bias = []
-        for vv in (v + zeta, v - zeta):                              # polarization of c(q, v)
-            plant.SetVelocities(ctx, vv)
-            A = plant.CalcSpatialAccelerationsFromVdot(ctx, zero)
-            bias.append(np.array([np.r_[A[i].rotational(), A[i].translational()] for i in self._body_idx]))
-        dbias = (bias[0] - bias[1]) / 4.0                            # (N, 6)
-        acc_W = J @ zeta_dot + dbias
-        acc_W[:, 3:] -= self._g_W                                    # gravity as an upward acceleration
-        Rt = np.swapaxes(R, 1, 2)
-        alpha = np.einsum("nij,nj->ni", Rt, acc_W[:, :3])
-        a = np.einsum("nij,nj->ni", Rt, acc_W[:, 3:])
-        w1 = np.einsum("nij,njk,k->ni", Rt, J[:, :3], v + zeta)
-        w2 = np.einsum("nij,njk,k->ni", Rt, J[:, :3], v - zeta)
-        S1, S2 = _skew(w1), _skew(w2)
-        Qf = (S1 @ S1 - S2 @ S2) / 4.0                               # w x (w x .), polarized
-        Qn = (S1 @ _inertia_map(w1) - S2 @ _inertia_map(w2)) / 4.0   # w x (I w), polarized
-        Nb = len(self._bodies)
-        Yb = np.zeros((Nb, 6, 10))                                   # body-frame wrench [n; f]
-        Yb[:, 0:3, 1:4] = -_skew(a)
-        Yb[:, 0:3, 4:10] = _inertia_map(alpha) + Qn
-        Yb[:, 3:6, 0] = a
-        Yb[:, 3:6, 1:4] = _skew(alpha) + Qf
-        Yw = np.concatenate([R @ Yb[:, 0:3], R @ Yb[:, 3:6]], axis=1)  # wrench in W
-        Y = np.einsum("nji,njk->ink", J, Yw).reshape(self.n, 10 * Nb)
-        cols = [Y, np.diag(zeta_dot), np.diag(zeta)]
-        if self._coulomb:
-            cols.append(np.diag(np.sign(zeta)))
-        return np.hstack(cols)
+        Y = np.zeros((n, cols.num_cols))
+        if cols.bodies:
+            plant.SetPositions(ctx, q)
+            J = np.array([plant.CalcJacobianSpatialVelocity(
+                ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._world, f)
+                for f in cols.frames])                               # (N, 6, n), [w; v] in B
+            R = np.array([plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix34()
+                          for b in cols.bodies])[:, :, :3]           # R_WB
+            acc = []
+            for vv, vd in ((v + zeta, 2.0 * zeta_dot), (v - zeta, -2.0 * zeta_dot)):  # polarization
+                plant.SetVelocities(ctx, vv)
+                A = plant.CalcSpatialAccelerationsFromVdot(ctx, vd)
+                acc.append(np.array([A[i].get_coeffs() for i in cols.body_idx]))
+            acc_W = ((acc[0] - acc[1]) / 4.0).reshape(-1, 2, 3)      # [alpha; a] in W
+            acc_W[:, 1] -= self._g_W                                 # gravity as an upward acceleration
+            N = len(cols.bodies)
+            phi = np.empty((N, 15))
+            phi[:, :6] = (acc_W @ R).reshape(N, 6)                   # rows x R = (R^T x)^T: in B
+            w_v, w_z = J[:, :3] @ v, J[:, :3] @ zeta
+            phi[:, 6:] = (w_v[:, :, None] * w_z[:, None, :]).reshape(N, 9)
+            Yb = (phi @ self._G).reshape(N, 6, 10)                   # body-frame wrench [n; f]
+            JtY = np.swapaxes(J, 1, 2) @ Yb                          # (N, n, 10)
+            Y[:, :cols.take.shape[1]] = JtY.reshape(-1)[cols.take]
+        if len(cols.extra_col):
+            vals = [zeta_dot, zeta] + ([np.sign(zeta)] if self._coulomb else [])
+            Y[cols.extra_dof, cols.extra_col] = np.array(vals)[cols.extra_kind, cols.extra_dof]
+        return Y
+
+    def full(self, q, v, zeta, zeta_dot):
+        """Regressor over the full (non-reduced) parameter list, n x num_full."""
+        return self._evaluate(self._full_cols, q, v, zeta, zeta_dot)
 
     def __call__(self, q, v, zeta, zeta_dot):
         """Y_d(q, q', zeta, zeta') over the base parameters, n x num_params (eq. (5))."""
-        return self.full(q, v, zeta, zeta_dot)[:, self._base_idx]
+        return self._evaluate(self._base_cols, q, v, zeta, zeta_dot)

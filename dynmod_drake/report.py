@@ -2,7 +2,7 @@
 four runs side by side."""
 from pathlib import Path
 
-from .scenarios import VARIANT_SUFFIXES, experiment_files, load_scenario
+from .scenarios import experiment_files, load_scenario, variants
 
 _COLUMNS = (("final_error", "final |e|"), ("max_error_first_5s", "max |e| first 5 s"),
             ("max_error_last_5s", "max |e| last 5 s"), ("rms_error", "RMS |e|"),
@@ -32,7 +32,8 @@ def write_report(out, metrics, extra_scenarios=()):
              "`max T Lambda tau^2` is the sampled-data index of shared/FACTS.md section 6",
              "(the w_hat loop is stable under Euler sampling only below 2).", ""]
     for name, scn in scenarios.items():
-        runs = [name + s for s in VARIANT_SUFFIXES if name + s in metrics]
+        all_runs = variants(scn)
+        runs = [r for r in all_runs if r in metrics]
         if not runs:
             continue
         units = metrics[runs[0]]["units"]
@@ -50,6 +51,12 @@ def write_report(out, metrics, extra_scenarios=()):
             status = f"diverged at {m['diverged_at']:.3f} s" if m["diverged"] else "ok"
             lines.append(f"| {run} | {status} | " + " | ".join(_fmt(m.get(k)) for k, _ in _COLUMNS) + " |")
         lines.append("")
+        notes = [f"* `{r}`: {all_runs[r].description}" for r in runs if all_runs[r].description]
+        warned = [f"* `{r}`: " + "; ".join(metrics[r]["warnings"]) for r in runs if metrics[r].get("warnings")]
+        if notes:
+            lines += ["Further runs:", ""] + notes + [""]
+        if warned:
+            lines += ["Warnings at construction or during the run:", ""] + warned + [""]
         for run in runs:
             figs = metrics[run].get("figures", [])
             if figs:

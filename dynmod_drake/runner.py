@@ -5,6 +5,7 @@ a result, not a crash: its logs up to that time are kept and its metrics say
 ``diverged: true`` and when.
 """
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,7 +52,17 @@ def collect_logs(built, context):
 
 
 def run(scn):
-    """Simulate a scenario for ``scn.duration`` seconds and return a RunResult."""
+    """Simulate a scenario for ``scn.duration`` seconds and return a RunResult.
+    Warnings raised while building or simulating (e.g. a violated sampled-data
+    condition) are recorded in the metrics, not raised."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = _run(scn)
+    result.metrics["warnings"] = sorted({str(w.message) for w in caught})
+    return result
+
+
+def _run(scn):
     built = build(scn)
     sim = make_simulator(scn, built)
     diverged, diverged_at, reason = False, None, ""
@@ -76,4 +87,6 @@ def run(scn):
         tau = tau[np.all(np.isfinite(tau), axis=1)]
         if tau.size:
             metrics["sampled_data_index"] = float(np.max(dyn.period * dyn._Lambda * tau ** 2))
+    if built.sampled_data_index is not None:
+        metrics["observer_sampled_data_index"] = built.sampled_data_index
     return RunResult(name=scn.name, metrics=metrics, log=log)

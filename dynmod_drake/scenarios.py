@@ -17,7 +17,7 @@ import dataclasses
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
@@ -53,26 +53,51 @@ class RobotConfig:
 
 @dataclass
 class Gains:
-    """Outer-loop gains and initial estimates (scalars are broadcast)."""
+    """Outer-loop gains and initial estimates (lists with one entry are broadcast).
+    Each recipe reads the fields of its equations and ignores the others."""
     period: float = 0.02               # outer sampling period T (s)
-    alpha_bar: float = 2.0             # eq. (60)
+    # dynamic loop (eqs. 15-17, 23; 48-52 over a PID position vendor)
     Lambda: List[float] = field(default_factory=lambda: [0.5])     # w_hat law, eq. (15)
     Gamma_d: List[float] = field(default_factory=lambda: [0.5])    # a_d_hat law, eq. (16)
     Lambda_I: List[float] = field(default_factory=lambda: [100.0])  # w_I_hat law, eq. (17)
+    Lambda_P: List[float] = field(default_factory=lambda: [100.0])  # w_P_hat law, eq. (51)
+    K_c: List[float] = field(default_factory=lambda: [0.8])         # eqs. (43)-(45), condition (58)
     w0: List[float] = field(default_factory=lambda: [0.0])
     w_I0: List[float] = field(default_factory=lambda: [1.0])
-    w_I_floor: float = 1e-3            # projection floor of w_I_hat (Remark 2)
+    w_P0: List[float] = field(default_factory=lambda: [1.0])
+    w_I_floor: float = 1e-3            # projection floor of w_I_hat, w_P_hat (Remark 2)
+    # joint-space kinematic loop
+    alpha_bar: float = 2.0             # eq. (60)
+    # task-space kinematic loops
+    K1: List[float] = field(default_factory=lambda: [60.0])         # filter, eq. (7)
+    K2: List[float] = field(default_factory=lambda: [2.0])          # eq. (8)
+    alpha: float = 2.0                 # eq. (11)
+    beta: float = 1.0                  # observer, eq. (21)
+    gamma: float = 1.0                 # eqs. (22), (39)
+    Gamma_k: List[float] = field(default_factory=lambda: [20.0])    # eqs. (14), (24)
+    a_k0: List[float] = field(default_factory=lambda: [3.0, 5.0, 2.0])
+    a_k_min: List[float] = field(default_factory=list)  # box of physically possible a_k (empty: none)
+    a_k_max: List[float] = field(default_factory=list)
+    a_k_projection: bool = True        # project a_k_hat onto [a_k_min, a_k_max] (Remark 2)
+
+
+# Changes to the paper's gains for the main run: every field of Gains, unset
+# (or an empty list) meaning unchanged, plus the reason for the change.
+Retune = dataclasses.make_dataclass(
+    "Retune",
+    [(f.name, Optional[f.type], None) if f.type in (float, bool) else
+     (f.name, List[float], field(default_factory=list)) for f in dataclasses.fields(Gains)]
+    + [("reason", str, "")])
+Retune.__doc__ = "Changes to the paper's gains for the main run (unset or empty: unchanged)."
 
 
 @dataclass
-class Retune:
-    """Changes to the paper's gains for the main run (unset or empty: unchanged)."""
-    period: Optional[float] = None
-    alpha_bar: Optional[float] = None
-    Lambda: List[float] = field(default_factory=list)
-    Gamma_d: List[float] = field(default_factory=list)
-    Lambda_I: List[float] = field(default_factory=list)
-    reason: str = ""
+class ExtraRun:
+    """A further run of an experiment, derived from its main run (``NAME``)."""
+    gains: Retune = field(default_factory=Retune)   # changes on top of the main run's gains
+    kinematics: str = ""               # "" keeps the scenario's
+    kinematic_baseline: bool = False
+    description: str = ""
 
 
 def _default_simulator():
@@ -89,6 +114,7 @@ class Scenario:
     description: str = ""
     controller: str = "joint_direct"   # recipe name, see dynmod_drake.recipes
     kinematic_baseline: bool = False   # true: the vendor gets q_r' (or q_r) only
+    kinematics: str = "arm3"           # task space: "arm3" (a_k = [l2, l3, lE] estimated) or "known"
     duration: float = 20.0             # simulated seconds
     q0: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -97,6 +123,7 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)        # the paper's gains
     retuned: Retune = field(default_factory=Retune)    # for the main run
     fast_period: float = 0.002         # outer period of the NAME_fast run
+    extra_runs: Dict[str, ExtraRun] = field(default_factory=dict)   # NAME_<key>: further runs
     divergence_limit: float = 3.14     # error norm (rad or m) beyond which a run is "diverged"
 
 
@@ -117,6 +144,11 @@ def _check_fields(schema, data, where):
             ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
         if dataclasses.is_dataclass(ftype):
             _check_fields(ftype, value, path)
+        elif typing.get_origin(ftype) is dict:
+            if not isinstance(value, dict):
+                raise ValueError(f"field {path!r} must be a mapping, got {value!r}")
+            for k, v in value.items():
+                _check_fields(typing.get_args(ftype)[1], v, f"{path}.{k}")
         elif typing.get_origin(ftype) is list:
             if not isinstance(value, list) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
@@ -162,12 +194,16 @@ def experiment_files():
 VARIANT_SUFFIXES = ("", "_kinematic", "_paper_gains", "_fast")
 
 
-def variants(scn):
-    """The four runs of a scenario, as {run name: Scenario}."""
-    main = copy.deepcopy(scn)
-    changes = {k: v for k, v in dataclasses.asdict(scn.retuned).items()
+def _apply(gains, retune):
+    changes = {k: v for k, v in dataclasses.asdict(retune).items()
                if k != "reason" and v is not None and v != []}
-    main.gains = dataclasses.replace(scn.gains, **changes)
+    return dataclasses.replace(gains, **changes)
+
+
+def variants(scn):
+    """The four runs of a scenario (and its ``extra_runs``), as {run name: Scenario}."""
+    main = copy.deepcopy(scn)
+    main.gains = _apply(scn.gains, scn.retuned)
     kinematic = copy.deepcopy(main)
     kinematic.kinematic_baseline = True
     paper = copy.deepcopy(scn)
@@ -175,6 +211,13 @@ def variants(scn):
     fast.gains = dataclasses.replace(scn.gains, period=scn.fast_period)
     runs = {scn.name: main, scn.name + "_kinematic": kinematic,
             scn.name + "_paper_gains": paper, scn.name + "_fast": fast}
+    for key, extra in scn.extra_runs.items():
+        run = copy.deepcopy(main)
+        run.gains = _apply(main.gains, extra.gains)
+        run.kinematics = extra.kinematics or main.kinematics
+        run.kinematic_baseline = extra.kinematic_baseline
+        run.description = extra.description
+        runs[f"{scn.name}_{key}"] = run
     for name, run in runs.items():
         run.name = name
     return runs

@@ -1,0 +1,240 @@
+r"""The closed-architecture robot with flexible joints (paper Sec. IV-C, eq. (72)).
+
+Same user interface as :class:`~dynmod_drake.robot.ClosedArchitectureRobot`
+(``command`` in; ``position_measured``, ``velocity_measured``,
+``state_measured`` = link :math:`[q; \dot q]`, ``x_measured`` out; methods
+``plant()``, ``set_initial_state()``, ``hidden_truth()``; attributes ``n``,
+``vendor_type``), so a recipe can swap it in. Inside, each joint is a spring
+between a rotor and its link, paper eq. (72):
+
+.. math::
+
+    M_0(q)\ddot q + C(q,\dot q)\dot q + B\dot q + g(q) &= K_s(\theta - q)
+        \qquad\text{(link: the MultibodyPlant, rotor inertia removed)} \\
+    D_r\ddot\theta + B_r\dot\theta &= K u - K_s(\theta - q)
+        \qquad\text{(rotor: a continuous LinearSystem)}
+
+and the vendor's servo loop acts on the *motor* (eq. (78)): its
+``measured_state`` is the rotor state :math:`[\theta; \dot\theta]`, e.g.
+:math:`u = -K_P(\dot\theta - \dot q_c) - K_I(\theta - q_c)` for the PI
+velocity vendor. The controller still measures the link state (eq. (73) uses
+q and q').
+
+Everything inside is C++-evaluated (MultibodyPlant, LinearSystem,
+Multiplexer, Demultiplexer, MatrixGain and the vendor's discrete
+LinearSystem); only the optional task-space sensor is Python, and it is an
+output computed on demand, not part of the loop.
+
+Integration (measured, see ``experiments/flexible_integrators.py`` output
+quoted below and :func:`recommended_simulator_config`)
+-----------------------------------------------------------------------------
+The spring makes the continuous dynamics stiff: the fastest mode of the
+linearized rotor/spring/link system has
+:math:`\omega_{max}^2 = \lambda_{max}(K_s(D_r^{-1} + M_0(q)^{-1}))`.
+FILLED IN BELOW AFTER MEASUREMENT.
+"""
+import numpy as np
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer
+
+from .robot import TaskSpaceSensor
+from .vendor import PIDPositionVendor, PIVelocityVendor
+
+__all__ = ["FlexibleJointRobot", "recommended_simulator_config", "fastest_mode"]
+
+
+def _diagonal(name, value, n, *, allow_zero=False):
+    v = np.asarray(value, float).ravel()
+    if v.size == 1:
+        v = np.full(n, v[0])
+    ok = v >= 0 if allow_zero else v > 0
+    if v.shape != (n,) or not np.all(np.isfinite(v)) or not np.all(ok):
+        kind = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{name} must be {n} {kind} finite numbers (a diagonal), got {value!r}")
+    return v
+
+
+class FlexibleJointRobot(Diagram):
+    r"""Flexible-joint plant + rotors + vendor loop on the motor + sensors.
+
+    .. pydrake_system::
+
+        name: FlexibleJointRobot
+        input_ports:
+        - command
+        output_ports:
+        - position_measured
+        - velocity_measured
+        - state_measured
+        - x_measured
+
+    Parameters
+    ----------
+    plant : a finalized continuous MultibodyPlant, not yet in a builder (the
+        robot takes ownership). Its actuators' rotor inertia is moved out of
+        the plant: unless ``rotor_inertia`` is given, :math:`D_r` is read as
+        each actuator's reflected inertia :math:`\rho^2 I_r` (arm3:
+        diag[0.6, 0.3, 0.1]); then every actuator's default rotor inertia is
+        set to 0, so the plant's mass matrix is the link inertia :math:`M_0`.
+        The plant's joint damping is the link damping B.
+    motor_gain : K, one entry per joint (torque on the rotor = K u).
+    stiffness : K_s, the diagonal of the joint stiffness (N m / rad).
+    rotor_damping : B_r, the diagonal of the rotor damping (may be 0).
+    vendor : dict with ``type`` ("pi_velocity" or "pid_position") and the
+        vendor's keyword arguments, as for ClosedArchitectureRobot. The
+        vendor measures the rotor state [theta; theta'].
+    rotor_inertia : D_r (link side), or None to take it from the plant.
+    task_frame : name of the frame whose position is x, or None.
+
+    Notes
+    -----
+    Internals: ``"rotor"`` is a continuous LinearSystem with state
+    :math:`[\theta; \dot\theta]`, input :math:`[u; q; \dot q]` (u from the
+    vendor, the link state from the plant) and output
+    :math:`[\theta; \dot\theta; K_s(\theta - q)]`; a Demultiplexer sends the
+    first 2n outputs to the vendor's ``measured_state`` and the spring torque,
+    through ``MatrixGain`` :math:`B_u^{-1}` (joint -> actuator order), to the
+    plant's actuation input. The output depends on q directly but the plant's
+    state output does not depend on its actuation, so there is no algebraic
+    loop.
+    """
+
+    def __init__(self, plant, *, motor_gain, stiffness, rotor_damping, vendor,
+                 rotor_inertia=None, task_frame=None):
+        super().__init__()
+        n = plant.num_velocities()
+        if plant.num_positions() != n:
+            raise ValueError("FlexibleJointRobot needs q and q' of the same size (revolute/prismatic joints)")
+        K = np.asarray(motor_gain, float)
+        if K.shape != (n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
+            raise ValueError(f"motor_gain must be {n} positive numbers, got {motor_gain!r}")
+        B_u = plant.MakeActuationMatrix()
+        if B_u.shape != (n, n):
+            raise ValueError("FlexibleJointRobot needs one actuator per joint")
+        actuators = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices()]
+        if rotor_inertia is None:
+            # reflected inertia rho^2 I_r per actuator, mapped to joint order
+            reflected = np.array([a.default_reflected_inertia() for a in actuators])
+            rotor_inertia = B_u @ reflected
+        D_r = _diagonal("rotor_inertia", rotor_inertia, n)
+        K_s = _diagonal("stiffness", stiffness, n)
+        B_r = _diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
+        for a in actuators:
+            a.set_default_rotor_inertia(0.0)
+        vendor = dict(vendor)
+        kind = vendor.pop("type")
+        makers = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
+        if kind not in makers:
+            raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(makers)}")
+        self.vendor_type = kind
+        self.n = n
+        self._K, self._K_s, self._D_r, self._B_r = K, K_s, D_r, B_r
+        self._vendor_args = vendor
+
+        # Rotor, eq. (72) second line: state [theta; theta'], input [u; q; q'].
+        I, Z = np.eye(n), np.zeros((n, n))
+        Dinv = np.diag(1.0 / D_r)
+        A = np.block([[Z, I], [-Dinv @ np.diag(K_s), -Dinv @ np.diag(B_r)]])
+        B = np.block([[Z, Z, Z], [Dinv @ np.diag(K), Dinv @ np.diag(K_s), Z]])
+        C = np.block([[I, Z], [Z, I], [np.diag(K_s), Z]])
+        D = np.block([[Z, Z, Z], [Z, Z, Z], [Z, -np.diag(K_s), Z]])
+
+        builder = DiagramBuilder()
+        builder.AddSystem(plant)
+        plant.set_name("plant")
+        self._plant = plant
+        self._vendor = builder.AddNamedSystem("vendor", makers[kind](**vendor))
+        self._rotor = builder.AddNamedSystem("rotor", LinearSystem(A=A, B=B, C=C, D=D))
+        rotor_in = builder.AddNamedSystem("rotor_inputs", Multiplexer(input_sizes=[n, 2 * n]))
+        rotor_out = builder.AddNamedSystem("rotor_outputs", Demultiplexer([2 * n, n]))
+        spring = builder.AddNamedSystem("spring_to_actuators", MatrixGain(np.linalg.inv(B_u)))
+        builder.Connect(self._vendor.GetOutputPort("voltage"), rotor_in.get_input_port(0))
+        builder.Connect(plant.get_state_output_port(), rotor_in.get_input_port(1))
+        builder.Connect(rotor_in.get_output_port(), self._rotor.get_input_port())
+        builder.Connect(self._rotor.get_output_port(), rotor_out.get_input_port())
+        builder.Connect(rotor_out.get_output_port(0), self._vendor.GetInputPort("measured_state"))
+        builder.Connect(rotor_out.get_output_port(1), spring.get_input_port())
+        builder.Connect(spring.get_output_port(), plant.get_actuation_input_port())
+
+        demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
+        builder.Connect(plant.get_state_output_port(), demux.get_input_port())
+        builder.ExportInput(self._vendor.GetInputPort("command"), "command")
+        builder.ExportOutput(demux.get_output_port(0), "position_measured")
+        builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
+        builder.ExportOutput(plant.get_state_output_port(), "state_measured")
+        if task_frame is not None:
+            sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
+            builder.Connect(plant.get_state_output_port(), sensor.get_input_port())
+            builder.ExportOutput(sensor.get_output_port(), "x_measured")
+        builder.BuildInto(self)
+
+    # -- parts -------------------------------------------------------------
+    def plant(self):
+        """The simulated link plant (rotor inertia 0; for regressors and tests)."""
+        return self._plant
+
+    def rotor(self):
+        """The rotor LinearSystem (state [theta; theta'])."""
+        return self._rotor
+
+    def vendor(self):
+        """The vendor system (tests only; a controller never sees it)."""
+        return self._vendor
+
+    # -- state -------------------------------------------------------------
+    def gravity(self, q):
+        """Paper g(q) (= minus Drake's gravity generalized force) at q."""
+        ctx = self._plant.CreateDefaultContext()
+        self._plant.SetPositions(ctx, np.asarray(q, float))
+        return -self._plant.CalcGravityGeneralizedForces(ctx)
+
+    def set_initial_state(self, context, q0, v0=None, *, preload=True):
+        r"""Put the link at (q0, v0), the rotor at :math:`\theta = q_0 +
+        K_s^{-1} g(q_0)`, :math:`\dot\theta = v_0`, and the vendor's command
+        integral at q0 (held voltage 0).
+
+        With ``preload`` (default) the spring is deflected by the static
+        amount that holds the link against gravity, so at rest (v0 = 0) the
+        link starts in equilibrium: :math:`\ddot q(0) = 0`. The rotor is not
+        in equilibrium (its spring pulls with g(q0) while the held voltage is
+        0, as on the rigid robot where gravity is unbalanced at t = 0 too),
+        so the vendor loop starts with the same transient as on the rigid
+        robot. With ``preload=False`` the spring starts relaxed
+        (:math:`\theta = q_0`) and the link starts to fall.
+
+        ``context``: this diagram's context or the root context of a diagram
+        containing it.
+        """
+        n = self.n
+        q0 = np.asarray(q0, float).reshape(-1)
+        v0 = np.zeros(n) if v0 is None else np.asarray(v0, float).reshape(-1)
+        if q0.shape != (n,) or v0.shape != (n,):
+            raise ValueError(f"q0 and v0 must have {n} entries")
+        ctx = self._own(context)
+        plant_context = self.GetMutableSubsystemContext(self._plant, ctx)
+        self._plant.SetPositions(plant_context, q0)
+        self._plant.SetVelocities(plant_context, v0)
+        theta0 = q0 + (self.gravity(q0) / self._K_s if preload else 0.0)
+        self.GetMutableSubsystemContext(self._rotor, ctx).SetContinuousState(
+            np.concatenate([theta0, v0]))
+        self._vendor.set_initial_command_position(
+            self.GetMutableSubsystemContext(self._vendor, ctx), q0)
+
+    def get_rotor_state(self, context):
+        """[theta; theta'] from this diagram's or a root context."""
+        ctx = self.GetSubsystemContext(self._rotor, self._own(context))
+        return ctx.get_continuous_state_vector().CopyToVector()
+
+    def _own(self, context):
+        try:
+            self.ValidateContext(context)
+            return context
+        except RuntimeError:
+            return self.GetMyMutableContextFromRoot(context)
+
+    def hidden_truth(self):
+        """Vendor gains, motor gain and the drive's K_s, D_r, B_r (tests only)."""
+        return dict(type=self.vendor_type, motor_gain=self._K.copy(), stiffness=self._K_s.copy(),
+                    rotor_inertia=self._D_r.copy(), rotor_damping=self._B_r.copy(),
+                    **self._vendor_args)

@@ -1,0 +1,121 @@
+"""The adaptive filter (eq. (7)) and the task-space observer (eq. (21)):
+sampled blocks of the outer loop, each with its own state integrated by
+forward Euler at the outer period."""
+import warnings
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from .dynamic import DivergedError, _diag_gain
+
+
+class AdaptiveFilter(LeafSystem):
+    """Adaptive passive filter, eq. (7): y' = -K1 y + K1 u with u = J_hat^T Delta x.
+
+    .. pydrake_system::
+
+        name: AdaptiveFilter
+        input_ports:
+        - filter_input
+        output_ports:
+        - y
+        - y_dot
+
+    ``y_dot`` is the right-hand side at the current sample (it gives
+    q_r'' = -K2 y' without any task-space velocity, Remark 3).
+    Euler at period T is stable for T K1 < 2 (checked, a warning otherwise).
+    """
+
+    def __init__(self, *, n, K1, period, y0=None):
+        super().__init__()
+        self._K1 = _diag_gain(K1, n, "K1")
+        self.period = float(period)
+        if np.any(self.period * self._K1 >= 2.0):
+            warnings.warn(f"AdaptiveFilter: T K1 = {self.period * self._K1.max():.3g} >= 2, "
+                          "the sampled filter is unstable", RuntimeWarning, stacklevel=2)
+        y0 = np.zeros(n) if y0 is None else np.asarray(y0, float)
+        self._y = self.DeclareDiscreteState(BasicVector(y0))
+        self._u = self.DeclareVectorInputPort("filter_input", n)
+        self.DeclareStateOutputPort("y", self._y)
+        self.DeclareVectorOutputPort("y_dot", n, self._calc_y_dot)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
+                                                update=self._update)
+
+    def _rhs(self, context):
+        y = context.get_discrete_state(self._y).value()
+        return -self._K1 * y + self._K1 * self._u.Eval(context)            # eq. (7)
+
+    def _calc_y_dot(self, context, out):
+        out.SetFromVector(self._rhs(context))
+
+    def _update(self, context, discrete_state):
+        y = context.get_discrete_state(self._y).value()
+        new = y + self.period * self._rhs(context)
+        if not np.all(np.isfinite(new)):
+            raise DivergedError(context.get_time(), "non-finite adaptive filter state")
+        discrete_state.get_mutable_vector(self._y).SetFromVector(new)
+
+
+class TaskSpaceObserver(LeafSystem):
+    """Task-space observer, eq. (21):
+
+        x_o' = J_hat q_r' - beta J_hat J_hat^T (x_o - x)
+
+    .. pydrake_system::
+
+        name: TaskSpaceObserver
+        input_ports:
+        - J_hat
+        - q_r_dot
+        - x
+        output_ports:
+        - x_o
+        - x_o_dot
+
+    ``J_hat`` is the m x n estimate, flattened row-major. The joint velocity is
+    not used (the point of eq. (21)). Under Euler sampling the correction is
+    stable for T beta lambda_max(J_hat J_hat^T) < 2; the loop through eq. (22)
+    adds gamma: ``sampled_data_check`` tests T (beta + gamma) lambda_max < 2.
+    """
+
+    def __init__(self, *, m, n, beta, period, x_o0):
+        super().__init__()
+        if not (np.isfinite(beta) and beta > 0):
+            raise ValueError(f"beta must be positive, got {beta!r}")
+        self.m, self.n, self.beta, self.period = m, n, float(beta), float(period)
+        self._x_o = self.DeclareDiscreteState(BasicVector(np.asarray(x_o0, float)))
+        self._J = self.DeclareVectorInputPort("J_hat", m * n)
+        self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
+        self._x = self.DeclareVectorInputPort("x", m)
+        self.DeclareStateOutputPort("x_o", self._x_o)
+        self.DeclareVectorOutputPort("x_o_dot", m, self._calc_x_o_dot)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
+                                                update=self._update)
+
+    def _rhs(self, context):
+        J = self._J.Eval(context).reshape(self.m, self.n)
+        x_o = context.get_discrete_state(self._x_o).value()
+        return J @ self._q_r_dot.Eval(context) - self.beta * J @ (J.T @ (x_o - self._x.Eval(context)))
+
+    def _calc_x_o_dot(self, context, out):
+        out.SetFromVector(self._rhs(context))
+
+    def _update(self, context, discrete_state):
+        x_o = context.get_discrete_state(self._x_o).value()
+        new = x_o + self.period * self._rhs(context)                         # eq. (21)
+        if not np.all(np.isfinite(new)):
+            raise DivergedError(context.get_time(), "non-finite observer state")
+        discrete_state.get_mutable_vector(self._x_o).SetFromVector(new)
+
+
+def sampled_data_check(*, period, beta, gamma, J_hat):
+    """The observer's sampled-data condition T (beta + gamma) lambda_max(J_hat J_hat^T) < 2
+    (shared/FACTS.md section 6). Returns the index; warns when it is not met."""
+    lam = float(np.linalg.eigvalsh(J_hat @ J_hat.T).max())
+    index = period * (beta + gamma) * lam
+    if index >= 2.0:
+        warnings.warn(f"observer sampled-data condition violated: T (beta + gamma) "
+                      f"lambda_max(J_hat J_hat^T) = {index:.3g} >= 2 (T = {period}, "
+                      f"beta = {beta}, gamma = {gamma}, lambda_max = {lam:.3g})",
+                      RuntimeWarning, stacklevel=2)
+    return index

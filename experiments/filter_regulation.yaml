@@ -1,0 +1,39 @@
+name: filter_regulation
+figures: "Figs 3-5"
+description: >-
+  Filter-based task-space regulation (Sec. III-A, Thm 1): task errors, w_hat, w_I_hat.
+controller: filter_regulation
+kinematics: arm3
+duration: 30.0
+q0: [0.5235987755982988, 1.0471975511965976, -2.6179938779914944]   # [pi/6, pi/3, -5 pi/6]
+divergence_limit: 5.0      # m
+robot:
+  model: models/arm3.sdf
+  task_frame: tool_tip
+  motor_gain: [60.0, 30.0, 10.0]
+  vendor: {type: pi_velocity, period: 0.0005, K_P: [30.0], K_I: [15.0]}
+desired:   # constant x_d = [-1.0, 2.0, 0.8]
+  bias: [-1.0, 2.0, 0.8]
+gains:     # the paper's (Sec. V-A)
+  period: 0.02
+  K1: [60.0]
+  K2: [2.0]
+  alpha: 2.0
+  Gamma_k: [20.0]
+  Lambda: [0.001]
+  Gamma_d: [0.006]
+  Lambda_I: [100.0]
+  a_k0: [3.0, 5.0, 2.0]
+  w0: [0.0]
+  w_I0: [1.0]
+  a_k_min: [0.3, 0.3, 0.3]   # box of physically possible lengths (m), Remark 2's projection
+  a_k_max: [6.0, 6.0, 4.0]
+retuned:   # for the main run at the paper's 20 ms
+  K2: [0.5]
+  reason: >-
+    With the paper's K2 = 2 the sampled kinematic loop alone (filter eq. 7 with q' ~ q_r' = -K2 y)
+    is unstable at T = 20 ms: its continuous poles solve s^2 + K1 s + K1 K2 lambda = 0 with
+    lambda = lambda_max(J_hat J^T), about 67 at q(0) with a_k_hat(0) = [3, 5, 2], and forward
+    Euler keeps them inside the unit circle only while T K2 lambda < 1 (K2 < 0.75). K2 = 0.5.
+    The dynamic-loop gains (Lambda = 0.001, Gamma_d = 0.006) are the paper's.
+fast_period: 0.002

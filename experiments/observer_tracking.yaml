@@ -1,0 +1,55 @@
+name: observer_tracking
+figures: "Figs 9-11"
+description: >-
+  Observer-based task-space tracking (Sec. III-C, Thm 3, eq. 39): task errors, w_hat, w_I_hat.
+controller: observer_tracking
+kinematics: arm3
+duration: 30.0
+q0: [0.5235987755982988, 1.0471975511965976, -2.6179938779914944]   # [pi/6, pi/3, -5 pi/6]
+divergence_limit: 5.0      # m
+robot:
+  model: models/arm3.sdf
+  task_frame: tool_tip
+  motor_gain: [60.0, 30.0, 10.0]
+  vendor: {type: pi_velocity, period: 0.0005, K_P: [30.0], K_I: [15.0]}
+desired:   # x_d = [-1.05 + 0.3 cos(pi t/3), 1.299 + 0.3 sin(pi t/3), 0.5196 + 0.3 sin(pi t/3)]
+  bias: [-1.05, 1.299, 0.5196]
+  amplitude: [0.3, 0.3, 0.3]
+  omega: 1.0471975511965976
+  phase: [1.5707963267948966, 0.0, 0.0]
+gains:     # the paper's (Sec. V-A, tracking)
+  period: 0.02
+  beta: 0.8
+  gamma: 0.8
+  Gamma_k: [200.0]
+  Lambda: [6.0]
+  Gamma_d: [27.0]
+  Lambda_I: [100.0]
+  a_k0: [3.0, 5.0, 2.0]
+  w0: [0.0]
+  w_I0: [1.0]
+  a_k_min: [0.3, 0.3, 0.3]
+  a_k_max: [6.0, 6.0, 4.0]
+retuned:   # for the main run at the paper's 20 ms
+  beta: 0.5
+  gamma: 0.5
+  Lambda: [0.01]
+  reason: >-
+    Two sampled-data limits (shared/FACTS.md section 6). The observer loop needs
+    T (beta + gamma) lambda_max(J_hat J_hat^T) < 2: 2.1 with the paper's beta = gamma = 0.8 at q(0)
+    and a_k_hat(0) = [3, 5, 2]; beta = gamma = 0.5 gives 1.35. The w_hat law needs
+    T Lambda (Y_d a_d_hat)_i^2 < 2: the paper's Lambda = 6 allows |Y_d a_d_hat| < 4 N m, far below
+    the gravity torques; Lambda = 0.01 keeps the index below 0.5. Gamma_k = 200 and Gamma_d = 27
+    are the paper's.
+extra_runs:
+  known_kinematics:
+    kinematics: known
+    description: >-
+      The same controller with the kinematics known (J and x from the model; eq. 39 with J, the
+      UR10 experiment's setting): the effect of the dynamic compensation without the kinematic
+      adaptation in the way.
+  known_kinematics_kinematic:
+    kinematics: known
+    kinematic_baseline: true
+    description: The conventional kinematic controller with the kinematics known.
+fast_period: 0.002
