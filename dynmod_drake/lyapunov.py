@@ -45,6 +45,26 @@ def dynamic_terms(log, built, s):
     return out
 
 
+def _cumulative(t, f):
+    """int_0^t f by the trapezoid rule over the logged ticks."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
+
+
+def dissipated(log, built, s, extra=None):
+    """int_0^t s^T (K* + B) s (+ extra) dt: what the proofs' V loses, exactly, in
+    continuous time (dV*/dt = -s^T (K* + B) s; Thm 1 adds alpha y^T K2 y).
+    V + dissipated is then constant along a run; a sign error in any law
+    breaks that balance."""
+    k_star, _, _ = _truth(built)
+    reg = built.regressor
+    B = np.array([reg.a_true_full[reg.full_names.index(name)] for name in reg.full_names
+                  if name.endswith(".damping")])
+    rate = np.sum(s * (k_star + B) * s, axis=1)
+    if extra is not None:
+        rate = rate + extra
+    return _cumulative(log["t"], rate)
+
+
 def joint_s(log, n, *, alpha_bar, trajectory):
     """s = q' - q_r' with q_r' of eq. (60), per logged tick."""
     s = np.empty((len(log["t"]), n))
@@ -104,7 +124,6 @@ def V_star_star(log, built, *, beta, gamma, Gamma_k, s):
     dx_o = log["x_o"] - log["x"]
     dx = log["error"]
     da_k = log["a_k_hat"] - built.kinematics.a_true
-    ss = np.sum(s ** 2, 1)
-    integral = np.concatenate([[0.0], np.cumsum(0.5 * (ss[1:] + ss[:-1]) * np.diff(log["t"]))])
+    integral = _cumulative(log["t"], np.sum(s ** 2, 1))
     return 0.5 * (np.sum(dx_o ** 2, 1) + np.sum(dx ** 2, 1) + np.sum(da_k ** 2 / Gk, 1)) \
         - (1.0 / beta + 1.0 / gamma) * integral

@@ -29,16 +29,17 @@ How it is computed (no symbolic algebra, no hand-typed model):
 * The Christoffel C(q, q') zeta is the symmetric bilinear form of the bias
   term c(q, v) = C(q, v) v, obtained by polarization:
   C(q, q') zeta = (c(q, q' + zeta) - c(q, q' - zeta)) / 4, applied body by
-  body. Drake's spatial accelerations of the bodies, A(v, v') = J_W v' + A_bias(q, v)
-  (in the world frame; affine in v'), give
-  [alpha; a] = (A(q' + zeta, 2 zeta') - A(q' - zeta, -2 zeta')) / 4
-             = J_W zeta' + (A_bias(q, q' + zeta) - A_bias(q, q' - zeta)) / 4,
-  rotated into the body frame; gravity enters as an upward acceleration -g.
-  The quadratic term is polarized alike: (w+ w+^T - w- w-^T) / 4 =
-  (w_v w_z^T + w_z w_v^T) / 2 with w_v = J_B,w q', w_z = J_B,w zeta; G's
-  w-rows are built on symmetrized unit matrices, so vec(w_v w_z^T) is fed as is.
-  Drake supplies the kinematics (poses, Jacobians, spatial accelerations);
-  the regressor is assembled in numpy.
+  body. Drake's spatial accelerations of all bodies (in the world frame),
+  A(q, v, v') = J_W(q) v' + A_bias(q, v), are affine in v', so two calls give
+      [alpha; a] = (A(q, q' + zeta, 4 zeta') - A(q, q' - zeta, 0)) / 4
+                 = J_W zeta' + (A_bias(q, q' + zeta) - A_bias(q, q' - zeta)) / 4,
+  which is rotated into the body frame; gravity enters as an upward
+  acceleration -g. The quadratic term is polarized alike:
+  (w+ w+^T - w- w-^T) / 4 = (w_v w_z^T + w_z w_v^T) / 2 with w_v = J_B,w q'
+  and w_z = J_B,w zeta (w+- = w_v +- w_z); G's w-rows are built on symmetrized
+  unit matrices, so vec(w_v w_z^T) is fed as is. Drake supplies the kinematics
+  (poses, Jacobians, spatial accelerations); the regressor is assembled in
+  numpy.
 * Columns for the reflected rotor inertia (zeta'_j on joint j) and viscous
   damping (zeta_j) are appended, then optionally Coulomb columns sgn(zeta_j).
 * The base (identifiable) set is found numerically once, from the regressor at
@@ -100,8 +101,9 @@ def _feature_map():
 
 class _Columns:
     """What evaluating a subset ``columns`` (sorted) of full()'s columns needs:
-    the bodies owning one of them, where each lands in the output, and the
-    rotor / damping / Coulomb entries."""
+    the bodies owning one of them, and for every output entry its index in
+    src = [vec of the (bodies, n, 10) array of the J_B^T Y_B, zeta', zeta,
+    (sgn zeta,) 0]."""
 
     def __init__(self, reg, columns):
         n, nb = reg.n, 10 * len(reg._bodies)
@@ -111,14 +113,13 @@ class _Columns:
         self.bodies = [reg._bodies[k] for k in owners]
         self.frames = [b.body_frame() for b in self.bodies]
         self.body_idx = [int(b.index()) for b in self.bodies]
-        self.num_cols = len(columns)
-        # Output (r, m) of an inertial column is entry (body, r, param) of the
-        # (bodies, n, 10) array of the J_B^T Y_B.
+        n_inertial_src = 10 * n * len(owners)
+        zero = n_inertial_src + (3 if reg._coulomb else 2) * n
+        self.source = np.full((n, len(columns)), zero)
         body = np.searchsorted(owners, inertial // 10)
-        self.take = (body * (10 * n))[None, :] + 10 * np.arange(n)[:, None] + (inertial % 10)[None, :]
-        # Extra column m: kind (0 zeta', 1 zeta, 2 sgn zeta) on row dof.
-        self.extra_kind, self.extra_dof = extra // n, extra % n
-        self.extra_col = len(inertial) + np.arange(len(extra))
+        self.source[:, :len(inertial)] = 10 * n * body + 10 * np.arange(n)[:, None] + inertial % 10
+        # Extra column: entry ``extra`` of [zeta', zeta, sgn zeta] on row extra % n.
+        self.source[extra % n, len(inertial) + np.arange(len(extra))] = n_inertial_src + extra
 
 
 class DynamicRegressor:
@@ -153,6 +154,7 @@ class DynamicRegressor:
         self._context = plant.CreateDefaultContext()
         self.n = n = plant.num_velocities()
         self._world = plant.world_frame()
+        self._zero1, self._zero3, self._zero_n = np.zeros(1), np.zeros(3), np.zeros(n)
         self._g_W = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)
         self._bodies = [plant.get_body(BodyIndex(i)) for i in range(1, plant.num_bodies())]
         self._body_idx = [int(b.index()) for b in self._bodies]
@@ -216,32 +218,33 @@ class DynamicRegressor:
         rank_tol = 1e-8 * np.sqrt(Ys.shape[0])
         # Prefer the columns of bodies that carry mass, so that a massless
         # helper body welded to a link (a URDF hub, a tool frame) is folded
-        # into the link and not the other way round. Keep a column iff it
-        # increases the rank: incremental Gram-Schmidt (re-orthogonalized
-        # once) of the normalized columns against the kept ones, Q^T rows.
-        massive = [j for j in range(Ys.shape[1]) if not self._massless_column(j)]
-        massless = [j for j in range(Ys.shape[1]) if self._massless_column(j)]
-        Qt = np.zeros((Ys.shape[1], Ys.shape[0]))
+        # into the link and not the other way round. A column is kept iff it
+        # increases the rank: its residual off the span of the kept columns
+        # (Gram-Schmidt of the normalized columns, re-orthogonalized once) is
+        # above rank_tol.
+        massless = [self._massless_column(j) for j in range(Ys.shape[1])]
+        order = [j for j in range(Ys.shape[1]) if not massless[j]] + \
+                [j for j in range(Ys.shape[1]) if massless[j]]
+        Q = np.zeros((Ys.shape[1], Ys.shape[0]))  # rows: orthonormal basis of span(Y_kept)
         kept = []
-        for j in massive + massless:
+        for j in order:
             if norms[j] <= tol:
                 continue
             r = Ys[:, j] / norms[j]
-            Q = Qt[:len(kept)]
             for _ in range(2):
-                r = r - Q.T @ (Q @ r)
+                r -= Q[:len(kept)].T @ (Q[:len(kept)] @ r)
             res = np.linalg.norm(r)
             if res > rank_tol:
-                Qt[len(kept)] = r / res
+                Q[len(kept)] = r / res
                 kept.append(j)
-        Q = Qt[:len(kept)]                       # orthonormal basis of span(Y_kept)
+        Q = Q[:len(kept)]
         kept.sort()
         dropped = [j for j in range(Ys.shape[1]) if j not in kept]
         beta = np.zeros((len(kept), len(dropped)))
-        if dropped:
-            # Least squares Y_kept beta = Y_dropped, in that basis (a square,
-            # invertible system; no SVD, which is slow under a threaded BLAS
-            # on a busy machine).
+        if kept and dropped:
+            # Least squares Y_kept beta = Y_dropped, projected on that basis
+            # (a square invertible system; an SVD-based lstsq is much slower
+            # with a multithreaded BLAS on a busy machine).
             beta = np.linalg.solve(Q @ Ys[:, kept], Q @ Ys[:, dropped])
             beta[np.abs(beta) < 1e-9] = 0.0
         # a_base = P a_full with P = [I beta] in (kept, dropped) column order.
@@ -265,36 +268,36 @@ class DynamicRegressor:
     # ------------------------------------------------------------------
     def _evaluate(self, cols, q, v, zeta, zeta_dot):
         """The columns ``cols`` (a _Columns) of full(q, v, zeta, zeta_dot)."""
-        plant, ctx, n = self._plant, self._context, self.n
+        plant, ctx = self._plant, self._context
         q, v = np.asarray(q, float), np.asarray(v, float)
         zeta, zeta_dot = np.asarray(zeta, float), np.asarray(zeta_dot, float)
-        Y = np.zeros((n, cols.num_cols))
-        if cols.bodies:
+        N = len(cols.bodies)
+        JtY = np.zeros(0)
+        if N:
             plant.SetPositions(ctx, q)
             J = np.array([plant.CalcJacobianSpatialVelocity(
-                ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._world, f)
+                ctx, JacobianWrtVariable.kV, f, self._zero3, self._world, f)
                 for f in cols.frames])                               # (N, 6, n), [w; v] in B
             R = np.array([plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix34()
                           for b in cols.bodies])[:, :, :3]           # R_WB
-            acc = []
-            for vv, vd in ((v + zeta, 2.0 * zeta_dot), (v - zeta, -2.0 * zeta_dot)):  # polarization
-                plant.SetVelocities(ctx, vv)
-                A = plant.CalcSpatialAccelerationsFromVdot(ctx, vd)
-                acc.append(np.array([A[i].get_coeffs() for i in cols.body_idx]))
-            acc_W = ((acc[0] - acc[1]) / 4.0).reshape(-1, 2, 3)      # [alpha; a] in W
+            # Polarization: (A(q' + zeta, 4 zeta') - A(q' - zeta, 0)) / 4 = [alpha; a] in W.
+            plant.SetVelocities(ctx, v + zeta)
+            A_plus = plant.CalcSpatialAccelerationsFromVdot(ctx, 4.0 * zeta_dot)
+            plant.SetVelocities(ctx, v - zeta)
+            A_minus = plant.CalcSpatialAccelerationsFromVdot(ctx, self._zero_n)
+            A = np.array([A_plus[i].get_coeffs() for i in cols.body_idx]
+                         + [A_minus[i].get_coeffs() for i in cols.body_idx])
+            acc_W = (A[:N] - A[N:]).reshape(N, 2, 3)
+            acc_W *= 0.25
             acc_W[:, 1] -= self._g_W                                 # gravity as an upward acceleration
-            N = len(cols.bodies)
-            phi = np.empty((N, 15))
-            phi[:, :6] = (acc_W @ R).reshape(N, 6)                   # rows x R = (R^T x)^T: in B
-            w_v, w_z = J[:, :3] @ v, J[:, :3] @ zeta
-            phi[:, 6:] = (w_v[:, :, None] * w_z[:, None, :]).reshape(N, 9)
+            phi = np.empty((N, 15))                                  # [alpha, a, vec(w_v w_z^T)] in B
+            np.matmul(acc_W, R, out=phi[:, :6].reshape(N, 2, 3))     # rows x R = (R^T x)^T
+            np.multiply((J[:, :3] @ v)[:, :, None], (J[:, :3] @ zeta)[:, None, :],
+                        out=phi[:, 6:].reshape(N, 3, 3))
             Yb = (phi @ self._G).reshape(N, 6, 10)                   # body-frame wrench [n; f]
-            JtY = np.swapaxes(J, 1, 2) @ Yb                          # (N, n, 10)
-            Y[:, :cols.take.shape[1]] = JtY.reshape(-1)[cols.take]
-        if len(cols.extra_col):
-            vals = [zeta_dot, zeta] + ([np.sign(zeta)] if self._coulomb else [])
-            Y[cols.extra_dof, cols.extra_col] = np.array(vals)[cols.extra_kind, cols.extra_dof]
-        return Y
+            JtY = (np.swapaxes(J, 1, 2) @ Yb).reshape(-1)            # (N, n, 10), flattened
+        extra = (zeta_dot, zeta, np.sign(zeta)) if self._coulomb else (zeta_dot, zeta)
+        return np.concatenate((JtY, *extra, self._zero1))[cols.source]
 
     def full(self, q, v, zeta, zeta_dot):
         """Regressor over the full (non-reduced) parameter list, n x num_full."""

@@ -100,6 +100,44 @@ def test_base_parameter_set(arm3, ur10, rng):
     assert DynamicRegressor(arm3).num_params == 19             # 16 inertial (with rotor) + 3 damping
 
 
+@pytest.mark.parametrize("model", ["arm3", "ur10"])
+def test_base_regressor_is_the_folded_full_regressor(model, request, rng):
+    """The base regressor is the kept columns of full(), and full() = Y base_map
+    (Y_dropped = Y_kept beta), with and without Coulomb columns; every call
+    returns a new array."""
+    plant = request.getfixturevalue(model)
+    n = plant.num_velocities()
+    for coulomb in (False, True):
+        Y = DynamicRegressor(plant, coulomb=coulomb, coulomb_true=np.ones(n) if coulomb else None)
+        kept = [Y.full_names.index(name.rstrip("*")) for name in Y.names]
+        previous = None
+        for _ in range(10):
+            s = (rng.uniform(-np.pi, np.pi, n), *rng.normal(size=(3, n)))
+            Yb, Yf = Y(*s), Y.full(*s)
+            assert Yb.shape == (n, Y.num_params) and Yf.shape == (n, Y.num_full)
+            scale = max(1.0, np.abs(Yf).max())
+            np.testing.assert_allclose(Yb, Yf[:, kept], rtol=0, atol=1e-13 * scale)
+            np.testing.assert_allclose(Yb @ Y.base_map, Yf, rtol=0, atol=1e-9 * scale)
+            if previous is not None:
+                assert not np.shares_memory(Yb, previous)
+            previous = Yb
+
+
+def test_base_parameter_names(arm3, ur10):
+    """The base set is the same as found by the greedy SVD rank scan it
+    replaced: pinned for arm3; for the UR10, 46 parameters and none on the
+    massless hub / tool bodies or the world-welded base."""
+    assert DynamicRegressor(arm3).names == [
+        "link1.Izz*", "link2.mcy*", "link2.mcz", "link2.Ixx*", "link2.Ixy*", "link2.Ixz",
+        "link2.Iyy*", "link2.Iyz", "link3.mcy*", "link3.mcz*", "link3.Ixx*", "link3.Ixy*",
+        "link3.Ixz*", "link3.Iyy*", "link3.Iyz*", "joint3.rotor_inertia", "joint1.damping",
+        "joint2.damping", "joint3.damping"]
+    Y = DynamicRegressor(ur10)
+    assert Y.num_params == 46
+    owners = {name.split(".")[0] for name in Y.names}
+    assert not owners & {"base_link", "upper_arm_hub_link", "forearm_hub_link", "tool0"}
+
+
 def test_coulomb_columns(arm3, rng):
     D = np.array([1.0, 2.0, 3.0])
     Y = DynamicRegressor(arm3, coulomb=True, coulomb_true=D)
