@@ -33,15 +33,24 @@ linearized rotor/spring/link system has
 :math:`\omega_{max}^2 = \lambda_{max}(K_s(D_r^{-1} + M_0(q)^{-1}))`.
 FILLED IN BELOW AFTER MEASUREMENT.
 """
+import math
+
 import numpy as np
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import DiscreteTimeApproximation, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer
 
+from .models import ARM3_SDF, load_plant
 from .robot import TaskSpaceSensor
 from .vendor import PIDPositionVendor, PIVelocityVendor
 
-__all__ = ["FlexibleJointRobot", "recommended_simulator_config", "fastest_mode"]
+__all__ = [
+    "FlexibleJointRobot",
+    "fastest_mode",
+    "recommended_simulator_config",
+    "vendor_loop_spectral_radius",
+    "EXPLICIT_STEP_LIMITS",
+]
 
 
 def _diagonal(name, value, n, *, allow_zero=False):
@@ -238,3 +247,130 @@ class FlexibleJointRobot(Diagram):
         return dict(type=self.vendor_type, motor_gain=self._K.copy(), stiffness=self._K_s.copy(),
                     rotor_inertia=self._D_r.copy(), rotor_damping=self._B_r.copy(),
                     **self._vendor_args)
+
+
+# ---------------------------------------------------------------------------
+# Integration and sampled-data stability helpers
+# ---------------------------------------------------------------------------
+#: Largest omega_max * h (fastest mode times integration step) at which each
+#: fixed-step explicit scheme is used by :func:`recommended_simulator_config`.
+#: Measured, not the textbook stability limits: runge_kutta5 is
+#: non-dissipative up to about 1 (|R(i y)| = 1.0000 at y = 1, 1.003 at 1.5,
+#: 1.03 at 2: Drake's RK5 is *not* stable on the imaginary axis beyond ~1.2);
+#: runge_kutta3 is stable up to sqrt(3) on its own, but its phase error
+#: destabilizes the lightly damped spring mode inside the sampled vendor loop
+#: above y ~ 0.5 (case (a): N = 2 and 3 substeps diverge, N >= 4 is stable),
+#: hence 0.4.
+EXPLICIT_STEP_LIMITS = {"runge_kutta5": 1.0, "runge_kutta3": 0.4}
+
+
+def _link_mass_matrices(plant, configurations):
+    """M0(q) (rotor inertia removed in a private context) at each q."""
+    ctx = plant.CreateDefaultContext()
+    for i in plant.GetJointActuatorIndices():
+        plant.get_joint_actuator(i).SetRotorInertia(ctx, 0.0)
+    out = []
+    for q in configurations:
+        plant.SetPositions(ctx, q)
+        out.append(plant.CalcMassMatrix(ctx))
+    return out
+
+
+def fastest_mode(K_s, D_r, plant=None, *, configurations=None, samples=64, seed=0):
+    r"""The highest natural frequency (rad/s) of the spring/rotor/link system,
+
+    .. math:: \omega_{max}^2 = \max_q \lambda_{max}\big(K_s^{1/2}
+              (D_r^{-1} + M_0(q)^{-1}) K_s^{1/2}\big),
+
+    the two inertias in series on each spring (exact for the relative
+    coordinate theta - q when K_s dominates gravity). ``plant``: the link
+    model (default: the package's arm3; its rotor inertia is ignored);
+    ``configurations``: the q to check (default q = 0 and ``samples``
+    uniformly random q in [-pi, pi]^n). For arm3 it agrees with the
+    eigenvalues of the linearization to within 1 % (3772 rad/s for case (a)).
+    """
+    if plant is None:
+        plant = load_plant(ARM3_SDF)
+    n = plant.num_velocities()
+    K_s = _diagonal("K_s", K_s, n)
+    D_r = _diagonal("D_r", D_r, n)
+    if configurations is None:
+        rng = np.random.default_rng(seed)
+        configurations = [np.zeros(n)] + list(rng.uniform(-np.pi, np.pi, (samples, n)))
+    sq = np.sqrt(K_s)
+    worst = 0.0
+    for M0 in _link_mass_matrices(plant, configurations):
+        W = sq[:, None] * (np.diag(1.0 / D_r) + np.linalg.inv(M0)) * sq[None, :]
+        worst = max(worst, float(np.max(np.linalg.eigvalsh(0.5 * (W + W.T)))))
+    return math.sqrt(worst)
+
+
+def recommended_simulator_config(K_s, D_r, *, vendor_period=5e-4, plant=None,
+                                 scheme="runge_kutta5"):
+    """A fixed-step SimulatorConfig for a FlexibleJointRobot, from the
+    measurements in this module's docstring: ``scheme`` with
+    h = vendor_period / N, N the smallest integer with
+    omega_max h <= EXPLICIT_STEP_LIMITS[scheme] (omega_max from
+    :func:`fastest_mode`), so every vendor tick is N whole steps.
+
+    This only makes the *integration* stable and accurate; whether the
+    sampled-data system itself is stable is a property of the vendor period
+    (see :func:`vendor_loop_spectral_radius`): with a 0.5 ms vendor the
+    cases D_r / 2 at K_s = 1e6 and 1e8 x diag[6, 3, 1] diverge at any step.
+    """
+    if scheme not in EXPLICIT_STEP_LIMITS:
+        raise ValueError(f"scheme must be one of {sorted(EXPLICIT_STEP_LIMITS)}, got {scheme!r}")
+    if not vendor_period > 0:
+        raise ValueError(f"vendor_period must be positive, got {vendor_period!r}")
+    omega = fastest_mode(K_s, D_r, plant)
+    N = max(1, math.ceil(omega * vendor_period / EXPLICIT_STEP_LIMITS[scheme] - 1e-9))
+    return SimulatorConfig(integration_scheme=scheme, max_step_size=vendor_period / N,
+                           use_error_control=False, target_realtime_rate=0.0,
+                           publish_every_time_step=False)
+
+
+def vendor_loop_spectral_radius(robot, q=None, *, eps=1e-6):
+    r"""Spectral radius, per vendor tick, of the sampled-data loop (exact
+    zero-order hold) of ``robot`` linearized at rest at the static-preload
+    equilibrium q (default 0): vendor PI law eq. (78) at the vendor period
+    acting on the continuous link/spring/rotor system, zero velocity command.
+
+    The vendor's command integral (an eigenvalue 1 that a zero command does
+    not excite) is left out, so a value > 1 means the closed loop diverges
+    from that equilibrium whatever the integrator. Linearization of the link
+    by central differences (step ``eps``) of the plant's time derivatives.
+    Only for a ``pi_velocity`` vendor without command delay (a voltage limit
+    is ignored).
+    """
+    truth = robot.hidden_truth()
+    if truth["type"] != "pi_velocity" or truth.get("command_delay_steps", 0):
+        raise ValueError("vendor_loop_spectral_radius handles a pi_velocity vendor without delay only")
+    n = robot.n
+    plant = robot.plant()
+    q = np.zeros(n) if q is None else np.asarray(q, float)
+    K_s = truth["stiffness"]
+    h = robot.vendor().period
+    KP, KI = robot.vendor().K_P, robot.vendor().K_I
+    B_u_inv = np.linalg.inv(plant.MakeActuationMatrix())
+    ctx = plant.CreateDefaultContext()
+    port = plant.get_actuation_input_port()
+
+    def f(x, tau):
+        plant.SetPositionsAndVelocities(ctx, x)
+        port.FixValue(ctx, B_u_inv @ tau)
+        return plant.EvalTimeDerivatives(ctx).CopyToVector()
+
+    x0 = np.concatenate([q, np.zeros(n)])
+    tau0 = robot.gravity(q)                   # the preloaded spring holds the link
+    A_x = np.column_stack([(f(x0 + e, tau0) - f(x0 - e, tau0)) / (2 * eps) for e in eps * np.eye(2 * n)])
+    A_t = np.column_stack([(f(x0, tau0 + e) - f(x0, tau0 - e)) / (2 * eps) for e in eps * np.eye(n)])
+    S = np.hstack([np.diag(K_s), np.zeros((n, n))])   # tau = K_s (theta - q) = S (x_r - x_l)
+    rotor = robot.rotor()
+    A_r, B_r = rotor.A(), rotor.B()
+    A = np.block([[A_x - A_t @ S, A_t @ S],
+                  [B_r[:, n:], A_r]])
+    B = np.vstack([np.zeros((2 * n, n)), B_r[:, :n]])
+    dt = DiscreteTimeApproximation(
+        LinearSystem(A=A, B=B, C=np.eye(4 * n), D=np.zeros((4 * n, n))), h)
+    L = np.hstack([np.zeros((n, 2 * n)), -np.diag(KI), -np.diag(KP)])   # u_k at q_c = q
+    return float(np.max(np.abs(np.linalg.eigvals(dt.A() + dt.B() @ L))))

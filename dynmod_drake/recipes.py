@@ -125,7 +125,8 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
         dyn = builder.AddNamedSystem("dynamic_loop", DynamicLoop(
             regressor=regressor, period=T, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
             Lambda_I=g.Lambda_I, q0=scn.q0, w0=_per_joint(g.w0, n, "gains.w0"),
-            w_I0=_per_joint(g.w_I0, n, "gains.w_I0"), w_I_floor=g.w_I_floor))
+            w_I0=_per_joint(g.w_I0, n, "gains.w_I0"), w_I_floor=g.w_I_floor,
+            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None))
         builder.Connect(state, dyn.GetInputPort("state"))
         builder.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
         builder.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))

@@ -65,6 +65,7 @@ class Gains:
     w0: List[float] = field(default_factory=lambda: [0.0])
     w_I0: List[float] = field(default_factory=lambda: [1.0])
     w_P0: List[float] = field(default_factory=lambda: [1.0])
+    a_d0: List[float] = field(default_factory=list)   # a_d_hat(0), one per base parameter (empty: 0)
     w_I_floor: float = 1e-3            # projection floor of w_I_hat, w_P_hat (Remark 2)
     # joint-space kinematic loop
     alpha_bar: float = 2.0             # eq. (60)
