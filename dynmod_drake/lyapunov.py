@@ -33,15 +33,19 @@ def dynamic_terms(log, built, s):
     out = np.empty(len(log["t"]))
     for k in range(len(out)):
         q = log["state"][k, :n]
+        if not np.all(np.isfinite(log["state"][k])):
+            out[k:] = np.inf                     # the run blew up here
+            break
         plant.SetPositions(ctx, q)
         M = plant.CalcMassMatrix(ctx)
         e_int = q - log["q_r"][k]
         dw = log["w_hat"][k] - 1.0 / k_star
         da = log["a_d_hat"][k] - reg.a_true
         dwI = log["w_I_hat"][k] - w_I_true
-        out[k] = 0.5 * (s[k] @ M @ s[k] + e_int @ (KK_I * e_int)
-                        + dw @ (k_star / dyn._Lambda * dw) + da @ Gamma_inv @ da
-                        + dwI @ (k_star / dyn._Lambda_I * dwI))
+        with np.errstate(over="ignore", invalid="ignore"):     # a diverged run gives inf
+            out[k] = 0.5 * (s[k] @ M @ s[k] + e_int @ (KK_I * e_int)
+                            + dw @ (k_star / dyn._Lambda * dw) + da @ Gamma_inv @ da
+                            + dwI @ (k_star / dyn._Lambda_I * dwI))
     return out
 
 

@@ -1,0 +1,214 @@
+"""Simulator tests of the task-space outer loops (Thms 1-3, Figs 3-11)."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import dynmod_drake.dynamic as dynamic
+import dynmod_drake.kinematic as kinematic
+from dynmod_drake import lyapunov
+from dynmod_drake.models import load_plant
+from dynmod_drake.regressors import DynamicRegressor
+from dynmod_drake.runner import build, collect_logs, make_simulator, run
+from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
+
+pytestmark = pytest.mark.slow
+
+
+def _runs(name, keep, duration=None):
+    out = {}
+    for run_name, scn in variants(load_scenario(EXPERIMENTS_DIR / f"{name}.yaml")).items():
+        if run_name in keep:
+            if duration:
+                scn.duration = duration
+            out[run_name] = run(scn)
+    return out
+
+
+@pytest.fixture(scope="module")
+def regulation():
+    runs = _runs("filter_regulation", {"filter_regulation", "filter_regulation_kinematic"}, 10.0)
+    runs.update(_runs("observer_regulation", {"observer_regulation"}, 10.0))
+    runs.update(_runs("observer_regulation", {"observer_regulation_no_box", "observer_regulation_box"}, 20.0))
+    return runs
+
+
+@pytest.fixture(scope="module")
+def tracking():
+    return _runs("observer_tracking", {"observer_tracking", "observer_tracking_kinematic",
+                                       "observer_tracking_known_kinematics",
+                                       "observer_tracking_known_kinematics_kinematic"})
+
+
+def _error_norm(r):
+    return np.linalg.norm(r.log["error"], axis=1)
+
+
+@pytest.mark.parametrize("name", ["filter_regulation", "observer_regulation"])
+def test_regulators_converge_with_bounded_estimates(regulation, name):
+    r = regulation[name]
+    assert not r.metrics["diverged"]
+    e = _error_norm(r)
+    assert e[-1] < 1e-3 * e[0]
+    t = r.log["t"]
+    for key in ("w_hat", "w_I_hat", "a_d_hat", "a_k_hat"):
+        x = np.abs(r.log[key])
+        assert np.all(np.isfinite(x)) and x[t > 5].max() <= 1.5 * x[t <= 5].max()
+
+
+def test_kinematic_regulation_baseline_also_converges(regulation):
+    """For regulation the vendor's integral action removes the steady error of
+    the kinematic controller too; with the paper's small Lambda and Gamma_d the
+    dynamic compensation stays small and the two runs nearly coincide (the
+    report says so)."""
+    k, a = regulation["filter_regulation_kinematic"], regulation["filter_regulation"]
+    assert _error_norm(k)[-1] < 1e-3 * _error_norm(k)[0]
+    assert abs(_error_norm(k)[-1] - _error_norm(a)[-1]) < 0.1 * _error_norm(a)[-1]
+
+
+def test_projection_of_a_k_removes_the_spurious_equilibrium(regulation):
+    """Without the box, a_k_hat turns unphysical and the observer regulator
+    settles with x far from x_d while J_hat^T (x_o - x_d) ~ 0; with the box it
+    converges (FACTS.md section 6)."""
+    no_box, box = regulation["observer_regulation_no_box"], regulation["observer_regulation_box"]
+    assert not no_box.metrics["diverged"]
+    e_no_box, e_box = _error_norm(no_box), _error_norm(box)
+    assert np.min(no_box.log["a_k_hat"][-1]) < 0                  # a length turned negative
+    assert e_no_box[-1] > 0.1 * e_no_box[0]                       # stuck far from x_d
+    t = no_box.log["t"]
+    assert e_no_box[-1] > 0.9 * e_no_box[t <= 5.0][-1]           # ... and not getting closer
+    assert e_box[-1] < 1e-3 * e_no_box[-1]
+    assert np.all(box.log["a_k_hat"] >= 0.3 - 1e-12)
+
+
+def _peaks_per_period(r, period):
+    t, e = r.log["t"], _error_norm(r)
+    edges = np.arange(0.0, t[-1] + 1e-9, period)
+    return np.array([e[(t >= lo) & (t < lo + period)].max() for lo in edges[:-1]])
+
+
+def test_tracking_error_falls_period_after_period(tracking):
+    for name in ("observer_tracking", "observer_tracking_known_kinematics"):
+        r = tracking[name]
+        assert not r.metrics["diverged"]
+        peaks = _peaks_per_period(r, 6.0)                 # x_d has period 2 pi / (pi / 3) = 6 s
+        assert len(peaks) == 5
+        assert np.all(np.diff(peaks[1:]) < 0) or name.endswith("known_kinematics")
+        assert peaks[-1] < 0.5 * peaks[0]
+        for key in ("w_hat", "w_I_hat", "a_d_hat"):
+            assert np.all(np.isfinite(r.log[key]))
+
+
+def test_tracking_beats_the_kinematic_controller(tracking):
+    """With adaptive kinematics the benefit is modest (the kinematic adaptation
+    dominates); with the kinematics known it is large."""
+    m = {k: v.metrics for k, v in tracking.items()}
+    assert m["observer_tracking"]["rms_error_last_5s"] < m["observer_tracking_kinematic"]["rms_error_last_5s"]
+    known, known_k = m["observer_tracking_known_kinematics"], m["observer_tracking_known_kinematics_kinematic"]
+    assert known["rms_error_last_5s"] < 0.5 * known_k["rms_error_last_5s"]
+
+
+# ---------------------------------------------------------------------------
+# Theory: Lyapunov functions with the outer period equal to the vendor period.
+# Gains for these tests are chosen so that every adaptation law moves its
+# estimate noticeably within the run while the sampled-data indices stay far
+# below 2 (the theorems hold for any positive gains and initial estimates).
+# ---------------------------------------------------------------------------
+K_STAR = np.array([1800.0, 900.0, 300.0])     # K K_P of the simulated arm, for w_hat(0) only
+
+
+def _flip(monkeypatch, law):
+    """Introduce a sign error in one adaptation law."""
+    if law == "a_k_hat":
+        original = kinematic.AdaptiveJacobian._rate
+        monkeypatch.setattr(kinematic.AdaptiveJacobian, "_rate", lambda self, c: -original(self, c))
+        return
+    index = ("w_hat", "a_d_hat", "w_I_hat").index(law)
+    original = dynamic.adaptation_rates
+
+    def flipped(**kw):
+        rates = list(original(**kw))
+        rates[index] = -rates[index]
+        return tuple(rates)
+
+    monkeypatch.setattr(dynamic, "adaptation_rates", flipped)
+
+
+def _simulate(scn, duration):
+    scn.divergence_limit = 1e6
+    built = build(scn)
+    sim = make_simulator(scn, built)
+    try:
+        sim.AdvanceTo(duration)
+    except dynamic.DivergedError:
+        pass
+    return built, collect_logs(built, sim.get_context())
+
+
+def _rise(V):
+    """Largest increase of V above its running minimum (inf if V blew up)."""
+    return float(np.max(np.nan_to_num(V - np.minimum.accumulate(V), nan=np.inf)))
+
+
+def _theorem1_run():
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "filter_regulation.yaml"))["filter_regulation"]
+    scn.gains = dataclasses.replace(scn.gains, period=scn.robot.vendor.period, K1=[5.0], K2=[1.0],
+                                    Lambda=[0.5], Gamma_d=[0.05], Lambda_I=[1e4], w_I0=[0.1],
+                                    w0=list(1.0 / K_STAR))
+    built, log = _simulate(scn, 5.0)
+    g = scn.gains
+    return lyapunov.V_theorem1(log, built, K1=g.K1, K2=g.K2, alpha=g.alpha, Gamma_k=g.Gamma_k)
+
+
+# V may rise only by the discretization error of the loop sampled at 0.5 ms.
+V1_TOLERANCE = 1e-5
+
+
+def test_theorem1_lyapunov_V_does_not_increase():
+    V = _theorem1_run()
+    assert _rise(V) <= V1_TOLERANCE * V[0]
+    assert V[-1] < V[0]
+
+
+@pytest.mark.parametrize("law", ["w_hat", "a_d_hat", "w_I_hat", "a_k_hat"])
+def test_theorem1_sign_error_breaks_V(law, monkeypatch):
+    _flip(monkeypatch, law)
+    V = _theorem1_run()
+    assert _rise(V) > V1_TOLERANCE * V[0]
+
+
+def _theorem2_run():
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "observer_regulation.yaml"))["observer_regulation"]
+    h = 0.00025                                   # vendor and outer period for this test
+    scn.robot.vendor.period = h
+    scn.simulator.max_step_size = h
+    scn.desired.bias = [-0.8, 1.4, 0.6]           # a target near x(0): moderate q_r'' at the start
+    a_d = DynamicRegressor(load_plant(scn.robot.model)).a_true
+    scn.gains = dataclasses.replace(scn.gains, period=h, beta=1.0, gamma=1.0, Lambda=[0.01],
+                                    Gamma_d=[0.05], Lambda_I=[3000.0], w_I0=[0.1],
+                                    w0=list(0.5 / K_STAR), a_d0=list(0.5 * a_d))
+    built, log = _simulate(scn, 4.0)
+    g = scn.gains
+    s = lyapunov.observer_s(log, built, gamma=g.gamma, trajectory=scn.desired)
+    V_star = lyapunov.dynamic_terms(log, built, s)
+    V_star_star = lyapunov.V_star_star(log, built, beta=g.beta, gamma=g.gamma, Gamma_k=g.Gamma_k, s=s)
+    return V_star, V_star_star
+
+
+# At 0.25 ms the sampled loop lets V* rise by about 1e-6 of V*(0); V** by nothing measurable.
+V2_TOLERANCE, V2_STAR_STAR_TOLERANCE = 5e-6, 1e-4
+
+
+def test_theorem2_lyapunov_functions_do_not_increase():
+    V_star, V_star_star = _theorem2_run()
+    assert _rise(V_star) <= V2_TOLERANCE * V_star[0]
+    assert _rise(V_star_star) <= V2_STAR_STAR_TOLERANCE * abs(V_star_star[0])
+    assert V_star[-1] < V_star[0] and V_star_star[-1] < V_star_star[0]
+
+
+@pytest.mark.parametrize("law", ["w_hat", "a_d_hat", "w_I_hat", "a_k_hat"])
+def test_theorem2_sign_error_breaks_V_star_or_V_star_star(law, monkeypatch):
+    _flip(monkeypatch, law)
+    V_star, V_star_star = _theorem2_run()
+    assert (_rise(V_star) > V2_TOLERANCE * V_star[0]
+            or _rise(V_star_star) > V2_STAR_STAR_TOLERANCE * abs(V_star_star[0]))
