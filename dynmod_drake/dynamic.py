@@ -20,6 +20,8 @@ The block is sampled: at each outer tick t_j it samples q, q', q_r', q_r''
 and integrates its own states q_r, q_c, w_hat, a_d_hat, w_I_hat by forward
 Euler over the outer period (shared/FACTS.md section 2).
 """
+import warnings
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -54,19 +56,40 @@ def _spd_gain(value, size, name):
     return G
 
 
-def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I):
-    """Right-hand sides of the adaptation laws, eqs. (15)/(25), (16), (17),
-    with tau_hat = Y_d a_d_hat (+ tau_extra) the compensation being scaled.
+def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
+                     sigma=None, Lambda_P=None):
+    """Right-hand sides of the adaptation laws, with tau_hat = Y_d a_d_hat
+    (+ tau_extra) the compensation being scaled and s the sliding vector
+    (xi over a PID position vendor).
 
-    Returns (w_hat_dot, a_d_hat_dot, w_I_hat_dot)."""
-    w_hat_dot = -Lambda * tau_hat * s                 # eq. (15) / (25)
-    a_d_hat_dot = -Gamma_d @ (Y.T @ s)                # eq. (16)
-    w_I_hat_dot = Lambda_I * q_c_minus_q_r * s        # eq. (17)
-    return w_hat_dot, a_d_hat_dot, w_I_hat_dot
+    PI velocity vendor, eqs. (15)/(25), (16), (17):
+        w_hat' = -Lambda diag(tau_hat) s,  a_d_hat' = -Gamma_d Y^T s,
+        w_I_hat' = Lambda_I diag(q_c - q_r) s.
+    PID position vendor (``sigma`` = int (q_c - q_r) given), eqs. (49)-(52):
+        the same w_hat' and a_d_hat', w_P_hat' = Lambda_P diag(q_c - q_r) xi,
+        w_I_hat' = Lambda_I diag(sigma) xi.
+
+    Returns (w_hat_dot, a_d_hat_dot, w_I_hat_dot, w_P_hat_dot); w_P_hat_dot is
+    zero for a PI vendor."""
+    w_hat_dot = -Lambda * tau_hat * s                 # eq. (15) / (25) / (49)
+    a_d_hat_dot = -Gamma_d @ (Y.T @ s)                # eq. (16) / (50)
+    if sigma is None:
+        return w_hat_dot, a_d_hat_dot, Lambda_I * q_c_minus_q_r * s, np.zeros_like(s)   # eq. (17)
+    return (w_hat_dot, a_d_hat_dot, Lambda_I * sigma * s,                              # eq. (52)
+            Lambda_P * q_c_minus_q_r * s)                                              # eq. (51)
+
+
+def k_c_bound(w_P, w_I):
+    """Right side of condition (58) in terms of the vendor ratios
+    K_P = K_D^-1 K_P = diag(w_P) and K_I = K_D^-1 K_I = diag(w_I):
+    k_c >= 2 k_I / (k_P + sqrt(k_P^2 + 4 k_I k_D)) = 2 w_I / (w_P + sqrt(w_P^2 + 4 w_I))."""
+    w_P, w_I = np.asarray(w_P, float), np.asarray(w_I, float)
+    return 2.0 * w_I / (w_P + np.sqrt(w_P ** 2 + 4.0 * w_I))
 
 
 class DynamicLoop(LeafSystem):
-    """Adaptively scaled dynamic compensation for an inner PI velocity loop.
+    """Adaptively scaled dynamic compensation, for an inner PI velocity loop
+    or an inner PID position loop.
 
     .. pydrake_system::
 
@@ -77,37 +100,58 @@ class DynamicLoop(LeafSystem):
         - q_r_ddot
         - tau_extra (optional)
         output_ports:
-        - velocity_command
+        - command
         - q_c
         - q_r
         - w_hat
         - w_I_hat
+        - w_P_hat
         - a_d_hat
         - tau_hat
 
-    ``tau_hat`` is the compensation Y_d a_d_hat + tau_extra of the last tick
-    (for the sampled-data check T Lambda tau_hat^2 < 2 of shared/FACTS.md
-    section 6).
+    ``q_r_dot``, ``q_r_ddot`` are the kinematic loop's reference velocity and
+    its derivative (q_r', q_r'' of eqs. (8), (22), (39), (60)).
+
+    PI velocity vendor (``vendor="pi_velocity"``): q_r = q_r(0) + int q_r'
+    (eq. (12)), s = q' - q_r', and the velocity command
+    q_c' = q_r' + K_I_hat (q_r - q_c) + diag(w_hat) tau_hat (eqs. (11)/(23)),
+    tau_hat = Y_d(q, q', q_r', q_r'') a_d_hat + tau_extra. ``command`` is the
+    q_c' computed at the last tick, held until the next one.
+
+    PID position vendor (``vendor="pid_position"``, Sec. III-D): the inputs are
+    q_r*' and q_r*'' of eqs. (43), (44) (the reference of the PI case); the
+    block integrates q_r' = q_r*' + K_c (q - q_r) (eq. (45)), uses
+    xi = q' - q_r*', and q_c' = q_r*' + K_P_hat (q_r - q_c)
+    - K_I_hat int (q_c - q_r) + diag(w_hat) tau_hat (eq. (48)). ``command`` is
+    the position command q_c for the end of the current period (what a UR's
+    servoj expects); the vendor interpolates to it.
+
+    ``tau_hat`` is the compensation of the last tick (for the sampled-data
+    check T Lambda tau_hat^2 < 2 of shared/FACTS.md section 6).
 
     Parameters (keyword-only)
     -------------------------
     regressor : DynamicRegressor (Y_d; its ``a_true`` is never read here).
     period : outer period T (s).
-    Lambda, Lambda_I : diagonal gains (scalar or n-vector).
+    Lambda, Lambda_I (and Lambda_P) : diagonal gains (scalar or n-vector).
     Gamma_d : scalar, vector (diagonal) or SPD matrix over the regressor's parameters.
     q0 : initial joint position; q_r(0) = q_c(0) = q0 (so the outer q_c and the
         vendor's integral of q_c' start equal).
-    w0, w_I0, a_d0 : initial estimates (default 0, 1, 0).
-    w_I_floor : projection floor of w_I_hat (Remark 2).
+    w0, w_I0, w_P0, a_d0 : initial estimates (default 0, 1, 1, 0).
+    w_I_floor : projection floor of w_I_hat and w_P_hat (Remark 2).
+    vendor : "pi_velocity" or "pid_position"; K_c : eq. (45) gain (PID only).
     """
 
     def __init__(self, *, regressor, period, Lambda, Gamma_d, Lambda_I, q0,
-                 w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3):
+                 w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
+                 K_c=None, Lambda_P=None, w_P0=1.0):
         super().__init__()
         n, p = regressor.n, regressor.num_params
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive, got {period!r}")
-        self.n, self.p, self.period = n, p, float(period)
+        if vendor not in ("pi_velocity", "pid_position"):
+            raise ValueError(f"vendor must be 'pi_velocity' or 'pid_position', got {vendor!r}")
+        self.n, self.p, self.period, self.vendor = n, p, float(period), vendor
         self._Y = regressor
         self._Lambda = _diag_gain(Lambda, n, "Lambda")
         self._Lambda_I = _diag_gain(Lambda_I, n, "Lambda_I")
@@ -120,17 +164,30 @@ class DynamicLoop(LeafSystem):
             raise ValueError(f"q0 must have {n} entries, got shape {q0.shape}")
         w0 = np.broadcast_to(np.asarray(w0, float), (n,))
         w_I0 = np.maximum(np.broadcast_to(np.asarray(w_I0, float), (n,)), self._w_I_floor)
+        w_P0 = np.maximum(np.broadcast_to(np.asarray(w_P0, float), (n,)), self._w_I_floor)
         a_d0 = np.zeros(p) if a_d0 is None else np.asarray(a_d0, float)
         if a_d0.shape != (p,):
             raise ValueError(f"a_d0 must have {p} entries, got shape {a_d0.shape}")
-        # Discrete state: [q_r, q_c, w_hat, a_d_hat, w_I_hat, q_c_dot (held command)].
+        self._pid = vendor == "pid_position"
+        if self._pid:
+            if K_c is None or Lambda_P is None:
+                raise ValueError("a pid_position dynamic loop needs K_c and Lambda_P")
+            self._K_c = _diag_gain(K_c, n, "K_c")
+            self._Lambda_P = _diag_gain(Lambda_P, n, "Lambda_P")
+            bound = k_c_bound(w_P0, w_I0)
+            if np.any(self._K_c < bound):
+                warnings.warn(f"K_c = {self._K_c.tolist()} violates condition (58) with the "
+                              f"estimated ratios w_P_hat(0), w_I_hat(0): needs K_c >= "
+                              f"{np.round(bound, 4).tolist()}", RuntimeWarning, stacklevel=2)
+        # Discrete state: [q_r, q_c, sigma = int (q_c - q_r), w_hat, a_d_hat, w_I_hat,
+        #                  w_P_hat, q_c_dot (last command velocity), tau_hat].
         self._slices = {}
         k = 0
-        for name, size in (("q_r", n), ("q_c", n), ("w_hat", n), ("a_d_hat", p),
-                           ("w_I_hat", n), ("velocity_command", n), ("tau_hat", n)):
+        for name, size in (("q_r", n), ("q_c", n), ("sigma", n), ("w_hat", n), ("a_d_hat", p),
+                           ("w_I_hat", n), ("w_P_hat", n), ("q_c_dot", n), ("tau_hat", n)):
             self._slices[name] = slice(k, k + size)
             k += size
-        x0 = np.concatenate([q0, q0, w0, a_d0, w_I0, np.zeros(n), np.zeros(n)])
+        x0 = np.concatenate([q0, q0, np.zeros(n), w0, a_d0, w_I0, w_P0, np.zeros(n), np.zeros(n)])
         self._xd = self.DeclareDiscreteState(BasicVector(x0))
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
@@ -138,10 +195,13 @@ class DynamicLoop(LeafSystem):
         self._tau_extra = self.DeclareVectorInputPort("tau_extra", n)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
                                                 update=self._update)
-        for name in ("velocity_command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat"):
+        outputs = {"command": "q_c" if self._pid else "q_c_dot"}
+        outputs.update({name: name for name in ("q_c", "q_r", "w_hat", "w_I_hat", "w_P_hat",
+                                                "a_d_hat", "tau_hat")})
+        for port, name in outputs.items():
             sl = self._slices[name]
             self.DeclareVectorOutputPort(
-                name, sl.stop - sl.start,
+                port, sl.stop - sl.start,
                 lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xd).value()[sl]),
                 prerequisites_of_calc={self.xd_ticket()})
 
@@ -152,32 +212,40 @@ class DynamicLoop(LeafSystem):
 
     def _update(self, context, discrete_state):
         n, T = self.n, self.period
-        x = context.get_discrete_state(self._xd).value()
-        st = self.unpack(x)
+        st = self.unpack(context.get_discrete_state(self._xd).value())
         qv = self._state.Eval(context)
         q, v = qv[:n], qv[n:]
         q_r_dot = self._q_r_dot.Eval(context)
         q_r_ddot = self._q_r_ddot.Eval(context)
-        tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else np.zeros(n)
-        if not (np.all(np.isfinite(qv)) and np.all(np.isfinite(q_r_dot))
-                and np.all(np.isfinite(q_r_ddot)) and np.all(np.isfinite(tau_extra))):
+        tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else 0.0
+        if not np.all(np.isfinite(np.concatenate([qv, q_r_dot, q_r_ddot]) + np.sum(tau_extra))):
             raise DivergedError(context.get_time(), "non-finite measurement or reference")
         Y = self._Y(q, v, q_r_dot, q_r_ddot)
-        s = v - q_r_dot                                                      # eq. (9)
-        w_hat, w_I_hat, a_d_hat = st["w_hat"], st["w_I_hat"], st["a_d_hat"]
-        q_r, q_c = st["q_r"], st["q_c"]
+        s = v - q_r_dot                                   # eq. (9); xi = q' - q_r*' (PID)
+        q_r, q_c, sigma = st["q_r"], st["q_c"], st["sigma"]
+        w_hat, a_d_hat, w_I_hat, w_P_hat = st["w_hat"], st["a_d_hat"], st["w_I_hat"], st["w_P_hat"]
         with np.errstate(over="ignore", invalid="ignore"):   # checked below
             tau_hat = Y @ a_d_hat + tau_extra
-            q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat      # eqs. (11)/(23)
-            w_dot, a_dot, wI_dot = adaptation_rates(
-                Y=Y, tau_hat=tau_hat, s=s, q_c_minus_q_r=q_c - q_r,
-                Lambda=self._Lambda, Gamma_d=self._Gamma_d, Lambda_I=self._Lambda_I)
+            if self._pid:
+                q_c_dot = (q_r_dot + w_P_hat * (q_r - q_c) - w_I_hat * sigma
+                           + w_hat * tau_hat)                                    # eq. (48)
+                q_r_new = q_r + T * (q_r_dot + self._K_c * (q - q_r))            # eq. (45)
+            else:
+                q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat      # eqs. (11)/(23)
+                q_r_new = q_r + T * q_r_dot                                      # eq. (12)
+            w_dot, a_dot, wI_dot, wP_dot = adaptation_rates(
+                Y=Y, tau_hat=tau_hat, s=s, q_c_minus_q_r=q_c - q_r, Lambda=self._Lambda,
+                Gamma_d=self._Gamma_d, Lambda_I=self._Lambda_I,
+                sigma=sigma if self._pid else None, Lambda_P=self._Lambda_P if self._pid else None)
+            floor = self._w_I_floor                                              # projection, Remark 2
             new = np.concatenate([
-                q_r + T * q_r_dot,                                           # eq. (12)
+                q_r_new,
                 q_c + T * q_c_dot,
+                sigma + T * (q_c - q_r),
                 w_hat + T * w_dot,
                 a_d_hat + T * a_dot,
-                np.maximum(w_I_hat + T * wI_dot, self._w_I_floor),           # projection, Remark 2
+                np.maximum(w_I_hat + T * wI_dot, floor),
+                np.maximum(w_P_hat + T * wP_dot, floor) if self._pid else w_P_hat,
                 q_c_dot,
                 tau_hat,
             ])

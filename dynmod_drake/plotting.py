@@ -40,6 +40,7 @@ def plot_run(log, *, title, error_kind, outdir):
     save(fig, "errors.png")
     for key, label, ylabel in (("w_hat", "w", "scale estimate w_hat"),
                                ("w_I_hat", "wI", "estimate w_I_hat"),
+                               ("w_P_hat", "wP", "estimate w_P_hat"),
                                ("a_d_hat", "a", "dynamic parameter estimate a_d_hat"),
                                ("a_k_hat", "ak", "kinematic estimate a_k_hat (m)")):
         if key in log:

@@ -10,13 +10,17 @@ Registered recipes (``Scenario.controller``):
 * ``filter_regulation``, ``observer_regulation``, ``observer_tracking``:
   the task-space loops of Sec. III-A to III-C.
 
-With ``kinematic_baseline: true`` the vendor gets q_r' only.
+With ``kinematic_baseline: true`` the vendor gets q_r' only (or q_r, over a
+PID position vendor). Every recipe runs over either vendor type: with a
+``pid_position`` vendor the dynamic loop takes the form of Sec. III-D
+(eqs. 43-52), e.g. ``taskspace_pid`` is ``filter_regulation`` over a PID
+position vendor and ``joint_pid`` is ``joint_direct`` over one.
 """
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import AffineSystem, LogVectorOutput, ZeroOrderHold
 
 from .dynamic import DivergedError, DynamicLoop
 from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
@@ -114,26 +118,39 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
     g, n = scn.gains, robot.n
     T = g.period
     state = robot.GetOutputPort("state_measured")
-    if scn.kinematic_baseline:
+    pid = scn.robot.vendor.type == "pid_position"
+    if scn.kinematic_baseline and not pid:
+        # the vendor gets q_r' (held over the outer period)
         hold = builder.AddNamedSystem("kinematic_baseline", ZeroOrderHold(T, n))
         builder.Connect(ref.GetOutputPort("q_r_dot"), hold.get_input_port())
         builder.Connect(hold.get_output_port(), robot.GetInputPort("command"))
+    elif scn.kinematic_baseline:
+        # the vendor gets q_r = q(0) + int q_r' (Euler at the outer period; like the
+        # adaptive loop's q_c it is the target for the end of the current period)
+        I = np.eye(n)
+        integrator = builder.AddNamedSystem("kinematic_baseline", AffineSystem(
+            A=I, B=T * I, f0=np.zeros(n), C=I, D=np.zeros((n, n)), y0=np.asarray(scn.q0, float),
+            time_period=T))
+        builder.Connect(ref.GetOutputPort("q_r_dot"), integrator.get_input_port())
+        builder.Connect(integrator.get_output_port(), robot.GetInputPort("command"))
     else:
         # The controller's own model: same file, a separate plant (it reads the
         # structure, never the simulated robot's state or its true parameters).
         regressor = DynamicRegressor(load_plant(scn.robot.model))
+        pid_args = dict(vendor="pid_position", K_c=_per_joint(g.K_c, n, "gains.K_c"),
+                        Lambda_P=g.Lambda_P, w_P0=_per_joint(g.w_P0, n, "gains.w_P0")) if pid else {}
         dyn = builder.AddNamedSystem("dynamic_loop", DynamicLoop(
             regressor=regressor, period=T, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
             Lambda_I=g.Lambda_I, q0=scn.q0, w0=_per_joint(g.w0, n, "gains.w0"),
             w_I0=_per_joint(g.w_I0, n, "gains.w_I0"), w_I_floor=g.w_I_floor,
-            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None))
+            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, **pid_args))
         builder.Connect(state, dyn.GetInputPort("state"))
         builder.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
         builder.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
         if tau_extra is not None:
             builder.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
-        builder.Connect(dyn.GetOutputPort("velocity_command"), robot.GetInputPort("command"))
-        for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat"):
+        builder.Connect(dyn.GetOutputPort("command"), robot.GetInputPort("command"))
+        for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat") + (("w_P_hat",) if pid else ()):
             built.logs[name] = LogVectorOutput(dyn.GetOutputPort(name), builder, T)
         built.controller, built.regressor = dyn, regressor
     monitor = builder.AddNamedSystem("divergence_monitor", DivergenceMonitor(
@@ -149,8 +166,6 @@ def joint_direct(scn):
     """Joint-space direct adaptive outer loop (paper Sec. IV-A) or its
     kinematic baseline."""
     g = scn.gains
-    if scn.robot.vendor.type != "pi_velocity":
-        raise ValueError("joint_direct needs a pi_velocity vendor")
     builder = DiagramBuilder()
     robot = add_robot(builder, scn, g.period)
     ref = builder.AddNamedSystem("kinematic_loop", JointReference(
@@ -177,8 +192,6 @@ def taskspace(scn):
     ``observer_tracking`` (eq. 39, Thm 3)."""
     g = scn.gains
     T = g.period
-    if scn.robot.vendor.type != "pi_velocity":
-        raise ValueError(f"{scn.controller} needs a pi_velocity vendor")
     observer = scn.controller != "filter_regulation"
     if observer and not g.beta > 4.0 * g.gamma / 9.0:
         raise ValueError(f"Theorem 2 needs beta > 4 gamma / 9 (eq. 30); got beta = {g.beta}, "
@@ -240,3 +253,4 @@ RECIPES = {"joint_direct": joint_direct, "filter_regulation": taskspace,
            "observer_regulation": taskspace, "observer_tracking": taskspace}
 ERROR_KIND = {"joint_direct": "joint", "filter_regulation": "task",
               "observer_regulation": "task", "observer_tracking": "task"}
+

@@ -36,7 +36,8 @@ class VendorConfig:
     K_P: List[float] = field(default_factory=lambda: [30.0])   # one value (all joints) or one per joint
     K_I: List[float] = field(default_factory=lambda: [15.0])
     K_D: List[float] = field(default_factory=list)             # pid_position only
-    velocity_reference: str = "difference"   # pid_position: "difference", "interpolate" or "zero"
+    velocity_reference: str = "interpolate"  # pid_position: "interpolate" (servoj-like ramp to the
+                                             # command over command_period), "difference" or "zero"
     command_period: float = 0.0        # pid_position "interpolate": 0 means the outer period
     command_delay_steps: int = 0       # command delay in vendor ticks (default off)
     voltage_limit: List[float] = field(default_factory=list)   # empty: no limit

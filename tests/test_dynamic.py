@@ -44,8 +44,8 @@ def test_two_updates_against_hand_written_laws(arm3, rng):
         q_r, q_c, w, a, wI = (q_r + T * qrd, q_c + T * q_c_dot, w - T * Lam * tau * s,
                               a - T * G * Yd.T @ s, np.maximum(wI + T * LamI * (q_c - q_r) * s, 1e-3))
         out = {name: loop.GetOutputPort(name).Eval(ctx) for name in
-               ("velocity_command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat")}
-        np.testing.assert_allclose(out["velocity_command"], q_c_dot, rtol=1e-12, atol=1e-14)
+               ("command", "q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat")}
+        np.testing.assert_allclose(out["command"], q_c_dot, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(out["tau_hat"], tau, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(out["q_r"], q_r, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(out["q_c"], q_c, rtol=1e-12, atol=1e-14)
@@ -94,5 +94,47 @@ def test_wrong_port_size_names_the_port(arm3):
     ctx = loop.CreateDefaultContext()
     with pytest.raises(Exception, match="q_r_dot"):
         loop.GetInputPort("q_r_dot").FixValue(ctx, np.zeros(4))
-        loop.GetOutputPort("velocity_command").Eval(ctx)
+        loop.GetOutputPort("command").Eval(ctx)
         loop.EvalUniquePeriodicDiscreteUpdate(ctx)
+
+
+def test_pid_mode_update_against_eqs_45_48_to_52(arm3, rng):
+    """Over a PID position vendor (Sec. III-D): q_r' = q_r*' + K_c (q - q_r) (45),
+    q_c' of eq. (48), laws (49)-(52) with xi = q' - q_r*', command = q_c of the
+    end of the period."""
+    Y, loop = make_loop(arm3, vendor="pid_position", K_c=[0.8, 0.7, 0.6], Lambda_P=[100.0, 90.0, 80.0],
+                        w_P0=[1.0, 1.1, 1.2])
+    ctx = loop.CreateDefaultContext()
+    T, Kc = 0.02, np.array([0.8, 0.7, 0.6])
+    Lam, LamI, LamP, G = np.array([0.5, 0.4, 0.3]), np.array([100.0, 90.0, 80.0]), np.array([100.0, 90.0, 80.0]), 0.5
+    q_r = q_c = np.array([0.1, 0.2, 0.3])
+    sigma = np.zeros(3)
+    w, wI, wP = np.array([0.01, 0.02, 0.03]), np.array([1.0, 0.9, 0.8]), np.array([1.0, 1.1, 1.2])
+    a = np.linspace(-1, 1, Y.num_params)
+    for _ in range(3):
+        q, v, qrd, qrdd = rng.normal(size=(4, 3))
+        step(loop, ctx, np.r_[q, v], qrd, qrdd)
+        Yd = Y(q, v, qrd, qrdd)
+        xi = v - qrd
+        tau = Yd @ a
+        q_c_dot = qrd + wP * (q_r - q_c) - wI * sigma + w * tau               # eq. (48)
+        q_r, q_c, sigma, w, a, wI, wP = (
+            q_r + T * (qrd + Kc * (q - q_r)), q_c + T * q_c_dot, sigma + T * (q_c - q_r),
+            w - T * Lam * tau * xi, a - T * G * Yd.T @ xi,
+            np.maximum(wI + T * LamI * sigma * xi, 1e-3), np.maximum(wP + T * LamP * (q_c - q_r) * xi, 1e-3))
+        for name, expected in (("q_r", q_r), ("q_c", q_c), ("command", q_c), ("w_hat", w),
+                               ("a_d_hat", a), ("w_I_hat", wI), ("w_P_hat", wP)):
+            np.testing.assert_allclose(loop.GetOutputPort(name).Eval(ctx), expected, rtol=1e-12,
+                                       atol=1e-14, err_msg=name)
+
+
+def test_k_c_condition_58(arm3):
+    from dynmod_drake.dynamic import k_c_bound
+    # the paper's numbers: K_D = 30, K_P = 15, K_I = 10 -> 0.379
+    assert k_c_bound(15.0 / 30.0, 10.0 / 30.0) == pytest.approx(0.379, abs=5e-4)
+    # with k_P, k_D >= k_I the bound is at most (sqrt(5) - 1) / 2 (Remark 6)
+    assert k_c_bound(1.0, 1.0) == pytest.approx((np.sqrt(5) - 1) / 2)
+    with pytest.warns(RuntimeWarning, match=r"condition \(58\)"):
+        make_loop(arm3, vendor="pid_position", K_c=0.5, Lambda_P=1.0, w_P0=1.0, w_I0=1.0)
+    with pytest.raises(ValueError, match="K_c and Lambda_P"):
+        make_loop(arm3, vendor="pid_position")

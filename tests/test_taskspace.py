@@ -212,3 +212,17 @@ def test_theorem2_sign_error_breaks_V_star_or_V_star_star(law, monkeypatch):
     V_star, V_star_star = _theorem2_run()
     assert (_rise(V_star) > V2_TOLERANCE * V_star[0]
             or _rise(V_star_star) > V2_STAR_STAR_TOLERANCE * abs(V_star_star[0]))
+
+
+def test_taskspace_pid_converges_with_bounded_compensation():
+    """Thm 4: filter-based regulation over a vendor PID position loop."""
+    runs = _runs("taskspace_pid", {"taskspace_pid", "taskspace_pid_kinematic"}, 20.0)
+    r = runs["taskspace_pid"]
+    assert not r.metrics["diverged"]
+    e = _error_norm(r)
+    assert e[-1] < 1e-3 * e[0]
+    d = np.abs(r.log["q_c"] - r.log["q_r"])
+    t = r.log["t"]
+    assert d[t > 10].max() <= d[t <= 10].max()                        # q_c - q_r stays bounded
+    assert np.all(r.log["w_P_hat"] > 0) and np.all(r.log["w_I_hat"] > 0)
+    assert not r.metrics["warnings"]                                  # K_c passes eq. (58)

@@ -1,0 +1,49 @@
+name: taskspace_pid
+figures: "Thm 4 (no figure)"
+description: >-
+  Filter-based task-space regulation over a vendor PID position loop (Sec. III-D, eqs. 42-52,
+  Thm 4): task errors, w_hat, w_P_hat, w_I_hat.
+controller: filter_regulation
+kinematics: arm3
+duration: 30.0
+q0: [0.5235987755982988, 1.0471975511965976, -2.6179938779914944]   # [pi/6, pi/3, -5 pi/6]
+divergence_limit: 5.0      # m
+robot:
+  model: models/arm3.sdf
+  task_frame: tool_tip
+  motor_gain: [60.0, 30.0, 10.0]
+  vendor:   # the PID position vendor of the paper's Sec. V-D; servoj-like interpolation
+    type: pid_position
+    period: 0.0005
+    K_D: [30.0]
+    K_P: [15.0]
+    K_I: [10.0]
+    velocity_reference: interpolate   # ramp to each position command over the outer period
+desired:   # constant x_d = [-1.0, 2.0, 0.8]
+  bias: [-1.0, 2.0, 0.8]
+gains:     # the paper's (Sec. V-A)
+  period: 0.02
+  K1: [60.0]
+  K2: [2.0]
+  alpha: 2.0
+  Gamma_k: [20.0]
+  Lambda: [0.001]
+  Gamma_d: [0.006]
+  Lambda_I: [50.0]     # Sec. V-D
+  Lambda_P: [100.0]    # Sec. V-D
+  K_c: [0.8]           # eq. (58): >= 0.379 with the true ratios, >= 0.618 with w_P_hat(0) = w_I_hat(0) = 1
+  w_P0: [1.0]
+  a_k0: [3.0, 5.0, 2.0]
+  w0: [0.0]
+  w_I0: [1.0]
+  a_k_min: [0.3, 0.3, 0.3]   # box of physically possible lengths (m), Remark 2's projection
+  a_k_max: [6.0, 6.0, 4.0]
+retuned:   # for the main run at the paper's 20 ms
+  K2: [0.5]
+  reason: >-
+    With the paper's K2 = 2 the sampled kinematic loop alone (filter eq. 7 with q' ~ q_r' = -K2 y)
+    is unstable at T = 20 ms: its continuous poles solve s^2 + K1 s + K1 K2 lambda = 0 with
+    lambda = lambda_max(J_hat J^T), about 67 at q(0) with a_k_hat(0) = [3, 5, 2], and forward
+    Euler keeps them inside the unit circle only while T K2 lambda < 1 (K2 < 0.75). K2 = 0.5.
+    The dynamic-loop gains (Lambda = 0.001, Gamma_d = 0.006) are the paper's.
+fast_period: 0.002
