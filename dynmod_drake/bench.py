@@ -74,7 +74,7 @@ def time_scenario(scn):
     # times (same period, offset 0); AdvanceTo(t_end) also publishes at t_end
     # but leaves the discrete update due at t_end to the next step, so the
     # ticks are the logged samples strictly before t_end.
-    times = built.logs["q_c"].FindLog(sim.get_context()).sample_times()
+    times = built.recorder.log()["t"]
     ticks = int(np.count_nonzero(times < sim.get_context().get_time()))
     return wall, steps, ticks
 

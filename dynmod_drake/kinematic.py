@@ -39,7 +39,7 @@ class JointReference(LeafSystem):
             raise ValueError(f"the desired trajectory has {trajectory.size} joints, the robot {n}")
         self.n = n
         self._alpha_bar = float(alpha_bar)
-        self._trajectory = trajectory
+        self._trajectory = trajectory.compiled()
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self.DeclareVectorOutputPort("q_r_dot", n, self._calc_q_r_dot)
         self.DeclareVectorOutputPort("q_r_ddot", n, self._calc_q_r_ddot)
@@ -172,7 +172,7 @@ class _TaskReference(LeafSystem):
         super().__init__()
         if trajectory.size != 3:
             raise ValueError(f"the desired task trajectory must have 3 coordinates, got {trajectory.size}")
-        self._kin, self.n, self._trajectory = kinematics, n, trajectory
+        self._kin, self.n, self._trajectory = kinematics, n, trajectory.compiled()
         p = kinematics.num_params
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._x = self.DeclareVectorInputPort("x", 3)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import AffineSystem, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import AffineSystem, ZeroOrderHold
 
 from .dynamic import DivergedError, DynamicLoop
 from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
@@ -32,37 +32,56 @@ from .regressors import DynamicRegressor
 from .robot import ClosedArchitectureRobot
 
 
-class DivergenceMonitor(LeafSystem):
-    """Stops a run (raises DivergedError) when the tracking error is not
-    finite or its norm exceeds ``limit``; checked every ``period``.
+class Recorder(LeafSystem):
+    """Records named signals at the outer ticks and stops a run (raises
+    DivergedError) when the tracking error is not finite or its norm exceeds
+    ``limit``. One system for all logging, since every extra system costs
+    time at each integrator step.
 
     .. pydrake_system::
 
-        name: DivergenceMonitor
+        name: Recorder
         input_ports:
-        - error
+        - <one per recorded signal, e.g. error, state, q_c, w_hat>
+
+    The samples at t_j are taken before the blocks' updates at t_j (Drake
+    publishes before the discrete updates of the same time). They are kept in
+    the system itself: build a new diagram for each simulation.
     """
 
-    def __init__(self, *, size, period, limit):
+    def __init__(self, *, signals, period, limit, error="error"):
         super().__init__()
         self._limit = float(limit)
-        self._error = self.DeclareVectorInputPort("error", size)
-        self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=0.0, publish=self._check)
+        self._ports = {name: self.DeclareVectorInputPort(name, size) for name, size in signals.items()}
+        self._error = self._ports[error]
+        self.times, self.samples = [], {name: [] for name in signals}
+        self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=0.0, publish=self._record)
 
-    def _check(self, context):
-        e = self._error.Eval(context)
+    def _record(self, context):
+        self.times.append(context.get_time())
+        for name, port in self._ports.items():
+            self.samples[name].append(port.Eval(context).copy())
+        e = self.samples["error"][-1] if "error" in self.samples else self._error.Eval(context)
         if not np.all(np.isfinite(e)):
             raise DivergedError(context.get_time(), "non-finite tracking error")
         if np.linalg.norm(e) > self._limit:
             raise DivergedError(context.get_time(),
                                 f"|error| = {np.linalg.norm(e):.3g} > limit {self._limit:g}")
 
+    def log(self):
+        """The recorded signals as arrays (one row per tick) and "t"."""
+        k = len(self.times)
+        out = {name: np.array(rows[:k]).reshape(k, -1) for name, rows in self.samples.items()}
+        out["t"] = np.array(self.times)
+        return out
+
 
 @dataclass
 class Built:
     diagram: object
     robot: ClosedArchitectureRobot
-    logs: dict = field(default_factory=dict)      # name -> VectorLogSink
+    logs: dict = field(default_factory=dict)      # name -> output port to record
+    recorder: object = None
     controller: object = None                     # the DynamicLoop, if any
     regressor: object = None
     period: float = 0.0
@@ -97,14 +116,17 @@ def vendor_arguments(cfg, n, outer_period):
     return args
 
 
-def add_robot(builder, scn, outer_period):
-    """Add the closed-architecture robot of a scenario to ``builder``."""
+def add_robot(builder, scn, outer_period, *, task_sensor=False):
+    """Add the closed-architecture robot of a scenario to ``builder``; with
+    ``task_sensor`` it carries the task-space sensor (x_measured) of the
+    scenario's task frame (left out otherwise: every system in the diagram
+    costs time at each integrator step)."""
     plant = load_plant(scn.robot.model)
     n = plant.num_velocities()
     robot = ClosedArchitectureRobot(
         plant, motor_gain=_per_joint(scn.robot.motor_gain, n, "robot.motor_gain"),
         vendor=vendor_arguments(scn.robot.vendor, n, outer_period),
-        task_frame=scn.robot.task_frame or None)
+        task_frame=(scn.robot.task_frame or None) if task_sensor else None)
     builder.AddNamedSystem("robot", robot)
     if len(scn.q0) != n:
         raise ValueError(f"q0 must have {n} entries for {scn.robot.model}, got {len(scn.q0)}")
@@ -151,13 +173,15 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
             builder.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
         builder.Connect(dyn.GetOutputPort("command"), robot.GetInputPort("command"))
         for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat") + (("w_P_hat",) if pid else ()):
-            built.logs[name] = LogVectorOutput(dyn.GetOutputPort(name), builder, T)
+            built.logs[name] = dyn.GetOutputPort(name)
         built.controller, built.regressor = dyn, regressor
-    monitor = builder.AddNamedSystem("divergence_monitor", DivergenceMonitor(
-        size=error_port.size(), period=T, limit=scn.divergence_limit))
-    builder.Connect(error_port, monitor.get_input_port())
-    built.logs["error"] = LogVectorOutput(error_port, builder, T)
-    built.logs["state"] = LogVectorOutput(state, builder, T)
+    built.logs["error"] = error_port
+    built.logs["state"] = state
+    built.recorder = builder.AddNamedSystem("recorder", Recorder(
+        signals={name: port.size() for name, port in built.logs.items()}, period=T,
+        limit=scn.divergence_limit))
+    for name, port in built.logs.items():
+        builder.Connect(port, built.recorder.GetInputPort(name))
     built.diagram = builder.Build()
     return built
 
@@ -172,7 +196,7 @@ def joint_direct(scn):
         n=robot.n, alpha_bar=g.alpha_bar, trajectory=scn.desired))
     builder.Connect(robot.GetOutputPort("state_measured"), ref.GetInputPort("state"))
     built = Built(diagram=None, robot=robot, period=g.period)
-    built.logs["q_d"] = LogVectorOutput(ref.GetOutputPort("q_d"), builder, g.period)
+    built.logs["q_d"] = ref.GetOutputPort("q_d")
     return _outer_loop(builder, scn, robot, ref, ref.GetOutputPort("error"), built)
 
 
@@ -197,7 +221,7 @@ def taskspace(scn):
         raise ValueError(f"Theorem 2 needs beta > 4 gamma / 9 (eq. 30); got beta = {g.beta}, "
                          f"gamma = {g.gamma} (4 gamma / 9 = {4 * g.gamma / 9:.4g})")
     builder = DiagramBuilder()
-    robot = add_robot(builder, scn, T)
+    robot = add_robot(builder, scn, T, task_sensor=True)
     n = robot.n
     state, x = robot.GetOutputPort("state_measured"), robot.GetOutputPort("x_measured")
     kin = _kinematics(scn)
@@ -221,7 +245,7 @@ def taskspace(scn):
         builder.Connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
         builder.Connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
         builder.Connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
-        built.logs["a_k_hat"] = LogVectorOutput(aj.GetOutputPort("a_k_hat"), builder, T)
+        built.logs["a_k_hat"] = aj.GetOutputPort("a_k_hat")
     a_k0 = np.asarray(g.a_k0, float) if kin.num_params else None
     if observer:
         obs = builder.AddNamedSystem("observer", TaskSpaceObserver(
@@ -235,17 +259,17 @@ def taskspace(scn):
         builder.Connect(obs.GetOutputPort("x_o_dot"), ref.GetInputPort("x_o_dot"))
         if kin.num_params:
             builder.Connect(obs.GetOutputPort("x_o"), aj.GetInputPort("x_o"))
-        built.logs["x_o"] = LogVectorOutput(obs.GetOutputPort("x_o"), builder, T)
+        built.logs["x_o"] = obs.GetOutputPort("x_o")
         tau_extra = None
     else:
         filt = builder.AddNamedSystem("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, period=T))
         builder.Connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
         builder.Connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
         builder.Connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))
-        built.logs["y"] = LogVectorOutput(filt.GetOutputPort("y"), builder, T)
+        built.logs["y"] = filt.GetOutputPort("y")
         tau_extra = ref.GetOutputPort("tau_extra")
-    built.logs["x"] = LogVectorOutput(x, builder, T)
-    built.logs["x_d"] = LogVectorOutput(ref.GetOutputPort("x_d"), builder, T)
+    built.logs["x"] = x
+    built.logs["x_d"] = ref.GetOutputPort("x_d")
     return _outer_loop(builder, scn, robot, ref, ref.GetOutputPort("error"), built, tau_extra)
 
 

@@ -41,14 +41,9 @@ def make_simulator(scn, built):
     return sim
 
 
-def collect_logs(built, context):
-    """Logged signals as arrays with one row per outer tick."""
-    logs = {name: sink.FindLog(context) for name, sink in built.logs.items()}
-    # A run stopped inside a publish event may leave one logger a sample ahead.
-    k = min(data.num_samples() for data in logs.values())
-    log = {name: data.data()[:, :k].T.copy() for name, data in logs.items()}
-    log["t"] = next(iter(logs.values())).sample_times()[:k].copy()
-    return log
+def collect_logs(built, context=None):
+    """Recorded signals as arrays with one row per outer tick, and "t"."""
+    return built.recorder.log()
 
 
 def run(scn):

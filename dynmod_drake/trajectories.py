@@ -37,7 +37,17 @@ class Sinusoid:
 
     def __call__(self, t):
         """Return (y_d, y_d', y_d'') at time t."""
+        return self.compiled()(t)
+
+    def compiled(self):
+        """A fast callable t -> (y_d, y_d', y_d'') with the arrays built once
+        (the fields must not change afterwards)."""
         b, a, ph = self._arrays()
-        w = self.omega
-        arg = w * t + ph
-        return b + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg)
+        w = float(self.omega)
+        a_w, a_ww = a * w, a * w * w
+
+        def sample(t):
+            arg = w * t + ph
+            sin = np.sin(arg)
+            return b + a * sin, a_w * np.cos(arg), -a_ww * sin
+        return sample
