@@ -25,6 +25,8 @@ import warnings
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from .composite import momentum_split
+
 
 class DivergedError(RuntimeError):
     """Raised inside a simulation when a run has diverged (non-finite values or
@@ -57,7 +59,7 @@ def _spd_gain(value, size, name):
 
 
 def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
-                     sigma=None, Lambda_P=None):
+                     sigma=None, Lambda_P=None, composite=None):
     """Right-hand sides of the adaptation laws, with tau_hat = Y_d a_d_hat
     (+ tau_extra) the compensation being scaled and s the sliding vector
     (xi over a PID position vendor).
@@ -69,8 +71,19 @@ def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
         the same w_hat' and a_d_hat', w_P_hat' = Lambda_P diag(q_c - q_r) xi,
         w_I_hat' = Lambda_I diag(sigma) xi.
 
+    Composite adaptation, eqs. (65)-(67) (PI vendor): ``composite`` =
+    (gamma0, Y_f a_d_hat, Y_f, h_f, e_f) adds the prediction-error terms
+        w_hat': -Lambda gamma0 diag(Y_f a_d_hat) e_f, a_d_hat': -Gamma_d gamma0 Y_f^T e_f,
+        w_I_hat': -Lambda_I gamma0 diag(h_f) e_f.
+
     Returns (w_hat_dot, a_d_hat_dot, w_I_hat_dot, w_P_hat_dot); w_P_hat_dot is
     zero for a PI vendor."""
+    if composite is not None:
+        gamma0, Yf_a, Y_f, h_f, e_f = composite
+        return (-Lambda * (tau_hat * s + gamma0 * Yf_a * e_f),                    # eq. (65)
+                -Gamma_d @ (Y.T @ s + gamma0 * (Y_f.T @ e_f)),                      # eq. (66)
+                Lambda_I * (q_c_minus_q_r * s - gamma0 * h_f * e_f),                # eq. (67)
+                np.zeros_like(s))
     w_hat_dot = -Lambda * tau_hat * s                 # eq. (15) / (25) / (49)
     a_d_hat_dot = -Gamma_d @ (Y.T @ s)                # eq. (16) / (50)
     if sigma is None:
@@ -144,7 +157,7 @@ class DynamicLoop(LeafSystem):
 
     def __init__(self, *, regressor, period, Lambda, Gamma_d, Lambda_I, q0,
                  w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
-                 K_c=None, Lambda_P=None, w_P0=1.0):
+                 K_c=None, Lambda_P=None, w_P0=1.0, composite=None):
         super().__init__()
         n, p = regressor.n, regressor.num_params
         if not (np.isfinite(period) and period > 0):
@@ -189,6 +202,40 @@ class DynamicLoop(LeafSystem):
             k += size
         x0 = np.concatenate([q0, q0, np.zeros(n), w0, a_d0, w_I0, w_P0, np.zeros(n), np.zeros(n)])
         self._xd = self.DeclareDiscreteState(BasicVector(x0))
+        self._composite = composite
+        if composite is not None:
+            if self._pid:
+                raise ValueError("composite adaptation is defined for a PI velocity vendor (Sec. IV-B)")
+            if not (composite.gamma0 > 0 and composite.lambda_f > 0):
+                raise ValueError("composite adaptation needs gamma0 > 0 and lambda_f > 0")
+            # Second state group: filters Z_p = F[Y_p], Z_r = F[Y_r], u_f*, h_f, and the
+            # (CF: time-varying) gains Lambda, Lambda_I, Gamma_d.
+            self._cslices, k = {}, 0
+            for name, size in (("Z_p", n * p), ("Z_r", n * p), ("u_f", n), ("h_f", n),
+                               ("Lambda", n), ("Lambda_I", n), ("Gamma_d", p * p)):
+                self._cslices[name] = slice(k, k + size)
+                k += size
+            if composite.cf:
+                self._bars = (_diag_gain(composite.Lambda_bar, n, "Lambda_bar"),
+                              _diag_gain(composite.Lambda_I_bar, n, "Lambda_I_bar"),
+                              _spd_gain(composite.Gamma_bar, p, "Gamma_bar"))
+                if (np.any(self._Lambda > self._bars[0]) or np.any(self._Lambda_I > self._bars[1])
+                        or np.any(np.linalg.eigvalsh(self._bars[2] - self._Gamma_d) < -1e-12)):
+                    raise ValueError("CF composite: the initial gains must not exceed their upper bounds")
+            c0 = np.concatenate([np.zeros(2 * n * p + 2 * n), self._Lambda, self._Lambda_I,
+                                 self._Gamma_d.ravel()])
+            self._xc = self.DeclareDiscreteState(BasicVector(c0))
+            for name in ("Lambda", "Lambda_I"):
+                sl = self._cslices[name]
+                self.DeclareVectorOutputPort(
+                    f"{name}_gain", n,
+                    lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xc).value()[sl]),
+                    prerequisites_of_calc={self.xd_ticket()})
+            sl = self._cslices["Gamma_d"]
+            self.DeclareVectorOutputPort(
+                "Gamma_d_gain", p * p,
+                lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xc).value()[sl]),
+                prerequisites_of_calc={self.xd_ticket()})
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
         self._q_r_ddot = self.DeclareVectorInputPort("q_r_ddot", n)
@@ -224,6 +271,20 @@ class DynamicLoop(LeafSystem):
         s = v - q_r_dot                                   # eq. (9); xi = q' - q_r*' (PID)
         q_r, q_c, sigma = st["q_r"], st["q_c"], st["sigma"]
         w_hat, a_d_hat, w_I_hat, w_P_hat = st["w_hat"], st["a_d_hat"], st["w_I_hat"], st["w_P_hat"]
+        Lambda, Lambda_I, Gamma_d = self._Lambda, self._Lambda_I, self._Gamma_d
+        composite_terms = None
+        if self._composite is not None:
+            xc = context.get_discrete_state(self._xc).value()
+            cs = {name: xc[sl] for name, sl in self._cslices.items()}
+            Lambda, Lambda_I = cs["Lambda"], cs["Lambda_I"]
+            Gamma_d = cs["Gamma_d"].reshape(self.p, self.p)
+            lam_f, gamma0 = self._composite.lambda_f, self._composite.gamma0
+            Y_p, Y_r = momentum_split(self._Y, q, v)
+            Z_p, Z_r = cs["Z_p"].reshape(n, self.p), cs["Z_r"].reshape(n, self.p)
+            Y_f = lam_f * (Y_p - Z_p) + Z_r                                       # Y_f = F[Y_d(q, q', q', q'')]
+            Yf_a = Y_f @ a_d_hat
+            e_f = w_hat * Yf_a + cs["h_f"] * w_I_hat - cs["u_f"]                  # eq. (64)
+            composite_terms = (gamma0, Yf_a, Y_f, cs["h_f"], e_f)
         with np.errstate(over="ignore", invalid="ignore"):   # checked below
             tau_hat = Y @ a_d_hat + tau_extra
             if self._pid:
@@ -234,9 +295,9 @@ class DynamicLoop(LeafSystem):
                 q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat      # eqs. (11)/(23)
                 q_r_new = q_r + T * q_r_dot                                      # eq. (12)
             w_dot, a_dot, wI_dot, wP_dot = adaptation_rates(
-                Y=Y, tau_hat=tau_hat, s=s, q_c_minus_q_r=q_c - q_r, Lambda=self._Lambda,
-                Gamma_d=self._Gamma_d, Lambda_I=self._Lambda_I,
-                sigma=sigma if self._pid else None, Lambda_P=self._Lambda_P if self._pid else None)
+                Y=Y, tau_hat=tau_hat, s=s, q_c_minus_q_r=q_c - q_r, Lambda=Lambda,
+                Gamma_d=Gamma_d, Lambda_I=Lambda_I, sigma=sigma if self._pid else None,
+                Lambda_P=self._Lambda_P if self._pid else None, composite=composite_terms)
             floor = self._w_I_floor                                              # projection, Remark 2
             new = np.concatenate([
                 q_r_new,
@@ -252,3 +313,37 @@ class DynamicLoop(LeafSystem):
         if not np.all(np.isfinite(new)):
             raise DivergedError(context.get_time(), "non-finite controller state")
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
+        if composite_terms is not None:
+            discrete_state.get_mutable_vector(self._xc).SetFromVector(self._composite_update(
+                cs, Y_p=Y_p, Y_r=Y_r, Y_f=Y_f, Yf_a=Yf_a, u=-(v - st["q_c_dot"]), h=q - q_c,
+                Lambda=Lambda, Lambda_I=Lambda_I, Gamma_d=Gamma_d, context=context))
+
+    def _composite_update(self, cs, *, Y_p, Y_r, Y_f, Yf_a, u, h, Lambda, Lambda_I, Gamma_d, context):
+        """Euler step of the filters (F = lambda_f / (p + lambda_f)) and, for CF,
+        of the gain laws after eq. (70). u = -(q' - q_c') is the input of u_f*,
+        h = q - q_c that of h_f (q_c' the command applied over the last period)."""
+        T, c = self.period, self._composite
+        lam_f, gamma0 = c.lambda_f, c.gamma0
+        parts = [cs["Z_p"] + T * lam_f * (Y_p.ravel() - cs["Z_p"]),
+                 cs["Z_r"] + T * lam_f * (Y_r.ravel() - cs["Z_r"]),
+                 cs["u_f"] + T * lam_f * (u - cs["u_f"]),
+                 cs["h_f"] + T * lam_f * (h - cs["h_f"])]
+        if c.cf:
+            L_bar, LI_bar, G_bar = self._bars
+            h_f = cs["h_f"]
+            Lambda = Lambda + T * (c.lambda1 * (Lambda - Lambda ** 2 / L_bar) - gamma0 * Lambda ** 2 * Yf_a ** 2)
+            Lambda_I = Lambda_I + T * (c.lambda3 * (Lambda_I - Lambda_I ** 2 / LI_bar)
+                                       - gamma0 * Lambda_I ** 2 * h_f ** 2)
+            Gamma_d = Gamma_d + T * (c.lambda2 * (Gamma_d - Gamma_d @ np.linalg.solve(G_bar, Gamma_d))
+                                     - gamma0 * Gamma_d @ Y_f.T @ Y_f @ Gamma_d)
+            # Euler can leave the set 0 < gain <= bound that the continuous laws keep:
+            # project back (diagonal gains: clip; Gamma_d: clip its eigenvalues).
+            floor = 1e-9
+            Lambda, Lambda_I = np.clip(Lambda, floor, L_bar), np.clip(Lambda_I, floor, LI_bar)
+            Gamma_d = 0.5 * (Gamma_d + Gamma_d.T)
+            lam, V = np.linalg.eigh(Gamma_d)
+            Gamma_d = (V * np.clip(lam, floor, np.linalg.eigvalsh(G_bar).max())) @ V.T
+        new = np.concatenate(parts + [Lambda, Lambda_I, Gamma_d.ravel()])
+        if not np.all(np.isfinite(new)):
+            raise DivergedError(context.get_time(), "non-finite composite-adaptation state")
+        return new

@@ -32,6 +32,7 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
 
     t_end = float(sim_seconds)
     last = t_ok >= t_end - 5.0 - 1e-9
+    last10 = t_ok >= t_end - 10.0 - 1e-9
     m = {
         "error_kind": error_kind,
         "units": UNITS[error_kind],
@@ -40,6 +41,7 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
         "max_error_first_5s": window_max(0.0, 5.0),
         "rms_error": _finite_or_none(np.sqrt(np.mean(n_ok ** 2))) if n_ok.size else None,
         "rms_error_last_5s": _finite_or_none(np.sqrt(np.mean(n_ok[last] ** 2))) if np.any(last) else None,
+        "rms_error_last_10s": _finite_or_none(np.sqrt(np.mean(n_ok[last10] ** 2))) if np.any(last10) else None,
         "sim_seconds": t_end,
         "duration": float(duration),
         "wall_seconds": float(wall_seconds),
@@ -56,4 +58,6 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
             x = np.asarray(log[name])
             x = x[np.all(np.isfinite(x), axis=1)]
             m[f"max_abs_{name}"] = _finite_or_none(np.abs(x).max()) if x.size else None
+            # total variation (sum of |increments|, all entries): how much an estimate wanders
+            m[f"total_variation_{name}"] = _finite_or_none(np.abs(np.diff(x, axis=0)).sum()) if len(x) > 1 else None
     return m

@@ -7,6 +7,9 @@ Registered recipes (``Scenario.controller``):
 
 * ``joint_direct``: joint-space direct adaptive control, Sec. IV-A
   (eq. (60) with (23), (12), (25), (16), (17));
+* ``joint_composite``, ``joint_composite_cf``: the same with composite
+  adaptation (eqs. 61-67) and CF composite adaptation with time-varying gains
+  (after eq. 70), Sec. IV-B;
 * ``filter_regulation``, ``observer_regulation``, ``observer_tracking``:
   the task-space loops of Sec. III-A to III-C.
 
@@ -22,6 +25,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import AffineSystem, ZeroOrderHold
 
+from .composite import Composite
 from .dynamic import DivergedError, DynamicLoop
 from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
                         ObserverReference)
@@ -161,6 +165,11 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
         regressor = DynamicRegressor(load_plant(scn.robot.model))
         pid_args = dict(vendor="pid_position", K_c=_per_joint(g.K_c, n, "gains.K_c"),
                         Lambda_P=g.Lambda_P, w_P0=_per_joint(g.w_P0, n, "gains.w_P0")) if pid else {}
+        if scn.controller in ("joint_composite", "joint_composite_cf"):
+            pid_args["composite"] = Composite(
+                gamma0=g.gamma0, lambda_f=g.lambda_f, cf=scn.controller == "joint_composite_cf",
+                lambda1=g.lambda1, lambda2=g.lambda2, lambda3=g.lambda3, Lambda_bar=g.Lambda_bar,
+                Gamma_bar=g.Gamma_bar, Lambda_I_bar=g.Lambda_I_bar)
         dyn = builder.AddNamedSystem("dynamic_loop", DynamicLoop(
             regressor=regressor, period=T, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
             Lambda_I=g.Lambda_I, q0=scn.q0, w0=_per_joint(g.w0, n, "gains.w0"),
@@ -174,6 +183,9 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
         builder.Connect(dyn.GetOutputPort("command"), robot.GetInputPort("command"))
         for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat") + (("w_P_hat",) if pid else ()):
             built.logs[name] = dyn.GetOutputPort(name)
+        if scn.controller == "joint_composite_cf":
+            for name in ("Lambda_gain", "Lambda_I_gain", "Gamma_d_gain"):
+                built.logs[name] = dyn.GetOutputPort(name)
         built.controller, built.regressor = dyn, regressor
     built.logs["error"] = error_port
     built.logs["state"] = state
@@ -273,8 +285,10 @@ def taskspace(scn):
     return _outer_loop(builder, scn, robot, ref, ref.GetOutputPort("error"), built, tau_extra)
 
 
-RECIPES = {"joint_direct": joint_direct, "filter_regulation": taskspace,
+RECIPES = {"joint_direct": joint_direct, "joint_composite": joint_direct,
+           "joint_composite_cf": joint_direct, "filter_regulation": taskspace,
            "observer_regulation": taskspace, "observer_tracking": taskspace}
-ERROR_KIND = {"joint_direct": "joint", "filter_regulation": "task",
+ERROR_KIND = {"joint_direct": "joint", "joint_composite": "joint", "joint_composite_cf": "joint",
+              "filter_regulation": "task",
               "observer_regulation": "task", "observer_tracking": "task"}
 

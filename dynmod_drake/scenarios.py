@@ -70,6 +70,15 @@ class Gains:
     w_I_floor: float = 1e-3            # projection floor of w_I_hat, w_P_hat (Remark 2)
     # joint-space kinematic loop
     alpha_bar: float = 2.0             # eq. (60)
+    # composite adaptation (controllers joint_composite, joint_composite_cf; Sec. IV-B)
+    gamma0: float = 0.3                # weight of the prediction error, eqs. (65)-(67)
+    lambda_f: float = 1.0              # filter F = lambda_f / (p + lambda_f)
+    lambda1: float = 0.1               # CF forgetting factors of Lambda, Gamma_d, Lambda_I
+    lambda2: float = 0.1
+    lambda3: float = 0.1
+    Lambda_bar: float = 1.0            # CF upper bounds (times the identity)
+    Gamma_bar: float = 1.0
+    Lambda_I_bar: float = 200.0
     # task-space kinematic loops
     K1: List[float] = field(default_factory=lambda: [60.0])         # filter, eq. (7)
     K2: List[float] = field(default_factory=lambda: [2.0])          # eq. (8)

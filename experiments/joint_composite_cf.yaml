@@ -1,0 +1,51 @@
+# Composite adaptation (paper Sec. IV-B and V-C): joint_direct with the laws (65)-(67)
+# (and, for joint_composite_cf, the time-varying gains after eq. (70)).
+name: joint_composite_cf
+figures: "Sec. IV-B (no figure)"
+description: >-
+  CF composite adaptation with time-varying gains Lambda, Gamma_d, Lambda_I (after eq. 70), forgetting factors 0.1 and upper bounds as listed.
+controller: joint_composite_cf
+duration: 20.0
+q0: [0.0, 0.0, 0.0]
+robot:
+  model: models/arm3.sdf
+  task_frame: tool_tip
+  motor_gain: [60.0, 30.0, 10.0]
+  vendor:
+    type: pi_velocity
+    period: 0.0005
+    K_P: [30.0]
+    K_I: [15.0]
+desired:   # q_d = 36 [1 - cos(pi t), sin(pi t), sin(pi t)] deg
+  bias: [36.0, 0.0, 0.0]
+  amplitude: [36.0, 36.0, 36.0]
+  omega: 3.141592653589793
+  phase: [-1.5707963267948966, 0.0, 0.0]
+  degrees: true
+gains:     # the paper's
+  period: 0.02
+  alpha_bar: 2.0
+  Lambda: [0.5]
+  Gamma_d: [0.5]
+  Lambda_I: [100.0]
+  w0: [0.0]
+  w_I0: [1.0]
+  gamma0: 0.3        # the paper's
+  lambda_f: 1.0
+  lambda1: 0.1      # CF: forgetting factors and upper bounds (not in the paper; ours)
+  lambda2: 0.1
+  lambda3: 0.1
+  Lambda_bar: 1.0    # >= Lambda(0) of every run
+  Gamma_bar: 1.0     # >= Gamma_d(0)
+  Lambda_I_bar: 200.0
+retuned:   # for the main run at the paper's 20 ms outer period
+  Lambda: [0.01]
+  Lambda_bar: 0.01   # the CF law lets Lambda grow to its bound: keep the bound sampled-data stable
+  reason: >-
+    At T = 20 ms the paper's Lambda = 0.5 diverges within 0.15 s: the Euler-sampled
+    w_hat law is a gradient loop of rate Lambda (Y_d a_d_hat)_i^2 and needs
+    T Lambda (Y_d a_d_hat)_i^2 < 2 (shared/FACTS.md section 6), while the compensation
+    reaches tens of N m. Lambda = 0.01 (50x smaller, Gamma_d unchanged) keeps the index
+    well below 2. With w_hat(0) = a_d_hat(0) = 0 the runs depend on Lambda Gamma_d^2 only,
+    so reducing Gamma_d instead is equivalent.
+fast_period: 0.002
