@@ -153,11 +153,13 @@ class DynamicLoop(LeafSystem):
     w0, w_I0, w_P0, a_d0 : initial estimates (default 0, 1, 1, 0).
     w_I_floor : projection floor of w_I_hat and w_P_hat (Remark 2).
     vendor : "pi_velocity" or "pid_position"; K_c : eq. (45) gain (PID only).
+    schedule : a TickSchedule (default: exactly periodic at ``period``); with
+        jitter each Euler step spans the actual interval to the next tick.
     """
 
     def __init__(self, *, regressor, period, Lambda, Gamma_d, Lambda_I, q0,
                  w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
-                 K_c=None, Lambda_P=None, w_P0=1.0, composite=None):
+                 K_c=None, Lambda_P=None, w_P0=1.0, composite=None, schedule=None):
         super().__init__()
         n, p = regressor.n, regressor.num_params
         if not (np.isfinite(period) and period > 0):
@@ -240,8 +242,10 @@ class DynamicLoop(LeafSystem):
         self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
         self._q_r_ddot = self.DeclareVectorInputPort("q_r_ddot", n)
         self._tau_extra = self.DeclareVectorInputPort("tau_extra", n)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period, offset_sec=0.0,
-                                                update=self._update)
+        self._schedule = schedule
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=schedule.event_period if schedule else self.period, offset_sec=0.0,
+            update=self._update)
         outputs = {"command": "q_c" if self._pid else "q_c_dot"}
         outputs.update({name: name for name in ("q_c", "q_r", "w_hat", "w_I_hat", "w_P_hat",
                                                 "a_d_hat", "tau_hat")})
@@ -259,6 +263,10 @@ class DynamicLoop(LeafSystem):
 
     def _update(self, context, discrete_state):
         n, T = self.n, self.period
+        if self._schedule is not None:
+            T = self._schedule.step_at(context.get_time())
+            if T is None:
+                return                         # not a tick: the state is held
         st = self.unpack(context.get_discrete_state(self._xd).value())
         qv = self._state.Eval(context)
         q, v = qv[:n], qv[n:]
@@ -316,13 +324,13 @@ class DynamicLoop(LeafSystem):
         if composite_terms is not None:
             discrete_state.get_mutable_vector(self._xc).SetFromVector(self._composite_update(
                 cs, Y_p=Y_p, Y_r=Y_r, Y_f=Y_f, Yf_a=Yf_a, u=-(v - st["q_c_dot"]), h=q - q_c,
-                Lambda=Lambda, Lambda_I=Lambda_I, Gamma_d=Gamma_d, context=context))
+                Lambda=Lambda, Lambda_I=Lambda_I, Gamma_d=Gamma_d, T=T, context=context))
 
-    def _composite_update(self, cs, *, Y_p, Y_r, Y_f, Yf_a, u, h, Lambda, Lambda_I, Gamma_d, context):
+    def _composite_update(self, cs, *, Y_p, Y_r, Y_f, Yf_a, u, h, Lambda, Lambda_I, Gamma_d, T, context):
         """Euler step of the filters (F = lambda_f / (p + lambda_f)) and, for CF,
         of the gain laws after eq. (70). u = -(q' - q_c') is the input of u_f*,
         h = q - q_c that of h_f (q_c' the command applied over the last period)."""
-        T, c = self.period, self._composite
+        c = self._composite
         lam_f, gamma0 = c.lambda_f, c.gamma0
         parts = [cs["Z_p"] + T * lam_f * (Y_p.ravel() - cs["Z_p"]),
                  cs["Z_r"] + T * lam_f * (Y_r.ravel() - cs["Z_r"]),

@@ -25,13 +25,89 @@ Multiplexer, Demultiplexer, MatrixGain and the vendor's discrete
 LinearSystem); only the optional task-space sensor is Python, and it is an
 output computed on demand, not part of the loop.
 
-Integration (measured, see ``experiments/flexible_integrators.py`` output
-quoted below and :func:`recommended_simulator_config`)
------------------------------------------------------------------------------
-The spring makes the continuous dynamics stiff: the fastest mode of the
-linearized rotor/spring/link system has
-:math:`\omega_{max}^2 = \lambda_{max}(K_s(D_r^{-1} + M_0(q)^{-1}))`.
-FILLED IN BELOW AFTER MEASUREMENT.
+Integration and stability (measured with pydrake 1.51.1 on this machine)
+-----------------------------------------------------------------------
+The spring makes the continuous dynamics stiff: its fastest mode has
+:math:`\omega_{max}^2 \approx \max_q \lambda_{max}(K_s^{1/2}(D_r^{-1} +
+M_0(q)^{-1})K_s^{1/2})` (:func:`fastest_mode`; the max over q is reached
+with the arm and tool nearly vertical, where joint 1's link inertia is
+small). At q = 0: (a) 3772, (b) 377, (c) 4922, (d) 49218 rad/s
+(eigenvalues of the linearization); over all q: 8188, 819, 8778, 87776.
+
+**Two different instabilities.** (1) The *integrator's*: fixed-step
+explicit RK on a nearly undamped mode needs :math:`\omega h` small. Measured
+growth per step |R(iy)| on an undamped oscillator, y = omega h:
+runge_kutta2 > 1 for every y (1.12 at y = 1: never use it here);
+runge_kutta3 < 1 up to y = sqrt(3) (0.972 at 1, 1.20 at 2);
+runge_kutta5 1.0000 at y = 1, 1.003 at 1.5, 1.032 at 2 (Drake's RK5 is not
+stable on the imaginary axis beyond y ~ 1.2); radau3 / implicit_euler /
+radau1 < 1 always and strongly dissipative (radau3 0.80 at y = 2.4, 0.08 at
+y = 24.6). (2) The *sampled-data loop's*, which no integrator fixes: the
+vendor's discrete velocity feedback on the rotor (0.5 ms hold) against a
+lightly damped spring resonance. :func:`vendor_loop_spectral_radius`
+(linearization at rest, exact zero-order hold) gives, per 0.5 ms tick:
+(a) 0.99975, (b) 0.99975, **(c) 2.31, (d) 1.035** (and 1.016 for K_s =
+1e8 diag[6,3,1] with the full D_r, 1.13 for 1e7). With a 0.05 ms vendor
+all of them are stable (0.999975). Case (c) is the rotor alone: above the
+spring resonance the vendor drives D_r only, and K_i K_P,i h / D_r,i = 3 > 2
+(1.5 with the full D_r) is the classic discrete-velocity-loop limit. Case
+(d)'s 49000 rad/s mode is aliased by the 2 kHz vendor; whether the sampled
+feedback damps or pumps it depends on omega h mod 2 pi, so stability is
+erratic in K_s. Simulations agree: with a 0.5 ms vendor, (c) exceeds 1
+rad/s after 7 ms and ends in NaN; (d) grows by about 1.026 per tick
+(|theta' - q'| envelope) and exceeds 1 rad/s after 0.19 s, with RK5 at 33
+and 100 steps per tick alike. The paper's own remarks fit this: (c) "very
+difficult to stabilize", (d) worked with "the step size decreased to 0.05
+ms", presumably with its PI loop evaluated at every integration step, i.e.
+a 20 kHz vendor. To reproduce Figs 18-20, run (c)/(d) with
+``vendor.period = 5e-5``.
+
+**Pitfall:** a dissipative implicit scheme *hides* (2). radau3 at one
+step per 0.5 ms tick damps the 49000 rad/s mode by 0.08 per step and case
+(d) with a 0.5 ms vendor looks stable and smooth; a 10x refinement (N = 1
+vs 10, or 3 vs 30 steps per tick) agrees with it, yet the true system
+diverges (radau3 shows it only from N = 100, h = 5 us). Check a new case
+with a non-dissipative explicit scheme or with
+:func:`vendor_loop_spectral_radius`.
+
+**Measured table** (1 s, q0 = 0, zero velocity command, vendor PI K_P =
+30, K_I = 15, K = diag[60, 30, 10], B_r = diag[0.3, 0.2, 0.15]; wall time of
+the run alone, one core; "refine" = max |q(h) - q(h/10)| over the run, and
+|q'(h) - q'(h/10)|; the arm sags by 0.06 rad, so 1e-6 rad is the tolerance
+used by the tests; vs-ref = max |q - q_ref|, q_ref from RK5 at 1/100 of the
+vendor period)::
+
+    case vendor  scheme  steps/tick  h (s)     wall(s) refine q  refine q'  vs-ref q
+    (a)  0.5 ms  RK5     3 (rec.)    1.67e-4   0.47    1.1e-10   1.8e-6     1.1e-10
+    (a)  0.5 ms  RK5     2           2.5e-4    0.32    1.2e-9    1.8e-5     1.2e-9
+    (a)  0.5 ms  RK3     5           1.0e-4    0.37    3.3e-9    4.8e-5     3.3e-9
+    (a)  0.5 ms  RK3     1, 2        -         -       diverges (the project default
+                                                       runge_kutta3 at 0.5 ms is unusable)
+    (a)  0.5 ms  radau3  1           5e-4      0.27    2.2e-7    5.3e-4     2.2e-7
+    (a)  0.5 ms  RK5     1           5e-4      0.17    3.6e-4    1.8        (unstable)
+    (b)  0.5 ms  RK5     1 (rec.)    5e-4      0.16    1.6e-11   1.5e-9     1.6e-11
+    (b)  0.5 ms  RK3     1           5e-4      0.08    6.3e-8    5.8e-6     6.3e-8
+    (b)  0.5 ms  radau3  1           5e-4      0.27    1.5e-8    1.9e-6     1.5e-8
+    (c)  0.05 ms RK5     1 (rec.)    5e-5      1.62    5.6e-13   2.9e-10    5.6e-13 (*)
+    (c)  0.05 ms RK3     1           5e-5      0.81    7.9e-10   9.0e-7     7.9e-10 (*)
+    (c)  0.05 ms radau3  1           5e-5      2.67    1.1e-10   3.5e-7     1.1e-10 (*)
+    (d)  0.05 ms RK5     4 (rec.)    1.25e-5   6.48    2.4e-12   1.0e-7     2.4e-12
+    (d)  0.05 ms RK5     2           2.5e-5    3.14    1.0e-10   4.7e-6     1.0e-10
+    (d)  0.05 ms RK3     2           2.5e-5    1.56    6.7e-9    8.4e-5     6.7e-9
+    (d)  0.05 ms RK3/RK5 1           5e-5      -       diverges (omega h = 2.5)
+    (d)  0.05 ms radau3  1           5e-5      2.80    8.5e-9    7.3e-5     8.5e-9
+    (c), (d) 0.5 ms  any stable scheme         -       diverges physically (see above)
+
+    (*) reference RK5 at 1/20 of the vendor period.
+
+Costs are dominated by the vendor: at 0.05 ms there are 20000 discrete
+events per simulated second, so even one step per tick costs ~1-3 s/s.
+Implicit schemes use finite-difference Jacobians (12 states); radau3 is the
+cheapest accurate choice only where omega h is moderate and the loop is
+known to be stable. :func:`recommended_simulator_config` picks RK5 with
+omega_max h <= 1, omega_max over all configurations unless told the
+configurations to expect (so it is conservative near q = 0: 5 steps per
+tick for (a) where 2 suffice there).
 """
 import math
 
@@ -254,64 +330,81 @@ class FlexibleJointRobot(Diagram):
 # ---------------------------------------------------------------------------
 #: Largest omega_max * h (fastest mode times integration step) at which each
 #: fixed-step explicit scheme is used by :func:`recommended_simulator_config`.
-#: Measured, not the textbook stability limits: runge_kutta5 is
-#: non-dissipative up to about 1 (|R(i y)| = 1.0000 at y = 1, 1.003 at 1.5,
-#: 1.03 at 2: Drake's RK5 is *not* stable on the imaginary axis beyond ~1.2);
-#: runge_kutta3 is stable up to sqrt(3) on its own, but its phase error
-#: destabilizes the lightly damped spring mode inside the sampled vendor loop
-#: above y ~ 0.5 (case (a): N = 2 and 3 substeps diverge, N >= 4 is stable),
-#: hence 0.4.
+#: Measured, not textbook limits: runge_kutta5 is non-dissipative up to about
+#: 1 (|R(i y)| = 1.0000 at y = 1, 1.003 at 1.5, 1.03 at 2: Drake's RK5 is
+#: not stable on the imaginary axis beyond y ~ 1.2). runge_kutta3 alone is
+#: stable up to sqrt(3), but its phase error destabilizes the lightly damped
+#: spring mode inside the sampled vendor loop: in case (a) 2 steps per
+#: 0.5 ms tick (y = 0.94) diverge in simulation, 3 (y = 0.63) are slightly
+#: unstable in the linearized analysis, 4 or more are stable; hence 0.4.
 EXPLICIT_STEP_LIMITS = {"runge_kutta5": 1.0, "runge_kutta3": 0.4}
 
 
-def _link_mass_matrices(plant, configurations):
-    """M0(q) (rotor inertia removed in a private context) at each q."""
-    ctx = plant.CreateDefaultContext()
-    for i in plant.GetJointActuatorIndices():
-        plant.get_joint_actuator(i).SetRotorInertia(ctx, 0.0)
-    out = []
-    for q in configurations:
-        plant.SetPositions(ctx, q)
-        out.append(plant.CalcMassMatrix(ctx))
-    return out
-
-
-def fastest_mode(K_s, D_r, plant=None, *, configurations=None, samples=64, seed=0):
+def fastest_mode(K_s, D_r, plant=None, *, configurations=None, samples=256, seed=0):
     r"""The highest natural frequency (rad/s) of the spring/rotor/link system,
 
     .. math:: \omega_{max}^2 = \max_q \lambda_{max}\big(K_s^{1/2}
               (D_r^{-1} + M_0(q)^{-1}) K_s^{1/2}\big),
 
-    the two inertias in series on each spring (exact for the relative
-    coordinate theta - q when K_s dominates gravity). ``plant``: the link
-    model (default: the package's arm3; its rotor inertia is ignored);
-    ``configurations``: the q to check (default q = 0 and ``samples``
-    uniformly random q in [-pi, pi]^n). For arm3 it agrees with the
-    eigenvalues of the linearization to within 1 % (3772 rad/s for case (a)).
+    the two inertias in series on each spring (the relative coordinate
+    theta - q when K_s dominates gravity; at q = 0 it gives 3771.5 rad/s for
+    case (a), the linearization's eigenvalues 3772).
+
+    ``plant``: the link model (default: the package's arm3; its rotor
+    inertia is ignored). ``configurations``: the q to take the max over
+    (e.g. samples of the planned trajectory); by default q = 0, ``samples``
+    uniformly random q in [-pi, pi]^n and a pattern-search refinement of the
+    four worst, i.e. an estimate of the max over all configurations (arm3,
+    case (a): 8180 rad/s at q = [0, 1.62, -0.21], the arm and tool nearly
+    vertical, where joint 1's link inertia is smallest).
     """
     if plant is None:
         plant = load_plant(ARM3_SDF)
     n = plant.num_velocities()
     K_s = _diagonal("K_s", K_s, n)
     D_r = _diagonal("D_r", D_r, n)
-    if configurations is None:
-        rng = np.random.default_rng(seed)
-        configurations = [np.zeros(n)] + list(rng.uniform(-np.pi, np.pi, (samples, n)))
+    ctx = plant.CreateDefaultContext()
+    for i in plant.GetJointActuatorIndices():
+        plant.get_joint_actuator(i).SetRotorInertia(ctx, 0.0)
     sq = np.sqrt(K_s)
-    worst = 0.0
-    for M0 in _link_mass_matrices(plant, configurations):
-        W = sq[:, None] * (np.diag(1.0 / D_r) + np.linalg.inv(M0)) * sq[None, :]
-        worst = max(worst, float(np.max(np.linalg.eigvalsh(0.5 * (W + W.T)))))
-    return math.sqrt(worst)
+
+    def omega2(q):
+        plant.SetPositions(ctx, q)
+        W = sq[:, None] * (np.diag(1.0 / D_r) + np.linalg.inv(plant.CalcMassMatrix(ctx))) * sq[None, :]
+        return float(np.max(np.linalg.eigvalsh(0.5 * (W + W.T))))
+
+    if configurations is not None:
+        return math.sqrt(max(omega2(np.asarray(q, float)) for q in configurations))
+    rng = np.random.default_rng(seed)
+    starts = [np.zeros(n)] + list(rng.uniform(-np.pi, np.pi, (samples, n)))
+    values = [omega2(q) for q in starts]
+    best = max(values)
+    for i in np.argsort(values)[-4:]:
+        q, value, step = starts[i].copy(), values[i], 0.5
+        while step > 1e-4:
+            improved = False
+            for j in range(n):
+                for sign in (1.0, -1.0):
+                    trial = q.copy()
+                    trial[j] += sign * step
+                    v = omega2(trial)
+                    if v > value:
+                        q, value, improved = trial, v, True
+            if not improved:
+                step /= 2
+        best = max(best, value)
+    return math.sqrt(best)
 
 
 def recommended_simulator_config(K_s, D_r, *, vendor_period=5e-4, plant=None,
-                                 scheme="runge_kutta5"):
+                                 configurations=None, scheme="runge_kutta5"):
     """A fixed-step SimulatorConfig for a FlexibleJointRobot, from the
     measurements in this module's docstring: ``scheme`` with
     h = vendor_period / N, N the smallest integer with
     omega_max h <= EXPLICIT_STEP_LIMITS[scheme] (omega_max from
-    :func:`fastest_mode`), so every vendor tick is N whole steps.
+    :func:`fastest_mode` over ``configurations``, default: all), so every
+    vendor tick is N whole steps. arm3, 0.5 ms vendor: 5 steps per tick for
+    (a), 1 for (b); 0.05 ms vendor: 1 for (c), 5 for (d).
 
     This only makes the *integration* stable and accurate; whether the
     sampled-data system itself is stable is a property of the vendor period
@@ -322,7 +415,7 @@ def recommended_simulator_config(K_s, D_r, *, vendor_period=5e-4, plant=None,
         raise ValueError(f"scheme must be one of {sorted(EXPLICIT_STEP_LIMITS)}, got {scheme!r}")
     if not vendor_period > 0:
         raise ValueError(f"vendor_period must be positive, got {vendor_period!r}")
-    omega = fastest_mode(K_s, D_r, plant)
+    omega = fastest_mode(K_s, D_r, plant, configurations=configurations)
     N = max(1, math.ceil(omega * vendor_period / EXPLICIT_STEP_LIMITS[scheme] - 1e-9))
     return SimulatorConfig(integration_scheme=scheme, max_step_size=vendor_period / N,
                            use_error_control=False, target_realtime_rate=0.0,

@@ -271,6 +271,10 @@ class ObserverReference(_TaskReference):
 
         q_r' = J_hat^+ x_d' - gamma J_hat^T (x_o - x_d)          (eq. (39); eq. (22) when x_d' = 0)
 
+    With ``feedback="measured"`` (known kinematics, paper Sec. VI) the
+    measured x takes the place of x_o, x' = J q' that of x_o', and the ports
+    x_o, x_o_dot are absent.
+
     with J_hat^+ = J_hat^T (J_hat J_hat^T + mu^2 I)^-1, a damped right inverse:
     mu = 0 while the smallest singular value of J_hat is above
     ``singular_threshold`` and mu^2 = mu_max^2 (1 - (sigma_min / threshold)^2)
@@ -297,21 +301,32 @@ class ObserverReference(_TaskReference):
         - q_r_ddot
     """
 
-    def __init__(self, *, kinematics, n, trajectory, gamma, singular_threshold=0.05, mu_max=0.05):
+    def __init__(self, *, kinematics, n, trajectory, gamma, singular_threshold=0.05, mu_max=0.05,
+                 feedback="observer"):
         super().__init__(kinematics=kinematics, n=n, trajectory=trajectory)
         if not (np.isfinite(gamma) and gamma > 0):
             raise ValueError(f"gamma must be positive, got {gamma!r}")
+        if feedback not in ("observer", "measured"):
+            raise ValueError(f"feedback must be 'observer' or 'measured', got {feedback!r}")
+        if feedback == "measured" and kinematics.num_params:
+            raise ValueError("feedback 'measured' (x in place of x_o) is the known-kinematics case")
         self._gamma = float(gamma)
         self._threshold, self._mu_max = float(singular_threshold), float(mu_max)
         self._warned = False
-        self._x_o = self.DeclareVectorInputPort("x_o", 3)
-        self._x_o_dot = self.DeclareVectorInputPort("x_o_dot", 3)
+        self._measured = feedback == "measured"
+        if self._measured:      # paper Sec. VI: x in place of x_o, and x' = J q'
+            self._x_o = self._x
+            self._x_o_dot = None
+        else:
+            self._x_o = self.DeclareVectorInputPort("x_o", 3)
+            self._x_o_dot = self.DeclareVectorInputPort("x_o_dot", 3)
         self.DeclareVectorOutputPort("q_r_dot", n, self._calc_q_r_dot,
                                      prerequisites_of_calc=self._deps(self._state, self._a_k, self._x_o)
                                      | self._time)
         self.DeclareVectorOutputPort("q_r_ddot", n, self._calc_q_r_ddot,
                                      prerequisites_of_calc=self._deps(
-                                         self._state, self._a_k, self._a_k_dot, self._x_o, self._x_o_dot)
+                                         *(p for p in (self._state, self._a_k, self._a_k_dot, self._x_o,
+                                                       self._x_o_dot) if p is not None))
                                      | self._time)
 
     def _damped_inverse_gram(self, J):
@@ -340,5 +355,8 @@ class ObserverReference(_TaskReference):
         ff = J_dot.T @ (G @ x_d_dot) - J.T @ (G @ ((J_dot @ J.T + J @ J_dot.T) @ (G @ x_d_dot))) \
             + J.T @ (G @ x_d_ddot)
         e_o = self._x_o.Eval(context) - x_d
-        e_o_dot = self._x_o_dot.Eval(context) - x_d_dot
+        if self._measured:
+            e_o_dot = J @ self._q_v(context)[1] - x_d_dot
+        else:
+            e_o_dot = self._x_o_dot.Eval(context) - x_d_dot
         out.SetFromVector(ff - self._gamma * (J_dot.T @ e_o + J.T @ e_o_dot))

@@ -19,13 +19,60 @@ def resolve_model_path(path):
     raise FileNotFoundError(f"model file not found: {path!r} (looked in ., {MODELS_DIR})")
 
 
-def load_plant(model_file, *, time_step=0.0, builder=None):
+def load_plant(model_file, *, time_step=0.0, builder=None, held_joints=None):
     """Parse ``model_file`` into a MultibodyPlant (continuous by default),
     finalize it and return it. If ``builder`` is given, the plant is added
-    to it (without a SceneGraph)."""
+    to it (without a SceneGraph).
+
+    ``held_joints`` ({joint name: angle}) turns revolute joints of a URDF
+    into fixed joints at those angles: a reduced model, as when the paper
+    holds the UR10's joints 4-6 (Sec. VI). The joint's rotation is folded
+    into its origin and its transmission removed."""
     plant = MultibodyPlant(time_step)
     if builder is not None:
         builder.AddSystem(plant)
-    Parser(plant).AddModels(str(resolve_model_path(model_file)))
+    path = resolve_model_path(model_file)
+    if held_joints:
+        Parser(plant).AddModelsFromString(hold_urdf_joints(path.read_text(), held_joints), "urdf")
+    else:
+        Parser(plant).AddModels(str(path))
     plant.Finalize()
     return plant
+
+
+def hold_urdf_joints(urdf_text, held_joints):
+    """URDF text with the named revolute joints replaced by fixed joints at
+    the given angles (origin' = origin * Rot(axis, angle))."""
+    import xml.etree.ElementTree as ET
+
+    import numpy as np
+    from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    ET.register_namespace("drake", "http://drake.mit.edu")
+    root = ET.fromstring(urdf_text)
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for name, angle in held_joints.items():
+        joint = joints.get(name)
+        if joint is None or joint.get("type") not in ("revolute", "continuous"):
+            raise ValueError(f"cannot hold {name!r}: no revolute joint of that name in the model "
+                             f"(joints: {', '.join(sorted(joints))})")
+        origin = joint.find("origin")
+        xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+        rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+        axis_el = joint.find("axis")
+        axis = np.array([float(v) for v in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()])
+        R = RotationMatrix(RollPitchYaw(rpy)) @ RotationMatrix(AngleAxis(float(angle), axis / np.linalg.norm(axis)))
+        if origin is None:
+            origin = ET.SubElement(joint, "origin")
+        origin.set("xyz", " ".join(repr(v) for v in xyz))
+        origin.set("rpy", " ".join(repr(float(v)) for v in RollPitchYaw(R).vector()))
+        joint.set("type", "fixed")
+        for tag in ("axis", "limit", "dynamics", "safety_controller", "calibration"):
+            for el in joint.findall(tag):
+                joint.remove(el)
+    for trans in root.findall("transmission"):
+        j = trans.find("joint")
+        if j is not None and j.get("name") in held_joints:
+            root.remove(trans)
+    return ET.tostring(root, encoding="unicode")

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import AffineSystem, ZeroOrderHold
 
+from .baselines import add_kinematic_baseline
 from .composite import Composite
 from .dynamic import DivergedError, DynamicLoop
 from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
@@ -34,6 +34,7 @@ from .models import load_plant
 from .observers import AdaptiveFilter, TaskSpaceObserver, sampled_data_check
 from .regressors import DynamicRegressor
 from .robot import ClosedArchitectureRobot
+from .schedule import TickSchedule
 
 
 class Recorder(LeafSystem):
@@ -90,6 +91,7 @@ class Built:
     regressor: object = None
     period: float = 0.0
     kinematics: object = None                     # task space: the outer loop's kinematic model
+    schedule: object = None                       # the outer loop's TickSchedule
     sampled_data_index: float = None              # observer: T (beta + gamma) lambda_max at q0
 
 
@@ -120,17 +122,29 @@ def vendor_arguments(cfg, n, outer_period):
     return args
 
 
+LOG_PERIOD = 0.02    # the recorder samples at the outer period, or every 20 ms if that is slower
+
+
+def controller_model(scn):
+    """The plant of the scenario's model file as the outer loop knows it (for
+    its regressor and, with known kinematics, its J and x): a plant of its
+    own, never the simulated robot's."""
+    return load_plant(scn.robot.model, held_joints=scn.robot.held_joints or None)
+
+
 def add_robot(builder, scn, outer_period, *, task_sensor=False):
     """Add the closed-architecture robot of a scenario to ``builder``; with
     ``task_sensor`` it carries the task-space sensor (x_measured) of the
     scenario's task frame (left out otherwise: every system in the diagram
     costs time at each integrator step)."""
-    plant = load_plant(scn.robot.model)
+    plant = load_plant(scn.robot.model, held_joints=scn.robot.held_joints or None)
     n = plant.num_velocities()
     robot = ClosedArchitectureRobot(
         plant, motor_gain=_per_joint(scn.robot.motor_gain, n, "robot.motor_gain"),
         vendor=vendor_arguments(scn.robot.vendor, n, outer_period),
-        task_frame=(scn.robot.task_frame or None) if task_sensor else None)
+        task_frame=(scn.robot.task_frame or None) if task_sensor else None,
+        coulomb=_per_joint(scn.robot.coulomb, n, "robot.coulomb") if scn.robot.coulomb else None,
+        coulomb_smoothing=scn.robot.coulomb_smoothing)
     builder.AddNamedSystem("robot", robot)
     if len(scn.q0) != n:
         raise ValueError(f"q0 must have {n} entries for {scn.robot.model}, got {len(scn.q0)}")
@@ -145,24 +159,17 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
     T = g.period
     state = robot.GetOutputPort("state_measured")
     pid = scn.robot.vendor.type == "pid_position"
-    if scn.kinematic_baseline and not pid:
-        # the vendor gets q_r' (held over the outer period)
-        hold = builder.AddNamedSystem("kinematic_baseline", ZeroOrderHold(T, n))
-        builder.Connect(ref.GetOutputPort("q_r_dot"), hold.get_input_port())
-        builder.Connect(hold.get_output_port(), robot.GetInputPort("command"))
-    elif scn.kinematic_baseline:
-        # the vendor gets q_r = q(0) + int q_r' (Euler at the outer period; like the
-        # adaptive loop's q_c it is the target for the end of the current period)
-        I = np.eye(n)
-        integrator = builder.AddNamedSystem("kinematic_baseline", AffineSystem(
-            A=I, B=T * I, f0=np.zeros(n), C=I, D=np.zeros((n, n)), y0=np.asarray(scn.q0, float),
-            time_period=T))
-        builder.Connect(ref.GetOutputPort("q_r_dot"), integrator.get_input_port())
-        builder.Connect(integrator.get_output_port(), robot.GetInputPort("command"))
+    schedule = TickSchedule(period=T, jitter=g.period_jitter, seed=g.jitter_seed, grid=g.tick_grid)
+    built.schedule = schedule
+    if scn.kinematic_baseline:
+        # the vendor gets q_r' (velocity vendor) or q_r = q(0) + int q_r' (position vendor)
+        u, y = add_kinematic_baseline(builder, n=n, schedule=schedule, position=pid, q0=scn.q0)
+        builder.Connect(ref.GetOutputPort("q_r_dot"), u)
+        builder.Connect(y, robot.GetInputPort("command"))
     else:
         # The controller's own model: same file, a separate plant (it reads the
         # structure, never the simulated robot's state or its true parameters).
-        regressor = DynamicRegressor(load_plant(scn.robot.model))
+        regressor = DynamicRegressor(controller_model(scn), coulomb=g.coulomb_columns)
         pid_args = dict(vendor="pid_position", K_c=_per_joint(g.K_c, n, "gains.K_c"),
                         Lambda_P=g.Lambda_P, w_P0=_per_joint(g.w_P0, n, "gains.w_P0")) if pid else {}
         if scn.controller in ("joint_composite", "joint_composite_cf"):
@@ -174,7 +181,7 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
             regressor=regressor, period=T, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
             Lambda_I=g.Lambda_I, q0=scn.q0, w0=_per_joint(g.w0, n, "gains.w0"),
             w_I0=_per_joint(g.w_I0, n, "gains.w_I0"), w_I_floor=g.w_I_floor,
-            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, **pid_args))
+            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, schedule=schedule, **pid_args))
         builder.Connect(state, dyn.GetInputPort("state"))
         builder.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
         builder.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
@@ -190,7 +197,7 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
     built.logs["error"] = error_port
     built.logs["state"] = state
     built.recorder = builder.AddNamedSystem("recorder", Recorder(
-        signals={name: port.size() for name, port in built.logs.items()}, period=T,
+        signals={name: port.size() for name, port in built.logs.items()}, period=min(T, LOG_PERIOD),
         limit=scn.divergence_limit))
     for name, port in built.logs.items():
         builder.Connect(port, built.recorder.GetInputPort(name))
@@ -216,7 +223,7 @@ def _kinematics(scn):
     if scn.kinematics == "arm3":
         return Arm3Kinematics()
     if scn.kinematics == "known":
-        return KnownKinematics(PlantKinematics(load_plant(scn.robot.model), scn.robot.task_frame))
+        return KnownKinematics(PlantKinematics(controller_model(scn), scn.robot.task_frame))
     raise ValueError(f"unknown kinematics {scn.kinematics!r}; valid: 'arm3' (a_k = [l2, l3, lE] "
                      "estimated) or 'known' (the model's own)")
 
@@ -229,6 +236,12 @@ def taskspace(scn):
     g = scn.gains
     T = g.period
     observer = scn.controller != "filter_regulation"
+    measured = scn.task_feedback == "measured"
+    if scn.task_feedback not in ("observer", "measured") or (measured and not observer):
+        raise ValueError(f"task_feedback must be 'observer', or 'measured' with observer_tracking/"
+                         f"regulation; got {scn.task_feedback!r} with {scn.controller}")
+    if g.period_jitter and not (measured and scn.kinematics == "known"):
+        raise ValueError("a jittered outer loop is supported with known kinematics and measured x")
     if observer and not g.beta > 4.0 * g.gamma / 9.0:
         raise ValueError(f"Theorem 2 needs beta > 4 gamma / 9 (eq. 30); got beta = {g.beta}, "
                          f"gamma = {g.gamma} (4 gamma / 9 = {4 * g.gamma / 9:.4g})")
@@ -238,7 +251,8 @@ def taskspace(scn):
     state, x = robot.GetOutputPort("state_measured"), robot.GetOutputPort("x_measured")
     kin = _kinematics(scn)
     if observer:
-        ref = ObserverReference(kinematics=kin, n=n, trajectory=scn.desired, gamma=g.gamma)
+        ref = ObserverReference(kinematics=kin, n=n, trajectory=scn.desired, gamma=g.gamma,
+                                feedback=scn.task_feedback)
     else:
         ref = FilterReference(kinematics=kin, n=n, trajectory=scn.desired, K2=g.K2, alpha=g.alpha)
     builder.AddNamedSystem("kinematic_loop", ref)
@@ -246,7 +260,7 @@ def taskspace(scn):
     builder.Connect(x, ref.GetInputPort("x"))
     built = Built(diagram=None, robot=robot, period=T, kinematics=kin)
     q0 = np.asarray(scn.q0, float)
-    x0 = PlantKinematics(load_plant(scn.robot.model), scn.robot.task_frame).position(q0)
+    x0 = PlantKinematics(controller_model(scn), scn.robot.task_frame).position(q0)
     if kin.num_params:
         aj = builder.AddNamedSystem("kinematic_adaptation", AdaptiveJacobian(
             kinematics=kin, n=n, period=T, Gamma_k=g.Gamma_k, a_k0=g.a_k0,
@@ -259,7 +273,9 @@ def taskspace(scn):
         builder.Connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
         built.logs["a_k_hat"] = aj.GetOutputPort("a_k_hat")
     a_k0 = np.asarray(g.a_k0, float) if kin.num_params else None
-    if observer:
+    if observer and measured:
+        tau_extra = None
+    elif observer:
         obs = builder.AddNamedSystem("observer", TaskSpaceObserver(
             m=3, n=n, beta=g.beta, period=T, x_o0=x0))
         built.sampled_data_index = sampled_data_check(

@@ -8,7 +8,8 @@ estimates, controllers never do).
 """
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, MatrixGain
+from pydrake.symbolic import Variable, tanh
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, SymbolicVectorSystem
 
 from .vendor import PIDPositionVendor, PIVelocityVendor
 
@@ -70,9 +71,13 @@ class ClosedArchitectureRobot(Diagram):
     vendor : dict with ``type`` ("pi_velocity" or "pid_position") and the
         vendor's keyword arguments (K_P, K_I[, K_D], period, ...).
     task_frame : name of the frame whose position is x, or None.
+    coulomb : Coulomb friction levels D (one per joint) or None. The plant gets
+        the friction torque -D tanh(q' / coulomb_smoothing), a smoothed
+        D sgn(q') (paper Sec. VI), evaluated in C++ (SymbolicVectorSystem).
     """
 
-    def __init__(self, plant, *, motor_gain, vendor, task_frame=None):
+    def __init__(self, plant, *, motor_gain, vendor, task_frame=None, coulomb=None,
+                 coulomb_smoothing=0.01):
         super().__init__()
         n = plant.num_velocities()
         K = np.asarray(motor_gain, float)
@@ -101,6 +106,19 @@ class ClosedArchitectureRobot(Diagram):
         builder.Connect(self._vendor.GetOutputPort("voltage"), motor.get_input_port())
         builder.Connect(motor.get_output_port(), plant.get_actuation_input_port())
         builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
+        self._coulomb = None
+        if coulomb is not None:
+            D = np.asarray(coulomb, float)
+            if D.shape != (n,) or np.any(D < 0) or not (coulomb_smoothing > 0):
+                raise ValueError(f"coulomb must be {n} non-negative levels and the smoothing positive")
+            self._coulomb = D
+            x = [Variable(f"x{i}") for i in range(2 * n)]
+            unused = Variable("unused")    # SymbolicVectorSystem needs a state; it stays 0
+            friction = builder.AddNamedSystem("coulomb_friction", SymbolicVectorSystem(
+                state=[unused], dynamics=[0.0 * unused], input=x,
+                output=[-D[i] * tanh(x[n + i] / coulomb_smoothing) for i in range(n)]))
+            builder.Connect(plant.get_state_output_port(), friction.get_input_port())
+            builder.Connect(friction.get_output_port(), plant.get_applied_generalized_force_input_port())
         demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
         builder.Connect(plant.get_state_output_port(), demux.get_input_port())
         builder.ExportInput(self._vendor.GetInputPort("command"), "command")
@@ -129,4 +147,5 @@ class ClosedArchitectureRobot(Diagram):
 
     def hidden_truth(self):
         """The vendor gains and motor gain, for tests and Lyapunov checks only."""
-        return dict(type=self.vendor_type, motor_gain=self._K.copy(), **self._vendor_args)
+        return dict(type=self.vendor_type, motor_gain=self._K.copy(), coulomb=self._coulomb,
+                    **self._vendor_args)

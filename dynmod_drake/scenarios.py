@@ -50,6 +50,9 @@ class RobotConfig:
     task_frame: str = "tool_tip"       # frame whose position is the task-space x
     motor_gain: List[float] = field(default_factory=lambda: [60.0, 30.0, 10.0])   # K (torque = K u)
     vendor: VendorConfig = field(default_factory=VendorConfig)
+    held_joints: Dict[str, float] = field(default_factory=dict)  # URDF joints fixed at these angles (rad)
+    coulomb: List[float] = field(default_factory=list)           # Coulomb levels D of the plant (empty: none)
+    coulomb_smoothing: float = 0.01    # rad/s: the plant's friction is -D tanh(q' / smoothing)
 
 
 @dataclass
@@ -68,6 +71,10 @@ class Gains:
     w_P0: List[float] = field(default_factory=lambda: [1.0])
     a_d0: List[float] = field(default_factory=list)   # a_d_hat(0), one per base parameter (empty: 0)
     w_I_floor: float = 1e-3            # projection floor of w_I_hat, w_P_hat (Remark 2)
+    period_jitter: float = 0.0         # outer ticks at T (1 + U(-j, j)), seeded (0: exactly periodic)
+    jitter_seed: int = 0
+    tick_grid: float = 0.0             # with jitter: ticks fall on this grid (0: T / 40)
+    coulomb_columns: bool = False      # append diag(sgn(q_r')) to Y_d (paper Sec. VI)
     # joint-space kinematic loop
     alpha_bar: float = 2.0             # eq. (60)
     # composite adaptation (controllers joint_composite, joint_composite_cf; Sec. IV-B)
@@ -96,7 +103,7 @@ class Gains:
 # (or an empty list) meaning unchanged, plus the reason for the change.
 Retune = dataclasses.make_dataclass(
     "Retune",
-    [(f.name, Optional[f.type], None) if f.type in (float, bool) else
+    [(f.name, Optional[f.type], None) if f.type in (float, bool, int) else
      (f.name, List[float], field(default_factory=list)) for f in dataclasses.fields(Gains)]
     + [("reason", str, "")])
 Retune.__doc__ = "Changes to the paper's gains for the main run (unset or empty: unchanged)."
@@ -126,6 +133,7 @@ class Scenario:
     controller: str = "joint_direct"   # recipe name, see dynmod_drake.recipes
     kinematic_baseline: bool = False   # true: the vendor gets q_r' (or q_r) only
     kinematics: str = "arm3"           # task space: "arm3" (a_k = [l2, l3, lE] estimated) or "known"
+    task_feedback: str = "observer"    # observer_tracking: "observer" (x_o, eq. 21) or "measured" (x, Sec. VI)
     duration: float = 20.0             # simulated seconds
     q0: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -158,8 +166,12 @@ def _check_fields(schema, data, where):
         elif typing.get_origin(ftype) is dict:
             if not isinstance(value, dict):
                 raise ValueError(f"field {path!r} must be a mapping, got {value!r}")
+            vtype = typing.get_args(ftype)[1]
             for k, v in value.items():
-                _check_fields(typing.get_args(ftype)[1], v, f"{path}.{k}")
+                if dataclasses.is_dataclass(vtype):
+                    _check_fields(vtype, v, f"{path}.{k}")
+                elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise ValueError(f"field {path}.{k!s} must be a number, got {v!r}")
         elif typing.get_origin(ftype) is list:
             if not isinstance(value, list) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):

@@ -59,7 +59,7 @@
   wrist 3 link (3.4e-4 kg m^2) against its 2.78 N m s/rad of damping gives
   M^-1 B of about 8200 1/s, beyond any real drive. No geometry.
 -->
-<robot name="ur10">
+<robot name="ur10" xmlns:drake="http://drake.mit.edu">
 
   <link name="world"/>
 

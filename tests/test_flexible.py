@@ -268,7 +268,9 @@ def test_fastest_mode_matches_the_linearization_at_q0():
     eigenvalues of the linearized link/spring/rotor system give 3772."""
     w0 = fastest_mode(1e6 * SHAPE, D_R, configurations=[np.zeros(3)])
     assert 3750 < w0 < 3800
-    assert fastest_mode(1e6 * SHAPE, D_R) >= w0          # max over configurations
+    # max over configurations: the arm and tool nearly vertical (grid search: 8180)
+    assert fastest_mode(1e6 * SHAPE, D_R) >= 8180
+    assert fastest_mode(1e6 * SHAPE, D_R, configurations=[[0, 1.6231562, -0.20943951]]) > 8180
     assert math.isclose(fastest_mode(1e8 * SHAPE, D_R / 2, configurations=[np.zeros(3)]),
                         math.sqrt(100) * fastest_mode(1e6 * SHAPE, D_R / 2, configurations=[np.zeros(3)]))
 
@@ -300,7 +302,7 @@ def refinement_error(k, D_r, period, T):
 
 def test_step_refinement_case_a():
     """K_s = 1e6 diag[6,3,1], D_r = diag[0.6,0.3,0.1], vendor 0.5 ms, 0.5 s:
-    the recommended step (RK5, 3 steps per tick) vs 10x finer."""
+    the recommended step (RK5, 5 steps per tick) vs 10x finer."""
     eq, ev = refinement_error(1e6, D_R, 5e-4, 0.5)
     assert eq < REFINE_TOL and ev < 1e-4, (eq, ev)
 
@@ -340,6 +342,22 @@ def test_case_c_diverges_with_a_half_ms_vendor_and_not_with_a_fast_one():
         return np.max(np.abs(x[:, 3:]))
     assert peak_speed(5e-4) > 10.0       # rad/s: the arm is thrown around
     assert peak_speed(5e-5) < 0.1        # gravity sag only
+
+
+def test_dissipative_integrator_hides_the_case_d_instability():
+    """Case (d) with a 0.5 ms vendor: RK5 at the recommended step (44 steps
+    per tick, omega_max h < 1) diverges after ~0.19 s as the spectral radius
+    1.035 predicts; radau3 at one step per tick damps the aliased spring mode
+    numerically and shows a smooth, stable (wrong) run."""
+    robot = lambda: flexible(1e8, D_R / 2, period=5e-4)
+    cfg = recommended_simulator_config(1e8 * SHAPE, D_R / 2, vendor_period=5e-4)
+    assert round(5e-4 / cfg.max_step_size) == 44
+    _, x = simulate(robot(), cfg, 0.3)
+    assert np.max(np.abs(x[:, 3:])) > 10.0
+    radau = SimulatorConfig(integration_scheme="radau3", max_step_size=5e-4,
+                            use_error_control=False, publish_every_time_step=False)
+    _, x = simulate(robot(), radau, 0.3)
+    assert np.max(np.abs(x[:, 3:])) < 0.1
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,66 @@
+# Cartesian tracking on a simulated UR10 with a closed vendor controller
+# (paper Sec. VI, Figs 24-25). Joints 4-6 are held at [0, -1.57, 0] rad (a reduced
+# model: those URDF joints become fixed joints at these angles); joints 1-3 move.
+# The vendor runs a PID position loop at 0.5 ms with gains the outer loop does not
+# know and takes position commands only, interpolating to each one over the
+# nominal outer period (servoj-like); the outer loop runs "around (not exactly)"
+# 0.2 s: seeded jitter of +-10 % on a 5 ms event grid.
+name: ur10_tracking
+figures: "Figs 24-25"
+description: >-
+  UR10, task-space tracking with known kinematics (eq. 39 with J and x), the PID-position
+  construction of Sec. III-D and Coulomb columns diag(sgn(q_r')); ur10_tracking_kinematic is the
+  conventional kinematic controller (q_r as the position command).
+controller: observer_tracking
+kinematics: known
+task_feedback: measured
+duration: 20.0
+q0: [-1.118043, -1.174266, 1.336666]        # tool0 at x_d(0) (elbow up), by inverse kinematics
+divergence_limit: 1.0      # m
+robot:
+  model: models/ur10.urdf
+  task_frame: tool0
+  held_joints: {wrist_1_joint: 0.0, wrist_2_joint: -1.57, wrist_3_joint: 0.0}
+  motor_gain: [13.58, 14.30, 11.37]          # drive gains (N m/A), FACTS.md section 3
+  coulomb: [14.0, 17.0, 9.4]                 # N m (Petrone et al. 2025); plant: -D tanh(q'/0.01)
+  coulomb_smoothing: 0.01
+  vendor:            # plausible hidden gains: ratios K_P/K_D = 12.5, K_I/K_D = 5 (eq. 58 holds for K_c = 0.8)
+    type: pid_position
+    period: 0.0005
+    K_D: [40.0, 40.0, 15.0]
+    K_P: [500.0, 500.0, 187.5]
+    K_I: [200.0, 200.0, 75.0]
+    velocity_reference: interpolate
+    command_period: 0.2
+desired:   # x_d = [-0.45 + 0.1 sin t, 0.45 + 0.1 cos t, 0.5]
+  bias: [-0.45, 0.45, 0.5]
+  amplitude: [0.1, 0.1, 0.0]
+  omega: 1.0
+  phase: [0.0, 1.5707963267948966, 0.0]
+gains:     # the paper's (Sec. VI)
+  period: 0.2
+  period_jitter: 0.1
+  jitter_seed: 0
+  tick_grid: 0.0     # period / 40: 5 ms at 0.2 s
+  gamma: 0.5
+  K_c: [0.8]
+  Gamma_d: [1.0]
+  Lambda: [0.01]
+  Lambda_P: [0.02]
+  Lambda_I: [0.02]
+  w0: [0.0]
+  w_P0: [1.8]
+  w_I0: [1.2]
+  coulomb_columns: true
+retuned:
+  reason: >-
+    None: the paper's gains are the main run. FINDING (not tuned away): on this simulated UR10 the
+    proposed controller does not beat the kinematic one (RMS error after the first circle about
+    2.2 cm against 1.8 cm). The error budget is dominated by the sampled kinematic loop itself:
+    with a perfect inner loop (q = q_r exactly) the forward-Euler integration of eq. (39) at
+    T = 0.2 s with gamma = 0.5 already leaves 1.55 cm RMS (0.16 cm at 20 ms). The simulated
+    vendor PID loop tracks q_r within a few mm, so the "fast enough inner loop" assumption holds
+    and there is little for the dynamic compensation to remove, while the Sec. III-D reference
+    q_r' = q_r*' + K_c (q - q_r) (eq. 45) drags q_r toward the lagging q. A 5x weaker vendor loop
+    and a 20 ms outer period did not reverse the result (4.9 vs 2.9 cm; 0.70 vs 0.40 cm).
+fast_period: 0.02

@@ -1,0 +1,67 @@
+"""The simulated UR10 of paper Sec. VI: reduced model, friction, jittered
+outer loop, and the tracking experiment."""
+import numpy as np
+import pytest
+
+from dynmod_drake.models import load_plant
+from dynmod_drake.recipes import controller_model
+from dynmod_drake.runner import run
+from dynmod_drake.schedule import TickSchedule
+from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
+
+HELD = {"wrist_1_joint": 0.0, "wrist_2_joint": -1.57, "wrist_3_joint": 0.0}
+
+
+def test_reduced_model_matches_the_full_model_with_joints_held(ur10, rng):
+    red = load_plant("models/ur10.urdf", held_joints=HELD)
+    assert red.num_positions() == 3 and red.num_actuators() == 3
+    cf, cr = ur10.CreateDefaultContext(), red.CreateDefaultContext()
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, 3)
+        ur10.SetPositions(cf, np.r_[q, 0.0, -1.57, 0.0])
+        red.SetPositions(cr, q)
+        np.testing.assert_allclose(red.GetFrameByName("tool0").CalcPoseInWorld(cr).GetAsMatrix4(),
+                                   ur10.GetFrameByName("tool0").CalcPoseInWorld(cf).GetAsMatrix4(), atol=1e-12)
+        # the link inertia of the moving joints: the full model's block, plus nothing else
+        np.testing.assert_allclose(red.CalcMassMatrix(cr), ur10.CalcMassMatrix(cf)[:3, :3], atol=1e-10)
+        np.testing.assert_allclose(red.CalcGravityGeneralizedForces(cr),
+                                   ur10.CalcGravityGeneralizedForces(cf)[:3], atol=1e-10)
+    with pytest.raises(ValueError, match="cannot hold"):
+        load_plant("models/ur10.urdf", held_joints={"nope": 0.0})
+
+
+def test_jittered_schedule(rng):
+    s = TickSchedule(period=0.2, jitter=0.1, seed=3)
+    t = s.times(100.0)
+    d = np.diff(t)
+    assert np.all(d >= 0.18 - 1e-9) and np.all(d <= 0.22 + 1e-9)
+    assert np.std(d) > 0.005 and abs(np.mean(d) - 0.2) < 0.005
+    # the step announced at each tick is the interval to the next one
+    for a, b in zip(t[:20], t[1:21]):
+        assert s.step_at(a) == pytest.approx(b - a)
+    assert s.step_at(t[3] + s.grid) is None
+    np.testing.assert_array_equal(TickSchedule(period=0.2, jitter=0.1, seed=3).times(100.0), t)
+    assert TickSchedule(period=0.2).step_at(0.6) == 0.2
+
+
+@pytest.mark.slow
+def test_ur10_tracking_runs_both_controllers():
+    """Both controllers track the circle on the simulated UR10 without
+    diverging, with bounded estimates. (The paper's claim that the proposed
+    controller is clearly better does NOT hold on this simulated UR10: see the
+    note in experiments/ur10_tracking.yaml. The ratio is reported, not
+    asserted.)"""
+    runs = {k: run(v) for k, v in variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml")).items()
+            if k in ("ur10_tracking", "ur10_tracking_kinematic")}
+    for r in runs.values():
+        assert not r.metrics["diverged"]
+        t, e = r.log["t"], np.linalg.norm(r.log["error"], axis=1)
+        assert np.sqrt(np.mean(e[t > 2 * np.pi] ** 2)) < 0.05        # within 5 cm of a 10 cm circle
+    a = runs["ur10_tracking"].log
+    for key in ("w_hat", "w_P_hat", "w_I_hat", "a_d_hat"):
+        assert np.all(np.isfinite(a[key]))
+    assert np.all(a["w_P_hat"] > 0) and np.all(a["w_I_hat"] > 0)
+    # the outer loop really ran on the jittered schedule: q_c changes at irregular intervals
+    changes = a["t"][1:][np.any(np.diff(a["q_c"], axis=0) != 0, axis=1)]
+    gaps = np.diff(changes)
+    assert gaps.min() < 0.2 - 0.005 and gaps.max() > 0.2 + 0.005
