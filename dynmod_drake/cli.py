@@ -3,6 +3,7 @@
     dynmod list
     dynmod reproduce [NAME ...] [--out DIR] [--jobs N] [--duration SECONDS]
     dynmod bench [--out FILE]
+    dynmod map NAME [--out DIR] [--quick] [--resume] [--workers N] [--scheduler ADDRESS] [--duration S]
 """
 import argparse
 import json
@@ -121,6 +122,38 @@ def cmd_bench(args):
     return 0
 
 
+MAP_CHOICES = ("outer_rate", "inner_bandwidth", "vendor_uncertainty", "all", "speedup")
+
+
+def cmd_map(args):
+    from . import maps
+    from .report import write_maps_section
+    if args.name not in MAP_CHOICES:
+        raise UsageError(f"unknown map {args.name!r}. Valid names:\n  " + "\n  ".join(MAP_CHOICES))
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers must be at least 1")
+    out = Path(args.out)
+    if args.name == "speedup":
+        r = maps.measure_speedup(out, quick=args.quick, duration=args.duration,
+                                 progress=not args.no_progress)
+        print(f"speed-up with 2 workers: {r['speedup']:.2f}x ({r['wall_seconds_1_worker']:.1f} s "
+              f"with 1, {r['wall_seconds_2_workers']:.1f} s with 2; {r['cells']} cells); "
+              f"wrote {maps.maps_dir(out) / 'speedup.json'}")
+        write_maps_section(out)
+        return 0
+    names = list(maps.MAP_NAMES) if args.name == "all" else [args.name]
+    results = maps.run_maps(names, out, quick=args.quick, resume=args.resume, workers=args.workers,
+                            scheduler=args.scheduler, duration=args.duration,
+                            progress=not args.no_progress)
+    for name in names:
+        _, stats = results[name]
+        print(f"{name}: {stats['executed']} cells run, {stats['skipped']} kept from the CSV, "
+              f"{stats['wall_seconds']:.1f} s; wrote {maps.maps_dir(out) / (name + '.csv')} and .png")
+    write_maps_section(out)
+    print(f"wrote the Maps section of {out / 'report.md'}")
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="dynmod", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -135,6 +168,18 @@ def main(argv=None):
     bench = sub.add_parser("bench", help="performance benchmark (ratios measured in one run)")
     bench.add_argument("--out", default="bench.json", help="JSON output file (default bench.json)")
     bench.set_defaults(func=cmd_bench)
+    mp = sub.add_parser("map", help="stability and accuracy maps swept on Dask (writes DIR/maps/)")
+    mp.add_argument("name", help="outer_rate, inner_bandwidth, vendor_uncertainty, all, or speedup "
+                                 "(the same small sweep with 1 and 2 workers)")
+    mp.add_argument("--out", default="results", help="output folder (default: results/)")
+    mp.add_argument("--quick", action="store_true", help="coarse grids, 10 simulated seconds")
+    mp.add_argument("--resume", action="store_true", help="skip the cells already in the CSV")
+    mp.add_argument("--workers", type=int, default=None,
+                    help="LocalCluster worker processes (default: one per core)")
+    mp.add_argument("--scheduler", default=None, help="address of a running Dask scheduler")
+    mp.add_argument("--duration", type=float, default=None, help="override the simulated seconds")
+    mp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    mp.set_defaults(func=cmd_map)
     args = parser.parse_args(argv)
     if getattr(args, "jobs", 1) < 1:
         parser.error("--jobs must be at least 1")

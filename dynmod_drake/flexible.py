@@ -46,9 +46,9 @@ y = 24.6). (2) The *sampled-data loop's*, which no integrator fixes: the
 vendor's discrete velocity feedback on the rotor (0.5 ms hold) against a
 lightly damped spring resonance. :func:`vendor_loop_spectral_radius`
 (linearization at rest, exact zero-order hold) gives, per 0.5 ms tick:
-(a) 0.99975, (b) 0.99975, **(c) 2.31, (d) 1.035** (and 1.016 for K_s =
-1e8 diag[6,3,1] with the full D_r, 1.13 for 1e7). With a 0.05 ms vendor
-all of them are stable (0.999975). Case (c) is the rotor alone: above the
+(a) 0.99975, (b) 0.99975, **(c) 2.31, (d) 1.035** (and, with the full
+D_r, 1.016 for K_s = 1e8 diag[6,3,1], 1.13 for 1e7). With a 0.05 ms
+vendor all of them are stable (0.999975). Case (c) is the rotor alone: above the
 spring resonance the vendor drives D_r only, and K_i K_P,i h / D_r,i = 3 > 2
 (1.5 with the full D_r) is the classic discrete-velocity-loop limit. Case
 (d)'s 49000 rad/s mode is aliased by the 2 kHz vendor; whether the sampled
@@ -78,7 +78,8 @@ used by the tests; vs-ref = max |q - q_ref|, q_ref from RK5 at 1/100 of the
 vendor period)::
 
     case vendor  scheme  steps/tick  h (s)     wall(s) refine q  refine q'  vs-ref q
-    (a)  0.5 ms  RK5     3 (rec.)    1.67e-4   0.47    1.1e-10   1.8e-6     1.1e-10
+    (a)  0.5 ms  RK5     5 (rec.)    1.0e-4    0.80    4.8e-12   9.0e-8     4.8e-12
+    (a)  0.5 ms  RK5     3           1.67e-4   0.47    1.1e-10   1.8e-6     1.1e-10
     (a)  0.5 ms  RK5     2           2.5e-4    0.32    1.2e-9    1.8e-5     1.2e-9
     (a)  0.5 ms  RK3     5           1.0e-4    0.37    3.3e-9    4.8e-5     3.3e-9
     (a)  0.5 ms  RK3     1, 2        -         -       diverges (the project default
@@ -91,12 +92,14 @@ vendor period)::
     (c)  0.05 ms RK5     1 (rec.)    5e-5      1.62    5.6e-13   2.9e-10    5.6e-13 (*)
     (c)  0.05 ms RK3     1           5e-5      0.81    7.9e-10   9.0e-7     7.9e-10 (*)
     (c)  0.05 ms radau3  1           5e-5      2.67    1.1e-10   3.5e-7     1.1e-10 (*)
-    (d)  0.05 ms RK5     4 (rec.)    1.25e-5   6.48    2.4e-12   1.0e-7     2.4e-12
+    (d)  0.05 ms RK5     5 (rec.)    1.0e-5    8.04    7.7e-13   3.6e-8     7.7e-13
+    (d)  0.05 ms RK5     4           1.25e-5   6.48    2.4e-12   1.0e-7     2.4e-12
     (d)  0.05 ms RK5     2           2.5e-5    3.14    1.0e-10   4.7e-6     1.0e-10
     (d)  0.05 ms RK3     2           2.5e-5    1.56    6.7e-9    8.4e-5     6.7e-9
     (d)  0.05 ms RK3/RK5 1           5e-5      -       diverges (omega h = 2.5)
     (d)  0.05 ms radau3  1           5e-5      2.80    8.5e-9    7.3e-5     8.5e-9
-    (c), (d) 0.5 ms  any stable scheme         -       diverges physically (see above)
+    (c), (d) 0.5 ms  RK5, any step             -       diverges physically (see above;
+                                                       radau3 hides it in (d))
 
     (*) reference RK5 at 1/20 of the vendor period.
 

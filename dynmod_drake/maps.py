@@ -1,0 +1,597 @@
+"""Stability and accuracy maps (``dynmod map NAME``): where the fast-inner-loop
+assumption breaks.
+
+Every map sweeps ``experiments/joint_direct.yaml`` (joint-space direct
+adaptive control over the vendor PI velocity loop) with the engine of
+:mod:`dynmod_drake.sweep` and writes ``DIR/maps/NAME.csv`` (one row per cell,
+streamed), ``DIR/maps/NAME.png`` and ``DIR/maps/NAME.json`` (the summary);
+the report gets a "Maps" section (:func:`dynmod_drake.report.write_maps_section`).
+
+* ``outer_rate``: outer period T (0.5-200 ms) against a factor s on the
+  paper's Lambda and Gamma_d (the ``joint_direct_paper_gains`` run; s = 1 is
+  the paper). Cell: converged / diverged and the max error over the last 5 s.
+  Overlay: the sampled-data bound of shared/FACTS.md section 6,
+  T Lambda (Y_d a_d_hat)_i^2 < 2, with the (Y_d a_d_hat) seen on the runs:
+  for each cell the index max_t T Lambda_i tau_hat_i^2 of the converged cell
+  of the same s nearest in T, scaled by T / T_ref (a diverged run's own
+  tau_hat is that of the blow-up, not a prediction); predicted unstable where
+  it is >= 2. The summary gives the fraction of cells where the prediction
+  agrees with the simulation, with the max-over-the-run index and with the
+  sustained (last 5 s) index.
+* ``inner_bandwidth``: vendor speed factor f (K_P, K_I times f, vendor period
+  0.5 ms / f) against T, for the kinematic controller
+  (``joint_direct_kinematic``) and the adaptive one (``joint_direct``, the
+  gains retuned for 20 ms, with Lambda and Gamma_d times min(1, 20 ms / T):
+  the outer-loop designer knows T, not the vendor). Cell: tracking error.
+* ``vendor_uncertainty``: vendor K_P, K_I and motor gains K drawn at random
+  (seeded, per joint, log-uniform in ``VENDOR_RANGES`` times the nominal;
+  unknown to the controller), the adaptive controller against the kinematic
+  one on the same draw: distribution of the error ratio.
+
+``quick`` shrinks every map to a coarse grid and 10 simulated seconds (all
+three together take about a minute on two cores).
+"""
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Tuple
+
+import numpy as np
+
+from .scenarios import EXPERIMENTS_DIR
+from .sweep import dask_client, make_cell, read_csv, run_sweep, warm_up
+
+SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
+BOUND = 2.0                    # T Lambda tau^2 < 2 (shared/FACTS.md section 6)
+QUICK_DURATION = 10.0          # s: "max error over the last 5 s" still defined
+NOMINAL_VENDOR_PERIOD = 0.0005
+NOMINAL_MAX_STEP = 0.0005
+REFERENCE_PERIOD = 0.02        # the period the main run's gains were tuned for
+
+OUTER_RATE_PERIODS = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+OUTER_RATE_SCALES = (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8)
+OUTER_RATE_QUICK = ((0.002, 0.005, 0.02, 0.05), (0.5, 1.0, 2.0))
+
+INNER_SPEEDS = (0.1, 0.2, 0.5, 1.0, 2.0)           # vendor periods 5, 2.5, 1, 0.5, 0.25 ms
+INNER_PERIODS = (0.005, 0.01, 0.02, 0.05, 0.1)      # multiples of every vendor period
+INNER_QUICK = ((0.2, 1.0), (0.005, 0.02, 0.1))
+
+VENDOR_RANGES = {"kp": (0.5, 2.0), "ki": (0.5, 2.0), "motor": (0.5, 2.0)}   # factors on the nominal
+VENDOR_DRAWS, VENDOR_QUICK_DRAWS, VENDOR_SEED = 40, 8, 20261213
+
+SPEEDUP_CELLS, SPEEDUP_QUICK_CELLS = 16, 8
+
+
+def scenario_yaml():
+    return SCENARIO_FILE.read_text()
+
+
+def _cost(cell):
+    """Relative cost of a cell (for submitting the expensive ones first)."""
+    s = cell["set"]
+    step = s.get("simulator.max_step_size", NOMINAL_MAX_STEP)
+    return s.get("duration", 20.0) * (1.0 / step + 7.0 / s.get("gains.period", 0.02))
+
+
+def _common(duration, period, vendor_period=NOMINAL_VENDOR_PERIOD):
+    return {"duration": float(duration), "gains.period": float(period),
+            "robot.vendor.period": float(vendor_period),
+            "simulator.max_step_size": float(min(vendor_period, NOMINAL_MAX_STEP))}
+
+
+# ---------------------------------------------------------------------------
+# cells
+# ---------------------------------------------------------------------------
+def outer_rate_cells(quick=False, duration=None):
+    periods, scales = OUTER_RATE_QUICK if quick else (OUTER_RATE_PERIODS, OUTER_RATE_SCALES)
+    duration = duration or (QUICK_DURATION if quick else 20.0)
+    y = scenario_yaml()
+    return [make_cell("outer_rate", {"period": T, "gain_scale": s}, scenario_yaml=y,
+                      variant="joint_direct_paper_gains", set=_common(duration, T),
+                      scale={"gains.Lambda": s, "gains.Gamma_d": s})
+            for s in scales for T in periods]
+
+
+def adaptive_gain_factor(period):
+    """The adaptive controller's factor on Lambda and Gamma_d at outer period T
+    (inner_bandwidth, vendor_uncertainty): the 20 ms tuning, slowed in
+    proportion for longer periods."""
+    return min(1.0, REFERENCE_PERIOD / period)
+
+
+def inner_bandwidth_cells(quick=False, duration=None):
+    speeds, periods = INNER_QUICK if quick else (INNER_SPEEDS, INNER_PERIODS)
+    duration = duration or (QUICK_DURATION if quick else 20.0)
+    y = scenario_yaml()
+    cells = []
+    for controller, variant in (("kinematic", "joint_direct_kinematic"), ("adaptive", "joint_direct")):
+        for f in speeds:
+            h = round(NOMINAL_VENDOR_PERIOD / f, 9)
+            for T in periods:
+                scale = {"robot.vendor.K_P": f, "robot.vendor.K_I": f}
+                if controller == "adaptive":
+                    c = adaptive_gain_factor(T)
+                    scale.update({"gains.Lambda": c, "gains.Gamma_d": c})
+                cells.append(make_cell(
+                    "inner_bandwidth", {"controller": controller, "vendor_speed": f,
+                                        "vendor_period": h, "period": T},
+                    scenario_yaml=y, variant=variant, set=_common(duration, T, h), scale=scale))
+    return cells
+
+
+def vendor_draws(n, seed=VENDOR_SEED, joints=3):
+    """``n`` seeded draws of per-joint factors {kp, ki, motor} (log-uniform)."""
+    rng = np.random.default_rng(seed)
+    draws = []
+    for _ in range(n):
+        d = {}
+        for key, (lo, hi) in VENDOR_RANGES.items():
+            d[key] = [float(x) for x in np.exp(rng.uniform(math.log(lo), math.log(hi), joints))]
+        draws.append(d)
+    return draws
+
+
+def vendor_uncertainty_cells(quick=False, duration=None):
+    n = VENDOR_QUICK_DRAWS if quick else VENDOR_DRAWS
+    duration = duration or (QUICK_DURATION if quick else 20.0)
+    y = scenario_yaml()
+    cells = []
+    for i, d in enumerate(vendor_draws(n)):
+        params = {"draw": i, "seed": VENDOR_SEED}
+        for key in VENDOR_RANGES:
+            params.update({f"{key}_{j + 1}": round(v, 6) for j, v in enumerate(d[key])})
+        scale = {"robot.vendor.K_P": d["kp"], "robot.vendor.K_I": d["ki"], "robot.motor_gain": d["motor"]}
+        for controller, variant in (("kinematic", "joint_direct_kinematic"), ("adaptive", "joint_direct")):
+            cells.append(make_cell("vendor_uncertainty", dict(params, controller=controller),
+                                   scenario_yaml=y, variant=variant,
+                                   set=_common(duration, REFERENCE_PERIOD), scale=scale))
+    return cells
+
+
+# ---------------------------------------------------------------------------
+# analysis
+# ---------------------------------------------------------------------------
+def _ok(r):
+    return r.get("status") in ("converged", "diverged")
+
+
+def _grid_lookup(rows, *keys):
+    return {tuple(r[k] for k in keys): r for r in rows}
+
+
+def outer_rate_predictions(rows):
+    """Per row: the predicted index (max-over-run and sustained variants) from
+    the converged cell of the same gain scale nearest in log T, scaled by
+    T / T_ref, and whether it predicts divergence (index >= 2)."""
+    out = {}
+    by_scale = {}
+    for r in rows:
+        if r.get("status") == "converged" and r.get("sampled_data_index") is not None:
+            by_scale.setdefault(r["gain_scale"], []).append(r)
+    for r in rows:
+        refs = by_scale.get(r["gain_scale"], [])
+        p = {"ref_period": None, "index_max": None, "index_sustained": None}
+        if refs and r.get("period"):
+            ref = min(refs, key=lambda q: (abs(math.log(q["period"] / r["period"])), -q["period"]))
+            k = r["period"] / ref["period"]
+            p["ref_period"] = ref["period"]
+            p["index_max"] = ref["sampled_data_index"] * k
+            if ref.get("index_last_5s") is not None:
+                p["index_sustained"] = ref["index_last_5s"] * k
+        out[r["id"]] = p
+    return out
+
+
+def _agreement(rows, preds, key):
+    pairs = [(preds[r["id"]][key] >= BOUND, r["status"] == "diverged")
+             for r in rows if _ok(r) and preds[r["id"]][key] is not None]
+    if not pairs:
+        return None, 0, []
+    wrong = [i for i, (a, b) in enumerate(pairs) if a != b]
+    return 1.0 - len(wrong) / len(pairs), len(pairs), pairs
+
+
+def outer_rate_boundary(rows):
+    """Per gain scale: the largest converged period, the smallest diverged
+    one, and the period where the predicted (max-over-run) index reaches 2
+    (from the converged cell of the largest period)."""
+    out = {}
+    for s in sorted({r["gain_scale"] for r in rows}):
+        sel = [r for r in rows if r["gain_scale"] == s and _ok(r)]
+        conv = [r for r in sel if r["status"] == "converged"]
+        div = [r for r in sel if r["status"] == "diverged"]
+        b = {"max_converged_period": max((r["period"] for r in conv), default=None),
+             "min_diverged_period": min((r["period"] for r in div), default=None),
+             "predicted_period": None, "predicted_period_sustained": None}
+        refs = [r for r in conv if r.get("sampled_data_index")]
+        if refs:
+            ref = max(refs, key=lambda r: r["period"])
+            b["predicted_period"] = BOUND * ref["period"] / ref["sampled_data_index"]
+            if ref.get("index_last_5s"):
+                b["predicted_period_sustained"] = BOUND * ref["period"] / ref["index_last_5s"]
+        out[s] = b
+    return out
+
+
+def summarize_outer_rate(rows):
+    preds = outer_rate_predictions(rows)
+    agree_max, n_max, _ = _agreement(rows, preds, "index_max")
+    agree_sus, n_sus, _ = _agreement(rows, preds, "index_sustained")
+    own = [r for r in rows if r.get("status") == "converged" and r.get("sampled_data_index") is not None]
+    boundary = outer_rate_boundary(rows)
+    mism = [r["id"] for r in rows if _ok(r) and preds[r["id"]]["index_max"] is not None
+            and (preds[r["id"]]["index_max"] >= BOUND) != (r["status"] == "diverged")]
+    return {
+        "cells": len(rows), "converged": sum(r.get("status") == "converged" for r in rows),
+        "diverged": sum(r.get("status") == "diverged" for r in rows),
+        "failed": sum(r.get("status") in ("failed", "lost") for r in rows),
+        "agreement_max_index": agree_max, "agreement_cells": n_max,
+        "agreement_sustained_index": agree_sus, "agreement_cells_sustained": n_sus,
+        "converged_with_own_index_above_bound": sum(r["sampled_data_index"] >= BOUND for r in own),
+        "mismatches_max_index": mism,
+        "boundary": {f"{s:g}": b for s, b in boundary.items()},
+        "paper_gains": {f"{T * 1e3:g} ms": r["status"] for (T, s), r in
+                        sorted(_grid_lookup(rows, "period", "gain_scale").items()) if s == 1.0},
+    }
+
+
+def summarize_inner_bandwidth(rows):
+    look = _grid_lookup(rows, "controller", "vendor_speed", "period")
+    cells = []
+    for (c, f, T), r in sorted(look.items()):
+        if c != "kinematic":
+            continue
+        a = look.get(("adaptive", f, T))
+        cells.append({"vendor_speed": f, "period": T,
+                      "kinematic": _cell_value(r), "adaptive": _cell_value(a) if a else None})
+    holds = [c for c in cells if isinstance(c["adaptive"], float) and isinstance(c["kinematic"], float)
+             and c["adaptive"] < c["kinematic"]]
+    return {"cells": len(rows),
+            "diverged": {k: sum(r.get("status") == "diverged" for r in rows if r["controller"] == k)
+                         for k in ("kinematic", "adaptive")},
+            "failed": sum(r.get("status") in ("failed", "lost") for r in rows),
+            "adaptive_better": len(holds), "pairs": len(cells), "table": cells}
+
+
+def _cell_value(r):
+    """A cell's max error over the last 5 s, or its status if it has none."""
+    if r is None:
+        return None
+    if r.get("status") == "converged" and r.get("max_error_last_5s") is not None:
+        return float(r["max_error_last_5s"])
+    return r.get("status")
+
+
+def vendor_ratios(rows):
+    look = _grid_lookup(rows, "draw", "controller")
+    out = []
+    for d in sorted({r["draw"] for r in rows}):
+        k, a = look.get((d, "kinematic")), look.get((d, "adaptive"))
+        if not (k and a):
+            continue
+        ek, ea = _cell_value(k), _cell_value(a)
+        ratio = ea / ek if isinstance(ek, float) and isinstance(ea, float) and ek > 0 else None
+        out.append({"draw": d, "kinematic": ek, "adaptive": ea, "ratio": ratio})
+    return out
+
+
+def summarize_vendor_uncertainty(rows):
+    pairs = vendor_ratios(rows)
+    ratios = np.array([p["ratio"] for p in pairs if p["ratio"] is not None])
+    q = (lambda p: float(np.percentile(ratios, p)) if ratios.size else None)
+    return {"draws": len(pairs), "ranges": {k: list(v) for k, v in VENDOR_RANGES.items()},
+            "seed": VENDOR_SEED, "ratio_min": q(0), "ratio_median": q(50), "ratio_max": q(100),
+            "ratio_p10": q(10), "ratio_p90": q(90),
+            "adaptive_better": int(np.sum(ratios < 1.0)) if ratios.size else 0,
+            "adaptive_diverged": sum(p["adaptive"] == "diverged" for p in pairs),
+            "kinematic_diverged": sum(p["kinematic"] == "diverged" for p in pairs),
+            "failed": sum(r.get("status") in ("failed", "lost") for r in rows), "pairs": pairs}
+
+
+# ---------------------------------------------------------------------------
+# plots
+# ---------------------------------------------------------------------------
+def _edges(values):
+    """Cell edges on a log axis around sorted positive values."""
+    v = np.log(np.asarray(sorted(values), float))
+    if v.size == 1:
+        return np.exp([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.exp(np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]]))
+
+
+def _heat(ax, rows, xkey, ykey, *, norm, cmap, xfmt, yfmt, annotate=True):
+    """A heat map of max error last 5 s on log axes; diverged cells grey with
+    the time of divergence, failed cells black."""
+    xs, ys = sorted({r[xkey] for r in rows}), sorted({r[ykey] for r in rows})
+    look = _grid_lookup(rows, xkey, ykey)
+    Z = np.full((len(ys), len(xs)), np.nan)
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            r = look.get((x, y))
+            if r is not None and r.get("status") == "converged" and r.get("max_error_last_5s"):
+                Z[i, j] = r["max_error_last_5s"]
+    xe, ye = _edges(xs), _edges(ys)
+    ax.set_facecolor("white")
+    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(Z), norm=norm, cmap=cmap, shading="flat")
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            r = look.get((x, y))
+            box = dict(xy=(xe[j], ye[i]), width=xe[j + 1] - xe[j], height=ye[i + 1] - ye[i])
+            import matplotlib.patches as mpatches
+            cx, cy = math.sqrt(xe[j] * xe[j + 1]), math.sqrt(ye[i] * ye[i + 1])
+            if r is None:
+                continue
+            if r["status"] == "diverged":
+                ax.add_patch(mpatches.Rectangle(box["xy"], box["width"], box["height"],
+                                                facecolor="0.55", hatch="//", edgecolor="0.35", lw=0))
+                label = f"div\n{r['diverged_at']:.2g} s" if r.get("diverged_at") is not None else "div"
+            elif r["status"] in ("failed", "lost"):
+                ax.add_patch(mpatches.Rectangle(box["xy"], box["width"], box["height"],
+                                                facecolor="black", lw=0))
+                label = r["status"]
+            else:
+                label = f"{r['max_error_last_5s']:.2g}" if r.get("max_error_last_5s") is not None else "?"
+            if annotate:
+                ax.text(cx, cy, label, ha="center", va="center", fontsize=7,
+                        color="white" if r["status"] in ("failed", "lost") else "black")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    ax.set_xticks(xs)
+    ax.set_xticklabels([xfmt(x) for x in xs])
+    ax.set_yticks(ys)
+    ax.set_yticklabels([yfmt(y) for y in ys])
+    ax.minorticks_off()
+    return mesh, (xe, ye, xs, ys)
+
+
+def _error_norm(rows):
+    from matplotlib.colors import LogNorm
+    vals = [r["max_error_last_5s"] for r in rows
+            if r.get("status") == "converged" and r.get("max_error_last_5s")]
+    lo, hi = (min(vals), max(vals)) if vals else (0.1, 10.0)
+    if hi <= lo * 1.01:
+        lo, hi = lo / 2, hi * 2
+    return LogNorm(vmin=lo, vmax=hi)
+
+
+def _ms(x):
+    return f"{x * 1e3:g}"
+
+
+def plot_outer_rate(rows, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    preds = outer_rate_predictions(rows)
+    fig, ax = plt.subplots(figsize=(8.6, 5.4))
+    mesh, (xe, ye, xs, ys) = _heat(ax, rows, "period", "gain_scale", norm=_error_norm(rows),
+                                   cmap="viridis", xfmt=_ms, yfmt=lambda y: f"{y:g}")
+    fig.colorbar(mesh, ax=ax, label="max |e| over the last 5 s (deg), converged cells")
+    look = _grid_lookup(rows, "period", "gain_scale")
+    for i, s in enumerate(ys):
+        for j, T in enumerate(xs):
+            r = look.get((T, s))
+            if r is None or preds[r["id"]]["index_max"] is None:
+                continue
+            if preds[r["id"]]["index_max"] >= BOUND:
+                ax.plot([math.sqrt(xe[j] * xe[j + 1])], [ye[i] * (ye[i + 1] / ye[i]) ** 0.82],
+                        marker="v", color="red", ms=5, ls="none")
+    # predicted boundary T* = 2 T_ref / index_ref per gain scale
+    bnd = outer_rate_boundary(rows)
+    pts = [(b["predicted_period"], s) for s, b in bnd.items() if b["predicted_period"]]
+    if pts:
+        p = np.array(sorted(pts, key=lambda q: q[1]))
+        ax.plot(p[:, 0], p[:, 1], "r-o", lw=1.6, ms=4,
+                label="predicted boundary T Lambda (Y_d a_d_hat)^2 = 2\n(max over the run; red v: cell predicted >= 2)")
+    pts = [(b["predicted_period_sustained"], s) for s, b in bnd.items() if b["predicted_period_sustained"]]
+    if pts:
+        p = np.array(sorted(pts, key=lambda q: q[1]))
+        ax.plot(p[:, 0], p[:, 1], "--", color="orange", lw=1.4,
+                label="same with the sustained (last 5 s) index")
+    ax.axhline(1.0, color="white", lw=0.8, ls=":")
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+    s = summarize_outer_rate(rows)
+    agree = s["agreement_max_index"]
+    ax.set_title("outer_rate: joint_direct, paper gains x s (grey: diverged at t)\n"
+                 f"prediction T Lambda tau^2 >= 2 agrees with the simulation in "
+                 f"{'n/a' if agree is None else f'{100 * agree:.0f}%'} of {s['agreement_cells']} cells",
+                 fontsize=10)
+    ax.set_xlabel("outer period T (ms)")
+    ax.set_ylabel("factor s on Lambda and Gamma_d (1 = paper)")
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def plot_inner_bandwidth(rows, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    norm = _error_norm(rows)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
+    for ax, controller in zip(axes, ("kinematic", "adaptive")):
+        sel = [r for r in rows if r["controller"] == controller]
+        if not sel:
+            continue
+        mesh, _ = _heat(ax, sel, "period", "vendor_speed", norm=norm, cmap="viridis", xfmt=_ms,
+                        yfmt=lambda f: f"{f:g}\n({NOMINAL_VENDOR_PERIOD / f * 1e3:g} ms)")
+        ax.set_title(f"{controller}" + (" (Lambda, Gamma_d x min(1, 20 ms / T))"
+                                        if controller == "adaptive" else " (vendor gets q_r')"),
+                     fontsize=10)
+        ax.set_xlabel("outer period T (ms)")
+    axes[0].set_ylabel("vendor speed f: K_P, K_I x f, vendor period 0.5 ms / f")
+    fig.colorbar(mesh, ax=list(axes), label="max |e| over the last 5 s (deg)")
+    fig.suptitle("inner_bandwidth: tracking error of joint_direct (grey: diverged at t)", fontsize=11)
+    fig.savefig(png, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_vendor_uncertainty(rows, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    s = summarize_vendor_uncertainty(rows)
+    pairs = s["pairs"]
+    ratios = np.array([p["ratio"] for p in pairs if p["ratio"] is not None])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.4))
+    if ratios.size:
+        bins = np.logspace(math.floor(np.log10(ratios.min()) * 4) / 4,
+                           math.ceil(np.log10(ratios.max()) * 4) / 4 + 1e-9, 13)
+        a1.hist(ratios, bins=bins, color="tab:blue", edgecolor="black")
+        a1.set_xscale("log")
+        a1.axvline(1.0, color="red", ls="--", lw=1, label="ratio 1")
+        a1.axvline(s["ratio_median"], color="black", lw=1.2, label=f"median {s['ratio_median']:.3g}")
+        a1.legend(fontsize=8)
+    a1.set_xlabel("max |e| last 5 s: adaptive / kinematic (same draw)")
+    a1.set_ylabel("draws")
+    rng_txt = ", ".join(f"{k} x [{lo:g}, {hi:g}]" for k, (lo, hi) in VENDOR_RANGES.items())
+    a1.set_title(f"{len(pairs)} draws (seed {VENDOR_SEED}; per joint, log-uniform: {rng_txt})\n"
+                 f"diverged: adaptive {s['adaptive_diverged']}, kinematic {s['kinematic_diverged']}",
+                 fontsize=9)
+    data = [[p[k] for p in pairs if isinstance(p[k], float)] for k in ("kinematic", "adaptive")]
+    if any(data):
+        a2.boxplot(data, tick_labels=["kinematic", "adaptive"], whis=(0, 100))
+        for i, d in enumerate(data):
+            a2.plot(np.full(len(d), i + 1) + np.linspace(-0.08, 0.08, len(d)), d, ".", color="tab:orange")
+        a2.set_yscale("log")
+    a2.set_ylabel("max |e| over the last 5 s (deg)")
+    a2.set_title("errors over the draws (converged runs)", fontsize=9)
+    fig.suptitle("vendor_uncertainty: joint_direct at T = 20 ms, vendor gains and motor constants "
+                 "unknown to the controller", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------
+# the maps
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MapSpec:
+    name: str
+    params: Tuple[str, ...]
+    cells: Callable
+    plot: Callable
+    summarize: Callable
+    title: str
+
+
+MAPS = {
+    "outer_rate": MapSpec("outer_rate", ("period", "gain_scale"), outer_rate_cells,
+                          plot_outer_rate, summarize_outer_rate,
+                          "outer period against adaptation gain (paper gains x s)"),
+    "inner_bandwidth": MapSpec("inner_bandwidth", ("controller", "vendor_speed", "vendor_period", "period"),
+                               inner_bandwidth_cells, plot_inner_bandwidth, summarize_inner_bandwidth,
+                               "vendor loop speed against outer period, kinematic and adaptive"),
+    "vendor_uncertainty": MapSpec(
+        "vendor_uncertainty",
+        ("draw", "seed", "controller") + tuple(f"{k}_{j}" for k in VENDOR_RANGES for j in (1, 2, 3)),
+        vendor_uncertainty_cells, plot_vendor_uncertainty, summarize_vendor_uncertainty,
+        "random vendor gains and motor constants, adaptive against kinematic"),
+}
+MAP_NAMES = tuple(MAPS)
+
+
+def maps_dir(out):
+    return Path(out) / "maps"
+
+
+def finish_map(name, out):
+    """Plot and summarize a map from its CSV; returns the summary."""
+    spec = MAPS[name]
+    d = maps_dir(out)
+    rows = read_csv(d / f"{name}.csv")
+    spec.plot(rows, d / f"{name}.png")
+    summary = spec.summarize(rows)
+    (d / f"{name}.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=str))
+    return summary
+
+
+def run_map(name, out="results", *, quick=False, resume=False, workers=None, scheduler=None,
+            duration=None, client=None, progress=True):
+    """Sweep one map, write its CSV, PNG and summary JSON. Returns
+    ``(summary, stats)`` with stats of the sweep (cells, skipped, executed)."""
+    spec = MAPS[name]
+    cells = spec.cells(quick=quick, duration=duration)
+    d = maps_dir(out)
+    d.mkdir(parents=True, exist_ok=True)
+    with (_nullcontext(client) if client is not None else dask_client(workers, scheduler)) as c:
+        _, stats = run_sweep(cells, d / f"{name}.csv", param_names=spec.params, client=c,
+                             resume=resume, progress=progress, order=_cost)
+    summary = finish_map(name, out)
+    return summary, stats
+
+
+class _nullcontext:
+    def __init__(self, value):
+        self.value = value
+
+    def __enter__(self):
+        return self.value
+
+    def __exit__(self, *exc):
+        return False
+
+
+def speedup_cells(quick=False, duration=None):
+    """A small sweep of equal-cost converging cells (main run's gains, 20 ms)."""
+    n = SPEEDUP_QUICK_CELLS if quick else SPEEDUP_CELLS
+    duration = duration or (QUICK_DURATION if quick else 20.0)
+    y = scenario_yaml()
+    scales = np.geomspace(0.25, 1.0, n)
+    return [make_cell("speedup", {"period": REFERENCE_PERIOD, "gain_scale": round(float(s), 6)},
+                      scenario_yaml=y, variant="joint_direct", set=_common(duration, REFERENCE_PERIOD),
+                      scale={"gains.Lambda": float(s), "gains.Gamma_d": float(s)}) for s in scales]
+
+
+def measure_speedup(out="results", *, quick=False, duration=None, repeats=2, progress=True):
+    """Run the same small sweep on a LocalCluster of 1 and of 2 workers (both
+    started and warmed up first, runs interleaved ``repeats`` times, the best
+    of each kept) and write ``DIR/maps/speedup.json``."""
+    import contextlib
+    cells = speedup_cells(quick=quick, duration=duration)
+    d = maps_dir(out)
+    d.mkdir(parents=True, exist_ok=True)
+    walls = {1: [], 2: []}
+    statuses = {}
+    with contextlib.ExitStack() as stack:
+        clients = {n: stack.enter_context(dask_client(workers=n)) for n in (1, 2)}
+        for n, c in clients.items():
+            warm_up(c)
+        for _ in range(repeats):
+            for n, c in clients.items():
+                rows, stats = run_sweep(cells, d / f"speedup_{n}.csv", param_names=("period", "gain_scale"),
+                                        client=c, progress=progress)
+                walls[n].append(stats["wall_seconds"])
+                statuses[n] = sorted({r["status"] for r in rows})
+    t1, t2 = min(walls[1]), min(walls[2])
+    result = {"cells": len(cells), "duration_s": cells[0]["set"]["duration"], "quick": quick,
+              "repeats": repeats, "wall_seconds_1_worker": t1, "wall_seconds_2_workers": t2,
+              "all_walls": {str(k): v for k, v in walls.items()}, "speedup": t1 / t2,
+              "target": 1.8, "met": t1 / t2 >= 1.8, "cpu_count": os.cpu_count(),
+              "load_average_after": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+              "statuses": {str(k): v for k, v in statuses.items()},
+              "note": "wall time of the sweep only (clusters started and workers' imports done before)"}
+    (d / "speedup.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def run_maps(names, out="results", *, quick=False, resume=False, workers=None, scheduler=None,
+             duration=None, progress=True):
+    """Run several maps on one cluster; returns {name: (summary, stats)}."""
+    results = {}
+    start = time.perf_counter()
+    with dask_client(workers, scheduler) as client:
+        for name in names:
+            results[name] = run_map(name, out, quick=quick, resume=resume, duration=duration,
+                                    client=client, progress=progress)
+    results["_wall_seconds"] = time.perf_counter() - start
+    return results
