@@ -142,9 +142,14 @@ def cmd_map(args):
         write_maps_section(out)
         return 0
     names = list(maps.MAP_NAMES) if args.name == "all" else [args.name]
-    results = maps.run_maps(names, out, quick=args.quick, resume=args.resume, workers=args.workers,
-                            scheduler=args.scheduler, duration=args.duration,
-                            progress=not args.no_progress)
+    try:
+        results = maps.run_maps(names, out, quick=args.quick, resume=args.resume, workers=args.workers,
+                                scheduler=args.scheduler, duration=args.duration,
+                                progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"dynmod: interrupted; the finished cells are in {maps.maps_dir(out)}/*.csv "
+              "(run again with --resume to go on)", file=sys.stderr)
+        return 130
     for name in names:
         _, stats = results[name]
         print(f"{name}: {stats['executed']} cells run, {stats['skipped']} kept from the CSV, "

@@ -33,6 +33,7 @@ from .kinematics import Arm3Kinematics, PlantKinematics
 from .models import load_plant
 from .observers import AdaptiveFilter, TaskSpaceObserver, sampled_data_check
 from .regressors import DynamicRegressor
+from .flexible import FlexibleJointRobot
 from .robot import ClosedArchitectureRobot
 from .schedule import TickSchedule
 
@@ -139,12 +140,25 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
     costs time at each integrator step)."""
     plant = load_plant(scn.robot.model, held_joints=scn.robot.held_joints or None)
     n = plant.num_velocities()
-    robot = ClosedArchitectureRobot(
-        plant, motor_gain=_per_joint(scn.robot.motor_gain, n, "robot.motor_gain"),
-        vendor=vendor_arguments(scn.robot.vendor, n, outer_period),
-        task_frame=(scn.robot.task_frame or None) if task_sensor else None,
-        coulomb=_per_joint(scn.robot.coulomb, n, "robot.coulomb") if scn.robot.coulomb else None,
-        coulomb_smoothing=scn.robot.coulomb_smoothing)
+    task_frame = (scn.robot.task_frame or None) if task_sensor else None
+    motor_gain = _per_joint(scn.robot.motor_gain, n, "robot.motor_gain")
+    vendor = vendor_arguments(scn.robot.vendor, n, outer_period)
+    flex = scn.robot.flexible
+    if flex.stiffness:
+        if scn.robot.coulomb:
+            raise ValueError("Coulomb friction is not modelled for flexible joints")
+        reflected = np.array([plant.get_joint_actuator(i).default_reflected_inertia()
+                              for i in plant.GetJointActuatorIndices()])
+        robot = FlexibleJointRobot(
+            plant, motor_gain=motor_gain, vendor=vendor, task_frame=task_frame,
+            stiffness=_per_joint(flex.stiffness, n, "robot.flexible.stiffness"),
+            rotor_damping=_per_joint(flex.rotor_damping or [0.0], n, "robot.flexible.rotor_damping"),
+            rotor_inertia=flex.rotor_inertia_scale * (plant.MakeActuationMatrix() @ reflected))
+    else:
+        robot = ClosedArchitectureRobot(
+            plant, motor_gain=motor_gain, vendor=vendor, task_frame=task_frame,
+            coulomb=_per_joint(scn.robot.coulomb, n, "robot.coulomb") if scn.robot.coulomb else None,
+            coulomb_smoothing=scn.robot.coulomb_smoothing)
     builder.AddNamedSystem("robot", robot)
     if len(scn.q0) != n:
         raise ValueError(f"q0 must have {n} entries for {scn.robot.model}, got {len(scn.q0)}")

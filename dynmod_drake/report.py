@@ -62,3 +62,124 @@ def write_report(out, metrics, extra_scenarios=()):
             if figs:
                 lines += [f"### {run}", ""] + [f"![{run} {f}]({run}/{f})" for f in figs] + [""]
     (out / "report.md").write_text("\n".join(lines) + "\n")
+    if _map_csvs(out):
+        write_maps_section(out)
+
+
+MAPS_HEADER = "## Maps"
+
+
+def _map_csvs(out):
+    from .maps import MAP_NAMES
+    d = Path(out) / "maps"
+    return [name for name in MAP_NAMES if (d / f"{name}.csv").is_file()]
+
+
+def _ms(x):
+    return "n/a" if x is None else f"{x * 1e3:.3g} ms"
+
+
+def maps_section(out):
+    """The lines of the "Maps" section for the map CSVs in ``out/maps``."""
+    import json
+
+    from . import maps
+    out = Path(out)
+    d = out / "maps"
+    lines = [MAPS_HEADER, "",
+             "Where the fast-inner-loop assumption breaks (`dynmod map NAME`, swept on Dask): each map",
+             "is `maps/NAME.csv` (one row per cell: its parameters, converged / diverged / failed",
+             "with the reason, the errors in deg and the sampled-data index), `maps/NAME.png`",
+             "and `maps/NAME.json` (the summary below). Scenario: `experiments/joint_direct.yaml`.", ""]
+    for name in _map_csvs(out):
+        rows = maps.read_csv(d / f"{name}.csv")
+        summary = maps.MAPS[name].summarize(rows)
+        durations = sorted({r.get("sim_seconds") for r in rows if r.get("status") == "converged"})
+        lines += [f"### {name}: {maps.MAPS[name].title}", ""]
+        if (d / f"{name}.png").is_file():
+            lines += [f"![{name}](maps/{name}.png)", ""]
+        lines += [f"{len(rows)} cells" + (f", {durations[-1]:g} s simulated" if durations else "")
+                  + (f", {summary['failed']} failed" if summary.get("failed") else "") + ".", ""]
+        lines += _MAP_TEXT[name](summary)
+    speed = d / "speedup.json"
+    if speed.is_file():
+        r = json.loads(speed.read_text())
+        lines += ["### Sweep speed-up", "",
+                  f"The same sweep of {r['cells']} cells ({r['duration_s']:g} s simulated each) on a "
+                  f"LocalCluster of 1 and of 2 worker processes, in one run (best of {r['repeats']}): "
+                  f"{r['wall_seconds_1_worker']:.1f} s and {r['wall_seconds_2_workers']:.1f} s, "
+                  f"speed-up **{r['speedup']:.2f}x** (target {r['target']:g}x, "
+                  f"{'met' if r['met'] else 'not met'}; {r['cpu_count']} cores).", ""]
+    return lines
+
+
+def _outer_rate_text(s):
+    agree = s["agreement_max_index"]
+    sus = s["agreement_sustained_index"]
+    pct = (lambda a: "n/a" if a is None else f"{100 * a:.0f}%")
+    lines = [f"{s['converged']} converged, {s['diverged']} diverged. The paper's gains (s = 1): "
+             + ", ".join(f"{k} {v}" for k, v in s["paper_gains"].items()) + ".", "",
+             "Prediction: the sampled-data bound of shared/FACTS.md section 6, T Lambda (Y_d a_d_hat)_i^2 < 2,",
+             "with (Y_d a_d_hat) as seen on the converged run of the same s nearest in T (the index",
+             "scales with T). It agrees with the simulation in "
+             f"**{pct(agree)}** of {s['agreement_cells']} cells with the index's maximum over the run, and in",
+             f"{pct(sus)} with its sustained value (maximum over the last 5 s)."
+             + (f" {s['converged_with_own_index_above_bound']} converged cells saw their own index above 2"
+                " (a transient excursion the loop survives)." if s["converged_with_own_index_above_bound"]
+                else ""), "",
+             "| s (x paper Lambda, Gamma_d) | largest T converged | smallest T diverged | "
+             "predicted T (max index = 2) | predicted T (sustained index = 2) |",
+             "|---|---|---|---|---|"]
+    for k, b in s["boundary"].items():
+        lines.append(f"| {k} | {_ms(b['max_converged_period'])} | {_ms(b['min_diverged_period'])} | "
+                     f"{_ms(b['predicted_period'])} | {_ms(b['predicted_period_sustained'])} |")
+    if s["mismatches_max_index"]:
+        lines += ["", "Cells where the prediction (max index) and the simulation disagree: "
+                  + ", ".join(f"`{m.split('|', 1)[1]}`" for m in s["mismatches_max_index"]) + "."]
+    return lines + [""]
+
+
+def _inner_bandwidth_text(s):
+    def cell(v):
+        return "n/a" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+    lines = [f"Max |e| over the last 5 s (deg), kinematic / adaptive (Lambda, Gamma_d of the main run times",
+             "min(1, 20 ms / T)); the adaptive controller is more accurate in "
+             f"{s['adaptive_better']} of {s['pairs']} cells; diverged: kinematic "
+             f"{s['diverged']['kinematic']}, adaptive {s['diverged']['adaptive']}.", ""]
+    periods = sorted({c["period"] for c in s["table"]})
+    speeds = sorted({c["vendor_speed"] for c in s["table"]})
+    look = {(c["vendor_speed"], c["period"]): c for c in s["table"]}
+    lines += ["| vendor speed f (vendor period) | " + " | ".join(f"T = {_ms(T)}" for T in periods) + " |",
+              "|---" * (len(periods) + 1) + "|"]
+    for f in speeds:
+        row = [f"{cell(look[(f, T)]['kinematic'])} / {cell(look[(f, T)]['adaptive'])}"
+               if (f, T) in look else "" for T in periods]
+        lines.append(f"| {f:g} ({0.5 / f:g} ms) | " + " | ".join(row) + " |")
+    return lines + [""]
+
+
+def _vendor_uncertainty_text(s):
+    f = (lambda x: "n/a" if x is None else f"{x:.3g}")
+    rng = ", ".join(f"{k} x [{lo:g}, {hi:g}]" for k, (lo, hi) in s["ranges"].items())
+    return [f"{s['draws']} draws (seed {s['seed']}; per joint, log-uniform: {rng}). Ratio of the max |e|",
+            "over the last 5 s, adaptive / kinematic, same draw: "
+            f"median {f(s['ratio_median'])}, 10-90% {f(s['ratio_p10'])} to {f(s['ratio_p90'])}, "
+            f"range {f(s['ratio_min'])} to {f(s['ratio_max'])}; adaptive better in {s['adaptive_better']} "
+            f"draws; diverged: adaptive {s['adaptive_diverged']}, kinematic {s['kinematic_diverged']}.", ""]
+
+
+_MAP_TEXT = {"outer_rate": _outer_rate_text, "inner_bandwidth": _inner_bandwidth_text,
+             "vendor_uncertainty": _vendor_uncertainty_text}
+
+
+def write_maps_section(out):
+    """Append (or replace) the "Maps" section of ``out/report.md`` for the map
+    CSVs present in ``out/maps``; creates report.md if there is none."""
+    out = Path(out)
+    path = out / "report.md"
+    text = path.read_text() if path.is_file() else "# dynmod_drake: reproduction report\n"
+    head = text.split("\n" + MAPS_HEADER + "\n", 1)[0].rstrip("\n")
+    if not _map_csvs(out) and not (out / "maps" / "speedup.json").is_file():
+        path.write_text(head + "\n")
+        return
+    path.write_text(head + "\n\n" + "\n".join(maps_section(out)) + "\n")

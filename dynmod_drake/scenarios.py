@@ -44,6 +44,14 @@ class VendorConfig:
 
 
 @dataclass
+class FlexibleConfig:
+    """Flexible joints (paper Sec. IV-C, eq. 72); empty stiffness: rigid joints."""
+    stiffness: List[float] = field(default_factory=list)       # K_s (N m/rad), one per joint
+    rotor_damping: List[float] = field(default_factory=list)   # B_r (N m s/rad)
+    rotor_inertia_scale: float = 1.0   # D_r = scale x the model's reflected rotor inertia
+
+
+@dataclass
 class RobotConfig:
     """The closed-architecture robot."""
     model: str = "models/arm3.sdf"     # SDFormat or URDF file
@@ -53,6 +61,7 @@ class RobotConfig:
     held_joints: Dict[str, float] = field(default_factory=dict)  # URDF joints fixed at these angles (rad)
     coulomb: List[float] = field(default_factory=list)           # Coulomb levels D of the plant (empty: none)
     coulomb_smoothing: float = 0.01    # rad/s: the plant's friction is -D tanh(q' / smoothing)
+    flexible: FlexibleConfig = field(default_factory=FlexibleConfig)
 
 
 @dataclass

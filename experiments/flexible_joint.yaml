@@ -1,0 +1,50 @@
+# Flexible joints (Sec. IV-C, eqs. 72-78), K_s = 1e6 diag[6, 3, 1], B_r = diag[0.3, 0.2, 0.15]: the rigid controller (eqs. 73-77) fed by link measurements, the vendor PI on the motor (eq. 78).
+# Integration: RK5 at 0.1 ms (5 steps per vendor tick): the spring's fastest mode reaches about 8200 rad/s over the workspace; a 10x finer step changes a 1 s run by 5e-12 rad (dynmod_drake/flexible.py).
+name: flexible_joint
+figures: "Fig 18"
+description: >-
+  Flexible joints (Sec. IV-C, eqs. 72-78), K_s = 1e6 diag[6, 3, 1], B_r = diag[0.3, 0.2, 0.15]: the rigid controller (eqs. 73-77) fed by link measurements, the vendor PI on the motor (eq. 78).
+controller: joint_direct
+duration: 20.0
+q0: [0.0, 0.0, 0.0]
+robot:
+  model: models/arm3.sdf
+  task_frame: tool_tip
+  motor_gain: [60.0, 30.0, 10.0]
+  flexible:
+    stiffness: [6.0e+6, 3.0e+6, 1.0e+6]
+    rotor_damping: [0.30, 0.20, 0.15]
+    rotor_inertia_scale: 1.0
+  vendor:
+    type: pi_velocity
+    period: 0.0005
+    K_P: [30.0]
+    K_I: [15.0]
+simulator:
+  integration_scheme: runge_kutta5
+  max_step_size: 0.0001
+  use_error_control: false
+desired:   # q_d = 36 [1 - cos(pi t), sin(pi t), sin(pi t)] deg
+  bias: [36.0, 0.0, 0.0]
+  amplitude: [36.0, 36.0, 36.0]
+  omega: 3.141592653589793
+  phase: [-1.5707963267948966, 0.0, 0.0]
+  degrees: true
+gains:     # the paper's
+  period: 0.02
+  alpha_bar: 2.0
+  Lambda: [0.5]
+  Gamma_d: [0.5]
+  Lambda_I: [60.0]     # the paper's flexible-joint value
+  w0: [0.0]
+  w_I0: [1.0]
+retuned:   # for the main run at the paper's 20 ms outer period
+  Lambda: [0.01]
+  reason: >-
+    At T = 20 ms the paper's Lambda = 0.5 diverges within 0.15 s: the Euler-sampled
+    w_hat law is a gradient loop of rate Lambda (Y_d a_d_hat)_i^2 and needs
+    T Lambda (Y_d a_d_hat)_i^2 < 2 (shared/FACTS.md section 6), while the compensation
+    reaches tens of N m. Lambda = 0.01 (50x smaller, Gamma_d unchanged) keeps the index
+    well below 2. With w_hat(0) = a_d_hat(0) = 0 the runs depend on Lambda Gamma_d^2 only,
+    so reducing Gamma_d instead is equivalent.
+fast_period: 0.002

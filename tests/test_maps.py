@@ -1,0 +1,173 @@
+"""The maps (issue #6): the sweep engine on Dask and the quick maps."""
+import csv
+import json
+
+import pytest
+
+from dynmod_drake import maps
+from dynmod_drake.cli import main
+from dynmod_drake.report import write_maps_section, write_report
+from dynmod_drake.scenarios import load_scenario, variants
+from dynmod_drake.sweep import apply_overrides, dask_client, make_cell, read_csv, run_cell, run_sweep
+
+
+@pytest.fixture(scope="module")
+def client():
+    with dask_client(workers=2) as c:       # LocalCluster, processes=True
+        yield c
+
+
+@pytest.fixture(scope="module")
+def quick_outer(client, tmp_path_factory):
+    out = tmp_path_factory.mktemp("maps")
+    summary, stats = maps.run_map("outer_rate", out, quick=True, client=client, progress=False)
+    return out, summary, stats
+
+
+def _rows(out, name):
+    return read_csv(out / "maps" / f"{name}.csv")
+
+
+def _by(rows, *keys):
+    return {tuple(r[k] for k in keys): r for r in rows}
+
+
+def test_apply_overrides_sets_and_scales():
+    scn = variants(load_scenario(maps.SCENARIO_FILE))["joint_direct"]
+    new = apply_overrides(scn, {"gains.period": 0.005, "simulator.max_step_size": 0.00025, "duration": 3.0},
+                          {"gains.Lambda": 2.0, "robot.vendor.K_P": [1.0, 2.0, 0.5],
+                           "robot.motor_gain": [2.0, 1.0, 1.0]})
+    assert new.gains.period == 0.005 and new.duration == 3.0
+    assert new.simulator.max_step_size == 0.00025
+    assert new.gains.Lambda == [pytest.approx(0.02)]
+    assert new.robot.vendor.K_P == [30.0, 60.0, 15.0]
+    assert new.robot.motor_gain == [120.0, 30.0, 10.0]
+    assert scn.gains.period == 0.02 and scn.robot.vendor.K_P == [30.0]    # the original is untouched
+    with pytest.raises(ValueError, match="no_such"):
+        apply_overrides(scn, {"gains.no_such": 1.0})
+    with pytest.raises(ValueError, match="cannot scale"):
+        apply_overrides(scn, scale={"controller": 2.0})
+
+
+def test_a_failing_cell_is_a_row_not_an_exception():
+    cell = make_cell("test", {"case": "bad"}, scenario_yaml=maps.scenario_yaml(),
+                     variant="joint_direct", set={"gains.no_such_gain": 1.0})
+    row = run_cell(cell)
+    assert row["status"] == "failed" and "no_such_gain" in row["error"]
+    assert row["id"] == cell["id"] and row["case"] == "bad"
+
+
+@pytest.mark.slow
+def test_quick_outer_rate_map(quick_outer):
+    out, summary, stats = quick_outer
+    cells = maps.outer_rate_cells(quick=True)
+    rows = _rows(out, "outer_rate")
+    assert stats["executed"] == len(cells) and stats["skipped"] == 0
+    assert len(rows) == len(cells) and {r["id"] for r in rows} == {c["id"] for c in cells}
+    statuses = {r["status"] for r in rows}
+    assert {"converged", "diverged"} <= statuses and "failed" not in statuses
+    grid = _by(rows, "period", "gain_scale")
+    # shared/FACTS.md section 6: the paper's gains diverge at 20 ms and converge at 2 ms
+    assert grid[(0.02, 1.0)]["status"] == "diverged" and grid[(0.02, 1.0)]["diverged_at"] < 1.0
+    assert grid[(0.002, 1.0)]["status"] == "converged"
+    assert grid[(0.002, 1.0)]["max_error_last_5s"] < 2.0
+    # the converged cells' own index is below the bound; more gain or a longer period is worse
+    for r in rows:
+        if r["status"] == "converged":
+            assert r["sampled_data_index"] < maps.BOUND
+    assert grid[(0.05, 2.0)]["status"] == "diverged"
+    assert summary["agreement_max_index"] is not None and summary["agreement_max_index"] >= 0.75
+    assert (out / "maps" / "outer_rate.png").stat().st_size > 10_000
+    assert json.loads((out / "maps" / "outer_rate.json").read_text())["cells"] == len(cells)
+
+
+@pytest.mark.slow
+def test_resume_skips_finished_cells_and_reruns_missing_ones(quick_outer, client):
+    out, _, _ = quick_outer
+    path = out / "maps" / "outer_rate.csv"
+    summary, stats = maps.run_map("outer_rate", out, quick=True, resume=True, client=client,
+                                  progress=False)
+    assert stats["executed"] == 0 and stats["skipped"] == len(maps.outer_rate_cells(quick=True))
+    # an interrupted sweep: drop two (fast, diverged) rows; a resumed sweep runs just those
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        header, rows = reader.fieldnames, list(reader)
+    dropped = [r["id"] for r in rows if r["status"] == "diverged"][:2]
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=header)
+        w.writeheader()
+        w.writerows(r for r in rows if r["id"] not in dropped)
+    _, stats = maps.run_map("outer_rate", out, quick=True, resume=True, client=client, progress=False)
+    assert stats["executed"] == 2
+    after = _rows(out, "outer_rate")
+    assert len(after) == len(rows) and {r["id"] for r in after} == {r["id"] for r in rows}
+
+
+@pytest.mark.slow
+def test_failed_cell_in_a_sweep_is_recorded(client, tmp_path):
+    y = maps.scenario_yaml()
+    good = make_cell("t", {"case": "good"}, scenario_yaml=y, variant="joint_direct",
+                     set={"duration": 0.3})
+    bad = make_cell("t", {"case": "bad"}, scenario_yaml=y, variant="joint_direct",
+                    set={"robot.vendor.period": -1.0, "duration": 0.3})
+    rows, stats = run_sweep([good, bad], tmp_path / "t.csv", param_names=("case",), client=client,
+                            progress=False)
+    assert stats["executed"] == 2
+    got = {r["case"]: r for r in read_csv(tmp_path / "t.csv")}
+    assert got["good"]["status"] == "converged"
+    assert got["bad"]["status"] == "failed" and "period" in got["bad"]["error"]
+
+
+@pytest.mark.slow
+def test_quick_inner_bandwidth_and_vendor_uncertainty(client, tmp_path):
+    s_inner, _ = maps.run_map("inner_bandwidth", tmp_path, quick=True, client=client, progress=False)
+    rows = _rows(tmp_path, "inner_bandwidth")
+    assert len(rows) == len(maps.inner_bandwidth_cells(quick=True))
+    grid = _by(rows, "controller", "vendor_speed", "period")
+    # at the nominal vendor and 20 ms both converge, the adaptive one far more accurately
+    k, a = grid[("kinematic", 1.0, 0.02)], grid[("adaptive", 1.0, 0.02)]
+    assert k["status"] == a["status"] == "converged"
+    assert a["max_error_last_5s"] < 0.3 * k["max_error_last_5s"]
+    # a slower vendor costs the kinematic controller accuracy
+    assert grid[("kinematic", 0.2, 0.02)]["max_error_last_5s"] > 2 * k["max_error_last_5s"]
+    s_vendor, _ = maps.run_map("vendor_uncertainty", tmp_path, quick=True, client=client, progress=False)
+    assert s_vendor["draws"] == maps.VENDOR_QUICK_DRAWS
+    assert s_vendor["ratio_median"] is not None and s_vendor["ratio_median"] < 1.0
+    for name in ("inner_bandwidth", "vendor_uncertainty"):
+        assert (tmp_path / "maps" / f"{name}.png").stat().st_size > 10_000
+    write_maps_section(tmp_path)
+    report = (tmp_path / "report.md").read_text()
+    assert "## Maps" in report and "maps/inner_bandwidth.png" in report
+    assert "maps/vendor_uncertainty.png" in report
+
+
+@pytest.mark.slow
+def test_report_maps_section(quick_outer, tmp_path):
+    out, _, _ = quick_outer
+    write_maps_section(out)
+    write_maps_section(out)                 # replaced, not appended twice
+    report = (out / "report.md").read_text()
+    assert report.count("## Maps") == 1 and "![outer_rate](maps/outer_rate.png)" in report
+    assert "T Lambda (Y_d a_d_hat)_i^2 < 2" in report
+    # write_report keeps its behaviour without maps and adds the section with them
+    write_report(tmp_path, {})
+    assert "## Maps" not in (tmp_path / "report.md").read_text()
+    write_report(out, {})
+    assert (out / "report.md").read_text().count("## Maps") == 1
+
+
+def test_unknown_map_exits_2_listing_the_names(capsys):
+    assert main(["map", "no_such_map"]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_map" in err
+    for name in ("outer_rate", "inner_bandwidth", "vendor_uncertainty", "all"):
+        assert name in err
+
+
+@pytest.mark.slow
+def test_speedup_writes_both_wall_times(tmp_path):
+    r = maps.measure_speedup(tmp_path, quick=True, duration=0.5, repeats=1, progress=False)
+    saved = json.loads((tmp_path / "maps" / "speedup.json").read_text())
+    assert saved["cells"] == maps.SPEEDUP_QUICK_CELLS
+    assert saved["wall_seconds_1_worker"] > 0 and saved["wall_seconds_2_workers"] > 0
+    assert saved["speedup"] == pytest.approx(r["speedup"])
