@@ -52,7 +52,7 @@ NOMINAL_MAX_STEP = 0.0005
 REFERENCE_PERIOD = 0.02        # the period the main run's gains were tuned for
 
 OUTER_RATE_PERIODS = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
-OUTER_RATE_SCALES = (0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8)
+OUTER_RATE_SCALES = (0.125, 0.18, 0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8)
 OUTER_RATE_QUICK = ((0.002, 0.005, 0.02, 0.05), (0.5, 1.0, 2.0))
 
 INNER_SPEEDS = (0.1, 0.2, 0.5, 1.0, 2.0)           # vendor periods 5, 2.5, 1, 0.5, 0.25 ms
@@ -224,7 +224,15 @@ def summarize_outer_rate(rows):
     boundary = outer_rate_boundary(rows)
     mism = [r["id"] for r in rows if _ok(r) and preds[r["id"]]["index_max"] is not None
             and (preds[r["id"]]["index_max"] >= BOUND) != (r["status"] == "diverged")]
+    div = [r for r in rows if r.get("status") == "diverged"]
+    flagged = [r for r in div if r.get("index_crossed_at") is not None
+               and r["index_crossed_at"] <= r["diverged_at"]]
+    leads = [r["diverged_at"] - r["index_crossed_at"] for r in flagged]
     return {
+        "monitor": {"diverged_flagged": len(flagged), "diverged": len(div),
+                    "median_lead_s": float(np.median(leads)) if leads else None,
+                    "max_lead_s": float(np.max(leads)) if leads else None,
+                    "converged_flagged": sum(r.get("index_crossed_at") is not None for r in own)},
         "cells": len(rows), "converged": sum(r.get("status") == "converged" for r in rows),
         "diverged": sum(r.get("status") == "diverged" for r in rows),
         "failed": sum(r.get("status") in ("failed", "lost") for r in rows),
@@ -360,6 +368,15 @@ def _error_norm(rows):
     return LogNorm(vmin=lo, vmax=hi)
 
 
+def _colorbar(fig, mesh, ax, label):
+    from matplotlib.ticker import FuncFormatter
+    cb = fig.colorbar(mesh, ax=ax, label=label)
+    fmt = FuncFormatter(lambda v, _: f"{v:.3g}")
+    cb.ax.yaxis.set_major_formatter(fmt)
+    cb.ax.yaxis.set_minor_formatter(fmt)
+    return cb
+
+
 def _ms(x):
     return f"{x * 1e3:g}"
 
@@ -372,7 +389,7 @@ def plot_outer_rate(rows, png):
     fig, ax = plt.subplots(figsize=(8.6, 5.4))
     mesh, (xe, ye, xs, ys) = _heat(ax, rows, "period", "gain_scale", norm=_error_norm(rows),
                                    cmap="viridis", xfmt=_ms, yfmt=lambda y: f"{y:g}")
-    fig.colorbar(mesh, ax=ax, label="max |e| over the last 5 s (deg), converged cells")
+    _colorbar(fig, mesh, ax, "max |e| over the last 5 s (deg), converged cells")
     look = _grid_lookup(rows, "period", "gain_scale")
     for i, s in enumerate(ys):
         for j, T in enumerate(xs):
@@ -381,7 +398,7 @@ def plot_outer_rate(rows, png):
                 continue
             if preds[r["id"]]["index_max"] >= BOUND:
                 ax.plot([math.sqrt(xe[j] * xe[j + 1])], [ye[i] * (ye[i + 1] / ye[i]) ** 0.82],
-                        marker="v", color="red", ms=5, ls="none")
+                        marker="v", color="red", ms=4, ls="none")
     # predicted boundary T* = 2 T_ref / index_ref per gain scale
     bnd = outer_rate_boundary(rows)
     pts = [(b["predicted_period"], s) for s, b in bnd.items() if b["predicted_period"]]
@@ -392,7 +409,7 @@ def plot_outer_rate(rows, png):
     pts = [(b["predicted_period_sustained"], s) for s, b in bnd.items() if b["predicted_period_sustained"]]
     if pts:
         p = np.array(sorted(pts, key=lambda q: q[1]))
-        ax.plot(p[:, 0], p[:, 1], "--", color="orange", lw=1.4,
+        ax.plot(p[:, 0], p[:, 1], "--", color="orange", lw=1.1,
                 label="same with the sustained (last 5 s) index")
     ax.axhline(1.0, color="white", lw=0.8, ls=":")
     ax.set_xlim(xe[0], xe[-1])
@@ -405,7 +422,7 @@ def plot_outer_rate(rows, png):
                  fontsize=10)
     ax.set_xlabel("outer period T (ms)")
     ax.set_ylabel("factor s on Lambda and Gamma_d (1 = paper)")
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=7, frameon=False)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
@@ -428,7 +445,7 @@ def plot_inner_bandwidth(rows, png):
                      fontsize=10)
         ax.set_xlabel("outer period T (ms)")
     axes[0].set_ylabel("vendor speed f: K_P, K_I x f, vendor period 0.5 ms / f")
-    fig.colorbar(mesh, ax=list(axes), label="max |e| over the last 5 s (deg)")
+    _colorbar(fig, mesh, list(axes), "max |e| over the last 5 s (deg)")
     fig.suptitle("inner_bandwidth: tracking error of joint_direct (grey: diverged at t)", fontsize=11)
     fig.savefig(png, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -126,7 +126,12 @@ def _outer_rate_text(s):
              f"{pct(sus)} with its sustained value (maximum over the last 5 s)."
              + (f" {s['converged_with_own_index_above_bound']} converged cells saw their own index above 2"
                 " (a transient excursion the loop survives)." if s["converged_with_own_index_above_bound"]
-                else ""), "",
+                else ""),
+             "As an online monitor (the run's own index reaching 2), it flagged "
+             f"{s['monitor']['diverged_flagged']} of {s['monitor']['diverged']} diverged runs before the error "
+             "limit tripped (median lead "
+             + ("n/a" if s["monitor"]["median_lead_s"] is None else f"{s['monitor']['median_lead_s']:.2g} s")
+             + f") and {s['monitor']['converged_flagged']} converged runs.", "",
              "| s (x paper Lambda, Gamma_d) | largest T converged | smallest T diverged | "
              "predicted T (max index = 2) | predicted T (sustained index = 2) |",
              "|---|---|---|---|---|"]

@@ -41,7 +41,7 @@ STATUSES = ("converged", "diverged", "failed", "lost")
 
 #: the result columns of every row, after the cell's parameter columns
 RESULT_COLUMNS = ("status", "diverged", "diverged_at", "reason", "max_error_last_5s",
-                  "rms_error_last_5s", "final_error", "sampled_data_index", "index_last_5s",
+                  "rms_error_last_5s", "final_error", "sampled_data_index", "index_last_5s", "index_crossed_at",
                   "Lambda", "sim_seconds", "wall_seconds", "error")
 
 
@@ -135,7 +135,7 @@ def run_cell(cell):
             rms_error_last_5s=_number(m["rms_error_last_5s"]),
             final_error=_number(m["final_error"]),
             sampled_data_index=_number(m.get("sampled_data_index")),
-            index_last_5s=_index_last(result.log, scn, m),
+            **_index_series(result.log, scn, m),
             Lambda=None if scn.kinematic_baseline else float(max(scn.gains.Lambda)),
             sim_seconds=_number(m["sim_seconds"]), error="")
     except Exception as e:      # a failed cell is a result
@@ -146,17 +146,26 @@ def run_cell(cell):
     return row
 
 
-def _index_last(log, scn, metrics):
-    """max over the last 5 s of T Lambda_i tau_hat_i^2 (the sustained index)."""
+def _index_series(log, scn, metrics):
+    """From the logged tau_hat: the sustained index (max over the last 5 s of
+    T Lambda_i tau_hat_i^2) and the first time the index reached 2 (what an
+    online monitor of the sampled-data bound would flag)."""
     import numpy as np
+    out = {"index_last_5s": None, "index_crossed_at": None}
     if scn.kinematic_baseline or "tau_hat" not in log or len(log["t"]) < 2:
-        return None
-    t, tau = np.asarray(log["t"]), np.asarray(log["tau_hat"])
-    sel = (t >= metrics["sim_seconds"] - 5.0 - 1e-9) & np.all(np.isfinite(tau), axis=1)
-    if not np.any(sel):
-        return None
+        return out
+    t, tau = np.asarray(log["t"]), np.asarray(log["tau_hat"], float)
     lam = np.resize(np.asarray(scn.gains.Lambda, float), tau.shape[1])
-    return float(np.max(scn.gains.period * lam * tau[sel] ** 2))
+    with np.errstate(over="ignore", invalid="ignore"):
+        index = np.max(scn.gains.period * lam * tau ** 2, axis=1)
+    index = np.where(np.isfinite(index), index, np.inf)
+    sel = (t >= metrics["sim_seconds"] - 5.0 - 1e-9) & np.isfinite(index)
+    if np.any(sel):
+        out["index_last_5s"] = float(np.max(index[sel]))
+    crossed = np.nonzero(index >= 2.0)[0]
+    if crossed.size:
+        out["index_crossed_at"] = float(t[crossed[0]])
+    return out
 
 
 def lost_row(cell, exc):
