@@ -31,7 +31,7 @@ from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, Known
                         ObserverReference)
 from .kinematics import Arm3Kinematics, PlantKinematics
 from .models import load_plant
-from .observers import AdaptiveFilter, TaskSpaceObserver, sampled_data_check
+from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_check, sampled_data_check
 from .regressors import DynamicRegressor
 from .flexible import FlexibleJointRobot
 from .robot import ClosedArchitectureRobot
@@ -93,7 +93,7 @@ class Built:
     period: float = 0.0
     kinematics: object = None                     # task space: the outer loop's kinematic model
     schedule: object = None                       # the outer loop's TickSchedule
-    sampled_data_index: float = None              # observer: T (beta + gamma) lambda_max at q0
+    sampled_data_index: float = None              # kinematic loop's sampled-data index at q0
 
 
 def _per_joint(values, n, name):
@@ -305,6 +305,8 @@ def taskspace(scn):
         tau_extra = None
     else:
         filt = builder.AddNamedSystem("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, period=T))
+        built.sampled_data_index = filter_sampled_data_check(
+            period=T, K1=g.K1, K2=g.K2, J_hat=kin.jacobian(q0, a_k0))
         builder.Connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
         builder.Connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
         builder.Connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))

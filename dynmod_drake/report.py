@@ -7,6 +7,7 @@ from .scenarios import experiment_files, load_scenario, variants
 _COLUMNS = (("final_error", "final |e|"), ("max_error_first_5s", "max |e| first 5 s"),
             ("max_error_last_5s", "max |e| last 5 s"), ("rms_error", "RMS |e|"),
             ("max_abs_qc_minus_qr", "max |q_c - q_r|"), ("sampled_data_index", "max T Lambda tau^2"),
+            ("kinematic_sampled_data_index", "kinematic-loop index at q(0)"),
             ("wall_seconds", "wall s"))
 
 
@@ -30,7 +31,9 @@ def write_report(out, metrics, extra_scenarios=()):
              "`NAME_paper_gains` (the paper's gains at the paper's period, reported as they come",
              "out) and `NAME_fast` (the paper's gains at a fast outer period).",
              "`max T Lambda tau^2` is the sampled-data index of shared/FACTS.md section 6",
-             "(the w_hat loop is stable under Euler sampling only below 2).", ""]
+             "(the w_hat loop is stable under Euler sampling only below 2); the kinematic-loop",
+             "index at q(0) is T (beta + gamma) lambda_max(J_hat J_hat^T) for the observer (stable",
+             "below 2) and max |1 + T s| of the filter loop's poles (stable below 1).", ""]
     for name, scn in scenarios.items():
         all_runs = variants(scn)
         runs = [r for r in all_runs if r in metrics]

@@ -83,5 +83,6 @@ def _run(scn):
         if tau.size:
             metrics["sampled_data_index"] = float(np.max(dyn.period * dyn._Lambda * tau ** 2))
     if built.sampled_data_index is not None:
-        metrics["observer_sampled_data_index"] = built.sampled_data_index
+        # observer: T (beta + gamma) lambda_max (< 2); filter: max |1 + T s| (< 1)
+        metrics["kinematic_sampled_data_index"] = built.sampled_data_index
     return RunResult(name=scn.name, metrics=metrics, log=log)

@@ -203,3 +203,17 @@ def test_wrong_vector_size_names_the_port():
     src = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
     with pytest.raises(RuntimeError, match="q_r_dot"):
         builder.Connect(src.get_output_port(), obs.GetInputPort("q_r_dot"))
+
+
+def test_filter_sampled_data_check():
+    from dynmod_drake.observers import filter_sampled_data_check
+    J = Arm3Kinematics().jacobian(np.array([np.pi / 6, np.pi / 3, -5 * np.pi / 6]), [3.0, 5.0, 2.0])
+    lam = np.linalg.eigvalsh(J @ J.T).max()
+    with pytest.warns(RuntimeWarning, match="filter sampled-data"):
+        assert filter_sampled_data_check(period=0.02, K1=60.0, K2=2.0, J_hat=J) > 1.0   # the paper's K2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        index = filter_sampled_data_check(period=0.02, K1=60.0, K2=0.5, J_hat=J)
+    assert index < 1.0
+    # complex poles: |1 + T s|^2 = 1 - T K1 + T^2 K1 K2 lambda
+    assert index == pytest.approx(np.sqrt(1 - 0.02 * 60 + 0.02 ** 2 * 60 * 0.5 * lam))
