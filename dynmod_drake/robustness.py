@@ -1,0 +1,104 @@
+"""Robustness of the UR10 claim (paper Figs 24-25): the proposed controller
+and the kinematic one over a seeded set of hidden vendor gains and outer-loop
+jitter levels. Each pair runs on the same vendor, jitter and seed; the result
+is the ratio of their RMS task errors after the first circle (2 pi s)."""
+import csv
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from .scenarios import EXPERIMENTS_DIR, load_scenario, variants
+
+SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
+JITTERS = (0.0, 0.1, 0.2)
+FIELDS = ("gain_set", "K_D_scale", "K_P_scale", "K_I_scale", "jitter", "rms_proposed", "rms_kinematic",
+          "ratio", "diverged_proposed", "diverged_kinematic")
+
+
+def gain_sets(count=5, seed=2024):
+    """Scale factors on the scenario's hidden K_D, K_P, K_I: the scenario's own
+    set first, then ``count - 1`` drawn log-uniformly in [1/3, 3] (K_D) and
+    [1/4, 4] (K_P, K_I), seeded."""
+    rng = np.random.default_rng(seed)
+    sets = [(1.0, 1.0, 1.0)]
+    while len(sets) < count:
+        sets.append((float(np.exp(rng.uniform(np.log(1 / 3), np.log(3)))),
+                     float(np.exp(rng.uniform(np.log(1 / 4), np.log(4)))),
+                     float(np.exp(rng.uniform(np.log(1 / 4), np.log(4))))))
+    return sets
+
+
+def _rms_after_first_circle(result):
+    t, e = result.log["t"], np.linalg.norm(result.log["error"], axis=1)
+    sel = (t > 2 * np.pi) & np.isfinite(e)
+    return float(np.sqrt(np.mean(e[sel] ** 2))) if np.any(sel) and not result.metrics["diverged"] else None
+
+
+def _pair(job):
+    from .runner import run
+    index, (kd, kp, ki), jitter = job
+    out = {"gain_set": index, "K_D_scale": kd, "K_P_scale": kp, "K_I_scale": ki, "jitter": jitter}
+    for role, name in (("proposed", "ur10_tracking"), ("kinematic", "ur10_tracking_kinematic")):
+        scn = variants(load_scenario(SCENARIO))[name]
+        v = scn.robot.vendor
+        v.K_D, v.K_P, v.K_I = ([g * kd for g in v.K_D], [g * kp for g in v.K_P], [g * ki for g in v.K_I])
+        scn.gains.period_jitter, scn.gains.jitter_seed = jitter, index
+        r = run(scn)
+        out[f"rms_{role}"] = _rms_after_first_circle(r)
+        out[f"diverged_{role}"] = r.metrics["diverged"]
+    p, k = out["rms_proposed"], out["rms_kinematic"]
+    out["ratio"] = p / k if p is not None and k is not None else None
+    return out
+
+
+def run_robustness(out, *, jobs=2, count=5, jitters=JITTERS):
+    """Run the pairs, write ``out/ur10_robustness.csv`` and return the rows."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = [(i, g, j) for i, g in enumerate(gain_sets(count)) for j in jitters]
+    if jobs > 1:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
+            rows = list(ex.map(_pair, tasks))
+    else:
+        rows = [_pair(t) for t in tasks]
+    with open(out / "ur10_robustness.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    return rows
+
+
+def summary(rows):
+    ratios = np.array([r["ratio"] for r in rows if r["ratio"] not in (None, "")], float)
+    wins = int(np.sum(ratios < 1.0))
+    return {"pairs": len(rows), "compared": int(ratios.size), "proposed_wins": wins,
+            "median_ratio": float(np.median(ratios)) if ratios.size else None,
+            "min_ratio": float(ratios.min()) if ratios.size else None,
+            "max_ratio": float(ratios.max()) if ratios.size else None}
+
+
+def report_section(out):
+    """Markdown for report.md, from ``out/ur10_robustness.csv`` if present."""
+    path = Path(out) / "ur10_robustness.csv"
+    if not path.is_file():
+        return []
+    with open(path) as f:
+        rows = [{k: (float(v) if k.startswith(("rms", "ratio", "K_", "jitter")) and v not in ("", "None")
+                     else (None if v in ("", "None") else v)) for k, v in r.items()} for r in csv.DictReader(f)]
+    s = summary(rows)
+    lines = ["## UR10 robustness: proposed vs kinematic over vendor gains and jitter", "",
+             f"{s['pairs']} pairs (hidden vendor gain sets x outer-period jitter levels, `dynmod robustness`); "
+             f"the proposed controller has the smaller RMS error after the first circle in "
+             f"**{s['proposed_wins']} of {s['compared']}**; ratio proposed / kinematic: median "
+             f"{s['median_ratio']:.3g}, range {s['min_ratio']:.3g} to {s['max_ratio']:.3g}." if s["compared"] else
+             "no pair could be compared", "",
+             "| gain set | K_D, K_P, K_I scale | jitter | RMS proposed (m) | RMS kinematic (m) | ratio |",
+             "|---|---|---|---|---|---|"]
+    fmt = (lambda x: "diverged" if x is None else f"{x:.4g}")
+    for r in rows:
+        lines.append(f"| {r['gain_set']} | {r['K_D_scale']:.2f}, {r['K_P_scale']:.2f}, {r['K_I_scale']:.2f} | "
+                     f"{r['jitter']:.2f} | {fmt(r['rms_proposed'])} | {fmt(r['rms_kinematic'])} | "
+                     f"{fmt(r['ratio'])} |")
+    return lines + [""]

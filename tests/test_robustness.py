@@ -1,0 +1,35 @@
+"""The UR10 robustness sweep's pieces (the sweep itself: `dynmod robustness`)."""
+import csv
+
+import numpy as np
+import pytest
+
+from dynmod_drake.robustness import FIELDS, gain_sets, report_section, summary
+
+
+def test_gain_sets_are_seeded_and_start_with_the_scenarios_own():
+    sets = gain_sets(5)
+    assert sets[0] == (1.0, 1.0, 1.0) and len(sets) == 5
+    assert sets == gain_sets(5)
+    scales = np.array(sets[1:])
+    assert np.all(scales[:, 0] >= 1 / 3) and np.all(scales[:, 0] <= 3)
+    assert np.all(scales[:, 1:] >= 1 / 4) and np.all(scales[:, 1:] <= 4)
+
+
+def test_summary_and_report_section(tmp_path):
+    rows = [dict(gain_set=0, K_D_scale=1.0, K_P_scale=1.0, K_I_scale=1.0, jitter=0.0, rms_proposed=0.01,
+                 rms_kinematic=0.02, ratio=0.5, diverged_proposed=False, diverged_kinematic=False),
+            dict(gain_set=1, K_D_scale=2.0, K_P_scale=1.0, K_I_scale=1.0, jitter=0.1, rms_proposed=0.03,
+                 rms_kinematic=0.02, ratio=1.5, diverged_proposed=False, diverged_kinematic=False),
+            dict(gain_set=2, K_D_scale=2.0, K_P_scale=1.0, K_I_scale=1.0, jitter=0.2, rms_proposed=None,
+                 rms_kinematic=0.02, ratio=None, diverged_proposed=True, diverged_kinematic=False)]
+    s = summary(rows)
+    assert (s["pairs"], s["compared"], s["proposed_wins"]) == (3, 2, 1)
+    assert s["median_ratio"] == pytest.approx(1.0)
+    with open(tmp_path / "ur10_robustness.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    text = "\n".join(report_section(tmp_path))
+    assert "**1 of 2**" in text and "diverged" in text
+    assert report_section(tmp_path / "nothing") == []
