@@ -120,8 +120,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer
 
 from .models import ARM3_SDF, load_plant
-from .robot import TaskSpaceSensor
-from .vendor import PIDPositionVendor, PIVelocityVendor
+from .robot import export_user_ports, make_vendor
 
 __all__ = [
     "FlexibleJointRobot",
@@ -210,11 +209,7 @@ class FlexibleJointRobot(Diagram):
         B_r = _diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
         for a in actuators:
             a.set_default_rotor_inertia(0.0)
-        vendor = dict(vendor)
-        kind = vendor.pop("type")
-        makers = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
-        if kind not in makers:
-            raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(makers)}")
+        kind, vendor_system, vendor = make_vendor(vendor)
         self.vendor_type = kind
         self.n = n
         self._K, self._K_s, self._D_r, self._B_r = K, K_s, D_r, B_r
@@ -232,7 +227,7 @@ class FlexibleJointRobot(Diagram):
         builder.AddSystem(plant)
         plant.set_name("plant")
         self._plant = plant
-        self._vendor = builder.AddNamedSystem("vendor", makers[kind](**vendor))
+        self._vendor = builder.AddNamedSystem("vendor", vendor_system)
         self._rotor = builder.AddNamedSystem("rotor", LinearSystem(A=A, B=B, C=C, D=D))
         rotor_in = builder.AddNamedSystem("rotor_inputs", Multiplexer(input_sizes=[n, 2 * n]))
         rotor_out = builder.AddNamedSystem("rotor_outputs", Demultiplexer([2 * n, n]))
@@ -245,16 +240,7 @@ class FlexibleJointRobot(Diagram):
         builder.Connect(rotor_out.get_output_port(1), spring.get_input_port())
         builder.Connect(spring.get_output_port(), plant.get_actuation_input_port())
 
-        demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
-        builder.Connect(plant.get_state_output_port(), demux.get_input_port())
-        builder.ExportInput(self._vendor.GetInputPort("command"), "command")
-        builder.ExportOutput(demux.get_output_port(0), "position_measured")
-        builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
-        builder.ExportOutput(plant.get_state_output_port(), "state_measured")
-        if task_frame is not None:
-            sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
-            builder.Connect(plant.get_state_output_port(), sensor.get_input_port())
-            builder.ExportOutput(sensor.get_output_port(), "x_measured")
+        export_user_ports(builder, plant, self._vendor, task_frame)
         builder.BuildInto(self)
 
     # -- parts -------------------------------------------------------------

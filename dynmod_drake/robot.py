@@ -45,6 +45,35 @@ class TaskSpaceSensor(LeafSystem):
         output.SetFromVector(self._frame.CalcPoseInWorld(self._plant_context).translation())
 
 
+VENDORS = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
+
+
+def make_vendor(vendor):
+    """(type, the vendor system, its keyword arguments) from a dict with
+    ``type`` and the vendor's keyword arguments."""
+    args = dict(vendor)
+    kind = args.pop("type")
+    if kind not in VENDORS:
+        raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(VENDORS)}")
+    return kind, VENDORS[kind](**args), args
+
+
+def export_user_ports(builder, plant, vendor, task_frame):
+    """Export what a user of the robot gets: the vendor's command input, the
+    joint sensors and (with ``task_frame``) the task-space sensor."""
+    n = plant.num_velocities()
+    demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
+    builder.Connect(plant.get_state_output_port(), demux.get_input_port())
+    builder.ExportInput(vendor.GetInputPort("command"), "command")
+    builder.ExportOutput(demux.get_output_port(0), "position_measured")
+    builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
+    builder.ExportOutput(plant.get_state_output_port(), "state_measured")
+    if task_frame is not None:
+        sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
+        builder.Connect(plant.get_state_output_port(), sensor.get_input_port())
+        builder.ExportOutput(sensor.get_output_port(), "x_measured")
+
+
 class ClosedArchitectureRobot(Diagram):
     """Plant + vendor loop + motor gain + sensors, with only the user's ports.
 
@@ -86,21 +115,16 @@ class ClosedArchitectureRobot(Diagram):
         B_u = plant.MakeActuationMatrix()
         if B_u.shape != (n, n):
             raise ValueError("ClosedArchitectureRobot needs one actuator per joint")
-        vendor = dict(vendor)
-        kind = vendor.pop("type")
-        makers = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
-        if kind not in makers:
-            raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(makers)}")
+        kind, vendor_system, self._vendor_args = make_vendor(vendor)
         self.vendor_type = kind
         self.n = n
         self._K = K
-        self._vendor_args = vendor
 
         builder = DiagramBuilder()
         builder.AddSystem(plant)
         plant.set_name("plant")
         self._plant = plant
-        self._vendor = builder.AddNamedSystem("vendor", makers[kind](**vendor))
+        self._vendor = builder.AddNamedSystem("vendor", vendor_system)
         # Motor: torque = K u, mapped from joints to actuators (B_u^-1).
         motor = builder.AddNamedSystem("motor_gain", MatrixGain(np.linalg.solve(B_u, np.diag(K))))
         builder.Connect(self._vendor.GetOutputPort("voltage"), motor.get_input_port())
@@ -119,16 +143,7 @@ class ClosedArchitectureRobot(Diagram):
                 output=[-D[i] * tanh(x[n + i] / coulomb_smoothing) for i in range(n)]))
             builder.Connect(plant.get_state_output_port(), friction.get_input_port())
             builder.Connect(friction.get_output_port(), plant.get_applied_generalized_force_input_port())
-        demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
-        builder.Connect(plant.get_state_output_port(), demux.get_input_port())
-        builder.ExportInput(self._vendor.GetInputPort("command"), "command")
-        builder.ExportOutput(demux.get_output_port(0), "position_measured")
-        builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
-        builder.ExportOutput(plant.get_state_output_port(), "state_measured")
-        if task_frame is not None:
-            sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
-            builder.Connect(plant.get_state_output_port(), sensor.get_input_port())
-            builder.ExportOutput(sensor.get_output_port(), "x_measured")
+        export_user_ports(builder, plant, self._vendor, task_frame)
         builder.BuildInto(self)
 
     def plant(self):
