@@ -33,9 +33,7 @@ def test_small_rotor_is_reported_diverged_and_why():
 
 
 def test_flexible_joint_tracks_comparably_to_the_rigid_arm():
-    flex_scn, rigid_scn = _main("flexible_joint"), _main("joint_direct")
-    flex_scn.duration = rigid_scn.duration = 10.0
-    flex, rigid = run(flex_scn).metrics, run(rigid_scn).metrics
+    flex, rigid = run(_main("flexible_joint")).metrics, run(_main("joint_direct")).metrics
     assert not flex["diverged"]
     assert flex["max_error_last_5s"] < 0.1 * flex["max_error_first_5s"]
     assert flex["max_error_last_5s"] < 2.0 * rigid["max_error_last_5s"]
