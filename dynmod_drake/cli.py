@@ -116,6 +116,19 @@ def cmd_reproduce(args):
     return 0
 
 
+def cmd_robustness(args):
+    from .report import write_report
+    from .robustness import run_robustness, summary
+    out = Path(args.out)
+    rows = run_robustness(out, jobs=args.jobs)
+    print(summary(rows))
+    metrics_file = out / "metrics.json"
+    metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    write_report(out, metrics)
+    print(f"wrote {out / 'ur10_robustness.csv'} and {out / 'report.md'}")
+    return 0
+
+
 def cmd_bench(args):
     from .bench import run_bench
     run_bench(args.out)
@@ -170,6 +183,10 @@ def main(argv=None):
     rep.add_argument("--duration", type=float, default=None,
                      help="override the simulated seconds (quick checks)")
     rep.set_defaults(func=cmd_reproduce)
+    rob = sub.add_parser("robustness", help="UR10: proposed vs kinematic over hidden vendor gains and jitter")
+    rob.add_argument("--out", default="results", help="output folder (default: results/)")
+    rob.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    rob.set_defaults(func=cmd_robustness)
     bench = sub.add_parser("bench", help="performance benchmark (ratios measured in one run)")
     bench.add_argument("--out", default="bench.json", help="JSON output file (default bench.json)")
     bench.set_defaults(func=cmd_bench)

@@ -29,7 +29,11 @@ the report gets a "Maps" section (:func:`dynmod_drake.report.write_maps_section`
   one on the same draw: distribution of the error ratio.
 
 ``quick`` shrinks every map to a coarse grid and 10 simulated seconds (all
-three together take about a minute on two cores).
+three together take about 25 s on two idle cores, 40 cells).
+
+``dynmod map speedup`` (:func:`measure_speedup`) runs one small sweep on a
+LocalCluster of 1 and of 2 workers in the same invocation and writes
+``DIR/maps/speedup.json``.
 """
 import json
 import math
@@ -77,6 +81,12 @@ def _cost(cell):
 
 
 def _common(duration, period, vendor_period=NOMINAL_VENDOR_PERIOD):
+    """The overrides every cell sets. The vendor period must divide the outer
+    period (the outer loop counts vendor ticks) and the integrator step must
+    not exceed the vendor period."""
+    ticks = period / vendor_period
+    if vendor_period > period * (1 + 1e-9) or abs(ticks - round(ticks)) > 1e-6:
+        raise ValueError(f"the vendor period {vendor_period:g} s must divide the outer period {period:g} s")
     return {"duration": float(duration), "gains.period": float(period),
             "robot.vendor.period": float(vendor_period),
             "simulator.max_step_size": float(min(vendor_period, NOMINAL_MAX_STEP))}
@@ -311,9 +321,11 @@ def _edges(values):
     return np.exp(np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]]))
 
 
-def _heat(ax, rows, xkey, ykey, *, norm, cmap, xfmt, yfmt, annotate=True):
+def _heat(ax, rows, xkey, ykey, *, norm, cmap, xfmt, yfmt, annotate=True, extra=None):
     """A heat map of max error last 5 s on log axes; diverged cells grey with
     the time of divergence, failed cells black."""
+    import matplotlib
+    from matplotlib.patches import Rectangle
     xs, ys = sorted({r[xkey] for r in rows}), sorted({r[ykey] for r in rows})
     look = _grid_lookup(rows, xkey, ykey)
     Z = np.full((len(ys), len(xs)), np.nan)
@@ -328,24 +340,28 @@ def _heat(ax, rows, xkey, ykey, *, norm, cmap, xfmt, yfmt, annotate=True):
     for i, y in enumerate(ys):
         for j, x in enumerate(xs):
             r = look.get((x, y))
-            box = dict(xy=(xe[j], ye[i]), width=xe[j + 1] - xe[j], height=ye[i + 1] - ye[i])
-            import matplotlib.patches as mpatches
-            cx, cy = math.sqrt(xe[j] * xe[j + 1]), math.sqrt(ye[i] * ye[i + 1])
             if r is None:
                 continue
+            corner, w, h = (xe[j], ye[i]), xe[j + 1] - xe[j], ye[i + 1] - ye[i]
+            cx, cy = math.sqrt(xe[j] * xe[j + 1]), math.sqrt(ye[i] * ye[i + 1])
             if r["status"] == "diverged":
-                ax.add_patch(mpatches.Rectangle(box["xy"], box["width"], box["height"],
-                                                facecolor="0.55", hatch="//", edgecolor="0.35", lw=0))
+                ax.add_patch(Rectangle(corner, w, h, facecolor="0.55", hatch="//", edgecolor="0.35", lw=0))
                 label = f"div\n{r['diverged_at']:.2g} s" if r.get("diverged_at") is not None else "div"
             elif r["status"] in ("failed", "lost"):
-                ax.add_patch(mpatches.Rectangle(box["xy"], box["width"], box["height"],
-                                                facecolor="black", lw=0))
+                ax.add_patch(Rectangle(corner, w, h, facecolor="black", lw=0))
                 label = r["status"]
             else:
                 label = f"{r['max_error_last_5s']:.2g}" if r.get("max_error_last_5s") is not None else "?"
+            if extra is not None and extra(r):
+                label += "\n" + extra(r)
+            color = "black"
+            if r["status"] in ("failed", "lost"):
+                color = "white"
+            elif r["status"] == "converged" and r.get("max_error_last_5s"):
+                red, green, blue, _ = matplotlib.colormaps[cmap](norm(r["max_error_last_5s"]))
+                color = "white" if 0.299 * red + 0.587 * green + 0.114 * blue < 0.45 else "black"
             if annotate:
-                ax.text(cx, cy, label, ha="center", va="center", fontsize=7,
-                        color="white" if r["status"] in ("failed", "lost") else "black")
+                ax.text(cx, cy, label, ha="center", va="center", fontsize=6.5 if extra else 7, color=color)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(xe[0], xe[-1])
@@ -368,12 +384,17 @@ def _error_norm(rows):
     return LogNorm(vmin=lo, vmax=hi)
 
 
+def _plain_log_axis(axis, subs=(1.0, 2.0, 5.0)):
+    """Log-axis ticks at 1, 2, 5 x 10^k, labelled as plain numbers."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    axis.set_major_locator(LogLocator(base=10, subs=subs))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _colorbar(fig, mesh, ax, label):
-    from matplotlib.ticker import FuncFormatter
     cb = fig.colorbar(mesh, ax=ax, label=label)
-    fmt = FuncFormatter(lambda v, _: f"{v:.3g}")
-    cb.ax.yaxis.set_major_formatter(fmt)
-    cb.ax.yaxis.set_minor_formatter(fmt)
+    _plain_log_axis(cb.ax.yaxis)
     return cb
 
 
@@ -381,50 +402,58 @@ def _ms(x):
     return f"{x * 1e3:g}"
 
 
+def _short(x):
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.2g}"
+
+
 def plot_outer_rate(rows, png):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
     preds = outer_rate_predictions(rows)
-    fig, ax = plt.subplots(figsize=(8.6, 5.4))
+
+    def index_text(r):
+        p = preds[r["id"]]["index_max"]
+        return None if p is None else f"I={_short(p)}"
+    ny = len({r["gain_scale"] for r in rows})
+    fig, ax = plt.subplots(figsize=(9.2, 3.2 + 0.42 * ny))
     mesh, (xe, ye, xs, ys) = _heat(ax, rows, "period", "gain_scale", norm=_error_norm(rows),
-                                   cmap="viridis", xfmt=_ms, yfmt=lambda y: f"{y:g}")
+                                   cmap="viridis", xfmt=_ms, yfmt=lambda y: f"{y:g}", extra=index_text)
     _colorbar(fig, mesh, ax, "max |e| over the last 5 s (deg), converged cells")
     look = _grid_lookup(rows, "period", "gain_scale")
     for i, s in enumerate(ys):
         for j, T in enumerate(xs):
             r = look.get((T, s))
-            if r is None or preds[r["id"]]["index_max"] is None:
+            if r is None or not _ok(r) or preds[r["id"]]["index_max"] is None:
                 continue
-            if preds[r["id"]]["index_max"] >= BOUND:
-                ax.plot([math.sqrt(xe[j] * xe[j + 1])], [ye[i] * (ye[i + 1] / ye[i]) ** 0.82],
-                        marker="v", color="red", ms=4, ls="none")
+            if (preds[r["id"]]["index_max"] >= BOUND) != (r["status"] == "diverged"):
+                ax.add_patch(Rectangle((xe[j], ye[i]), xe[j + 1] - xe[j], ye[i + 1] - ye[i],
+                                       fill=False, edgecolor="red", lw=2.0))
     # predicted boundary T* = 2 T_ref / index_ref per gain scale
     bnd = outer_rate_boundary(rows)
     pts = [(b["predicted_period"], s) for s, b in bnd.items() if b["predicted_period"]]
     if pts:
         p = np.array(sorted(pts, key=lambda q: q[1]))
         ax.plot(p[:, 0], p[:, 1], "r-o", lw=1.6, ms=4,
-                label="predicted boundary T Lambda (Y_d a_d_hat)^2 = 2\n(max over the run; red v: cell predicted >= 2)")
-    pts = [(b["predicted_period_sustained"], s) for s, b in bnd.items() if b["predicted_period_sustained"]]
-    if pts:
-        p = np.array(sorted(pts, key=lambda q: q[1]))
-        ax.plot(p[:, 0], p[:, 1], "--", color="orange", lw=1.1,
-                label="same with the sustained (last 5 s) index")
+                label="predicted boundary: T Lambda (Y_d a_d_hat)^2 = 2 (index of the converged cell "
+                      "of largest T, scaled with T)")
+    ax.plot([], [], "s", mfc="none", mec="red", mew=2, ms=9, label="prediction (I >= 2) and simulation disagree")
     ax.axhline(1.0, color="white", lw=0.8, ls=":")
     ax.set_xlim(xe[0], xe[-1])
     ax.set_ylim(ye[0], ye[-1])
     s = summarize_outer_rate(rows)
     agree = s["agreement_max_index"]
-    ax.set_title("outer_rate: joint_direct, paper gains x s (grey: diverged at t)\n"
-                 f"prediction T Lambda tau^2 >= 2 agrees with the simulation in "
+    ax.set_title("outer_rate: joint_direct, paper gains x s (grey: diverged at t; "
+                 "I: predicted max T Lambda tau^2)\n"
+                 f"the prediction I >= 2 <=> diverged agrees with the simulation in "
                  f"{'n/a' if agree is None else f'{100 * agree:.0f}%'} of {s['agreement_cells']} cells",
                  fontsize=10)
     ax.set_xlabel("outer period T (ms)")
     ax.set_ylabel("factor s on Lambda and Gamma_d (1 = paper)")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=7, frameon=False)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1, fontsize=7.5, frameon=False)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    fig.savefig(png, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -464,6 +493,9 @@ def plot_vendor_uncertainty(rows, png):
                            math.ceil(np.log10(ratios.max()) * 4) / 4 + 1e-9, 13)
         a1.hist(ratios, bins=bins, color="tab:blue", edgecolor="black")
         a1.set_xscale("log")
+        _plain_log_axis(a1.xaxis)
+        from matplotlib.ticker import MaxNLocator
+        a1.yaxis.set_major_locator(MaxNLocator(integer=True))
         a1.axvline(1.0, color="red", ls="--", lw=1, label="ratio 1")
         a1.axvline(s["ratio_median"], color="black", lw=1.2, label=f"median {s['ratio_median']:.3g}")
         a1.legend(fontsize=8)
@@ -479,6 +511,7 @@ def plot_vendor_uncertainty(rows, png):
         for i, d in enumerate(data):
             a2.plot(np.full(len(d), i + 1) + np.linspace(-0.08, 0.08, len(d)), d, ".", color="tab:orange")
         a2.set_yscale("log")
+        _plain_log_axis(a2.yaxis)
     a2.set_ylabel("max |e| over the last 5 s (deg)")
     a2.set_title("errors over the draws (converged runs)", fontsize=9)
     fig.suptitle("vendor_uncertainty: joint_direct at T = 20 ms, vendor gains and motor constants "
@@ -577,7 +610,7 @@ def measure_speedup(out="results", *, quick=False, duration=None, repeats=2, pro
     cells = speedup_cells(quick=quick, duration=duration)
     d = maps_dir(out)
     d.mkdir(parents=True, exist_ok=True)
-    walls = {1: [], 2: []}
+    walls, utilization = {1: [], 2: []}, {1: [], 2: []}
     statuses = {}
     with contextlib.ExitStack() as stack:
         clients = {n: stack.enter_context(dask_client(workers=n)) for n in (1, 2)}
@@ -588,15 +621,20 @@ def measure_speedup(out="results", *, quick=False, duration=None, repeats=2, pro
                 rows, stats = run_sweep(cells, d / f"speedup_{n}.csv", param_names=("period", "gain_scale"),
                                         client=c, progress=progress)
                 walls[n].append(stats["wall_seconds"])
+                cpu = sum(r.get("cpu_seconds") or 0.0 for r in rows)
+                utilization[n].append(cpu / (n * stats["wall_seconds"]))
                 statuses[n] = sorted({r["status"] for r in rows})
     t1, t2 = min(walls[1]), min(walls[2])
     result = {"cells": len(cells), "duration_s": cells[0]["set"]["duration"], "quick": quick,
               "repeats": repeats, "wall_seconds_1_worker": t1, "wall_seconds_2_workers": t2,
-              "all_walls": {str(k): v for k, v in walls.items()}, "speedup": t1 / t2,
+              "all_walls": {str(k): v for k, v in walls.items()},
+              "cpu_utilization": {str(k): v for k, v in utilization.items()}, "speedup": t1 / t2,
               "target": 1.8, "met": t1 / t2 >= 1.8, "cpu_count": os.cpu_count(),
               "load_average_after": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
               "statuses": {str(k): v for k, v in statuses.items()},
-              "note": "wall time of the sweep only (clusters started and workers' imports done before)"}
+              "note": "wall time of the sweep only (clusters started and workers' imports done "
+                      "before); cpu_utilization = CPU seconds of the cells / (workers x wall): well "
+                      "below 1 means other processes shared the cores during that run"}
     (d / "speedup.json").write_text(json.dumps(result, indent=2))
     return result
 

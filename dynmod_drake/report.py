@@ -64,6 +64,8 @@ def write_report(out, metrics, extra_scenarios=()):
             figs = metrics[run].get("figures", [])
             if figs:
                 lines += [f"### {run}", ""] + [f"![{run} {f}]({run}/{f})" for f in figs] + [""]
+    from .robustness import report_section
+    lines += report_section(out)
     (out / "report.md").write_text("\n".join(lines) + "\n")
     if _map_csvs(out):
         write_maps_section(out)
@@ -150,7 +152,7 @@ def _outer_rate_text(s):
 def _inner_bandwidth_text(s):
     def cell(v):
         return "n/a" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
-    lines = [f"Max |e| over the last 5 s (deg), kinematic / adaptive (Lambda, Gamma_d of the main run times",
+    lines = ["Max |e| over the last 5 s (deg), kinematic / adaptive (Lambda, Gamma_d of the main run times",
              "min(1, 20 ms / T)); the adaptive controller is more accurate in "
              f"{s['adaptive_better']} of {s['pairs']} cells; diverged: kinematic "
              f"{s['diverged']['kinematic']}, adaptive {s['diverged']['adaptive']}.", ""]

@@ -42,7 +42,7 @@ STATUSES = ("converged", "diverged", "failed", "lost")
 #: the result columns of every row, after the cell's parameter columns
 RESULT_COLUMNS = ("status", "diverged", "diverged_at", "reason", "max_error_last_5s",
                   "rms_error_last_5s", "final_error", "sampled_data_index", "index_last_5s", "index_crossed_at",
-                  "Lambda", "sim_seconds", "wall_seconds", "error")
+                  "Lambda", "sim_seconds", "wall_seconds", "cpu_seconds", "error")
 
 
 def cell_id(map_name, params):
@@ -120,7 +120,7 @@ def base_row(cell):
 def run_cell(cell):
     """The task: run one cell and return its row (never raises)."""
     row = base_row(cell)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     try:
         from .runner import run
         from .scenarios import loads_scenario, variants
@@ -143,6 +143,7 @@ def run_cell(cell):
         where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
         row.update(status="failed", diverged=None, error=f"{type(e).__name__}: {e}{where}")
     row["wall_seconds"] = time.perf_counter() - start
+    row["cpu_seconds"] = time.process_time() - cpu
     return row
 
 
@@ -254,7 +255,7 @@ def dask_client(workers=None, scheduler=None):
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=40) as cluster, \
+                      dashboard_address=":0", silence_logs=40) as cluster, \
             Client(cluster) as client:
         yield client
 

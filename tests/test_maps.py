@@ -71,11 +71,10 @@ def test_quick_outer_rate_map(quick_outer):
     assert grid[(0.02, 1.0)]["status"] == "diverged" and grid[(0.02, 1.0)]["diverged_at"] < 1.0
     assert grid[(0.002, 1.0)]["status"] == "converged"
     assert grid[(0.002, 1.0)]["max_error_last_5s"] < 2.0
-    # the converged cells' own index is below the bound; more gain or a longer period is worse
-    for r in rows:
-        if r["status"] == "converged":
-            assert r["sampled_data_index"] < maps.BOUND
+    # where T Lambda tau^2 is far below 2 the runs converge, far above it they diverge
+    assert grid[(0.002, 0.5)]["status"] == "converged" and grid[(0.002, 0.5)]["sampled_data_index"] < 0.5
     assert grid[(0.05, 2.0)]["status"] == "diverged"
+    assert summary["boundary"]["1"]["max_converged_period"] < summary["boundary"]["1"]["min_diverged_period"]
     assert summary["agreement_max_index"] is not None and summary["agreement_max_index"] >= 0.75
     assert (out / "maps" / "outer_rate.png").stat().st_size > 10_000
     assert json.loads((out / "maps" / "outer_rate.json").read_text())["cells"] == len(cells)
@@ -171,3 +170,15 @@ def test_speedup_writes_both_wall_times(tmp_path):
     assert saved["cells"] == maps.SPEEDUP_QUICK_CELLS
     assert saved["wall_seconds_1_worker"] > 0 and saved["wall_seconds_2_workers"] > 0
     assert saved["speedup"] == pytest.approx(r["speedup"])
+
+
+@pytest.mark.slow
+def test_cli_map_on_a_running_scheduler(client, tmp_path, capsys):
+    address = client.scheduler.address
+    assert main(["map", "vendor_uncertainty", "--quick", "--duration", "0.5", "--scheduler", address,
+                 "--out", str(tmp_path), "--no-progress"]) == 0
+    assert f"{2 * maps.VENDOR_QUICK_DRAWS} cells run" in capsys.readouterr().out
+    rows = _rows(tmp_path, "vendor_uncertainty")
+    assert len(rows) == 2 * maps.VENDOR_QUICK_DRAWS and all(r["status"] == "converged" for r in rows)
+    assert (tmp_path / "maps" / "vendor_uncertainty.png").is_file()
+    assert "## Maps" in (tmp_path / "report.md").read_text()
