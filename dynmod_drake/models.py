@@ -46,7 +46,7 @@ def hold_urdf_joints(urdf_text, held_joints):
     import xml.etree.ElementTree as ET
 
     import numpy as np
-    from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+    from pydrake.math import RollPitchYaw, RotationMatrix
     from pydrake.common.eigen_geometry import AngleAxis
 
     ET.register_namespace("drake", "http://drake.mit.edu")

@@ -1,6 +1,5 @@
 """models/arm3.sdf against the numbers the paper prints (Sec. V-A, V-C)."""
 import numpy as np
-import pytest
 from pydrake.multibody.tree import JointActuatorIndex
 
 Q0 = np.array([np.pi / 6, np.pi / 3, -5 * np.pi / 6])

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from dynmod_drake.models import load_plant
-from dynmod_drake.recipes import controller_model
 from dynmod_drake.runner import run
 from dynmod_drake.schedule import TickSchedule
 from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
