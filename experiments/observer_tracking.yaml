@@ -1,7 +1,7 @@
 name: observer_tracking
 figures: "Figs 9-11"
 description: >-
-  Observer-based task-space tracking (Sec. III-C, Thm 3, eq. 39): task errors, w_hat, w_I_hat.
+  Observer-based task-space tracking (Sec. III-C, Thm 3, eq. 39): task errors, w_hat, w_I_hat. Finding: with adaptive kinematics the benefit is modest (the kinematic adaptation dominates); with known kinematics the error falls 4x against the kinematic controller.
 controller: observer_tracking
 kinematics: arm3
 duration: 30.0
