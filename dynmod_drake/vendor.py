@@ -189,10 +189,46 @@ def _delay_block(builder, name, *, period, ticks, n):
     )
 
 
+class _Vendor(Diagram):
+    """What both vendor diagrams share: their read-only configuration."""
+
+    # -- read-only configuration -------------------------------------------
+    @property
+    def num_joints(self):
+        """Number of joints n."""
+        return self._n
+
+    @property
+    def period(self):
+        """Vendor sample period (s)."""
+        return self._period
+
+    @property
+    def K_P(self):
+        """Copy of the proportional gains."""
+        return self._K_P.copy()
+
+    @property
+    def K_I(self):
+        """Copy of the integral gains."""
+        return self._K_I.copy()
+
+    @property
+    def command_delay_steps(self):
+        """Command delay in vendor ticks."""
+        return self._command_delay_steps
+
+    @property
+    def voltage_limit(self):
+        """Per-joint voltage limit, or None."""
+        return None if self._voltage_limit is None else self._voltage_limit.copy()
+
+
+
 # ---------------------------------------------------------------------------
 # PI velocity mode, eq. (6)
 # ---------------------------------------------------------------------------
-class PIVelocityVendor(Diagram):
+class PIVelocityVendor(_Vendor):
     r"""Vendor PI joint *velocity* loop, paper eq. (6), discrete at ``period``.
 
     .. pydrake_system::
@@ -291,37 +327,6 @@ class PIVelocityVendor(Diagram):
         builder.BuildInto(self)
         self.set_name("PIVelocityVendor")
 
-    # -- read-only configuration -------------------------------------------
-    @property
-    def num_joints(self):
-        """Number of joints n."""
-        return self._n
-
-    @property
-    def period(self):
-        """Vendor sample period (s)."""
-        return self._period
-
-    @property
-    def K_P(self):
-        """Copy of the proportional gains."""
-        return self._K_P.copy()
-
-    @property
-    def K_I(self):
-        """Copy of the integral gains."""
-        return self._K_I.copy()
-
-    @property
-    def command_delay_steps(self):
-        """Command delay in vendor ticks."""
-        return self._command_delay_steps
-
-    @property
-    def voltage_limit(self):
-        """Per-joint voltage limit, or None."""
-        return None if self._voltage_limit is None else self._voltage_limit.copy()
-
     # -- state access --------------------------------------------------------
     def set_initial_command_position(self, context, q0):
         """Start the vendor's command integral at ``q0`` and the held
@@ -353,7 +358,7 @@ class PIVelocityVendor(Diagram):
 # ---------------------------------------------------------------------------
 # PID position mode, eq. (42)
 # ---------------------------------------------------------------------------
-class PIDPositionVendor(Diagram):
+class PIDPositionVendor(_Vendor):
     r"""Vendor PID joint *position* loop, paper eq. (42), discrete at ``period``.
 
     .. pydrake_system::
@@ -569,17 +574,7 @@ class PIDPositionVendor(Diagram):
         builder.BuildInto(self)
         self.set_name("PIDPositionVendor")
 
-    # -- read-only configuration -------------------------------------------
-    @property
-    def num_joints(self):
-        """Number of joints n."""
-        return self._n
-
-    @property
-    def period(self):
-        """Vendor sample period (s)."""
-        return self._period
-
+    # -- read-only configuration (besides _Vendor's) -----------------------
     @property
     def velocity_reference(self):
         """The velocity-reference mode."""
@@ -594,26 +589,6 @@ class PIDPositionVendor(Diagram):
     def K_D(self):
         """Copy of the derivative gains."""
         return self._K_D.copy()
-
-    @property
-    def K_P(self):
-        """Copy of the proportional gains."""
-        return self._K_P.copy()
-
-    @property
-    def K_I(self):
-        """Copy of the integral gains."""
-        return self._K_I.copy()
-
-    @property
-    def command_delay_steps(self):
-        """Command delay in vendor ticks."""
-        return self._command_delay_steps
-
-    @property
-    def voltage_limit(self):
-        """Per-joint voltage limit, or None."""
-        return None if self._voltage_limit is None else self._voltage_limit.copy()
 
     # -- state access --------------------------------------------------------
     def set_initial_command_position(self, context, q0):
