@@ -1,6 +1,9 @@
 import numpy as np
 import pytest
 
+import dynmod_drake.dynamic as dynamic
+import dynmod_drake.kinematic as kinematic
+
 from dynmod_drake.models import ARM3_SDF, UR10_URDF, load_plant
 
 
@@ -17,3 +20,21 @@ def ur10():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+def flip_law(monkeypatch, law):
+    """Introduce a sign error in one adaptation law ("w_hat", "a_d_hat",
+    "w_I_hat" of the dynamic loop, or "a_k_hat" of the kinematic loop)."""
+    if law == "a_k_hat":
+        original_rate = kinematic.AdaptiveJacobian._rate
+        monkeypatch.setattr(kinematic.AdaptiveJacobian, "_rate", lambda self, c: -original_rate(self, c))
+        return
+    index = ("w_hat", "a_d_hat", "w_I_hat").index(law)
+    original = dynamic.adaptation_rates
+
+    def flipped(**kw):
+        rates = list(original(**kw))
+        rates[index] = -rates[index]
+        return tuple(rates)
+
+    monkeypatch.setattr(dynamic, "adaptation_rates", flipped)

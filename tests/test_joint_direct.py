@@ -8,6 +8,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 import dynmod_drake.dynamic as dynamic
 from dynmod_drake.lyapunov import V_star
+from conftest import flip_law
 from dynmod_drake.runner import build, collect_logs, make_simulator, run
 from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
@@ -89,16 +90,9 @@ def test_lyapunov_V_star_does_not_increase():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("law", [0, 1, 2], ids=["w_hat", "a_d_hat", "w_I_hat"])
+@pytest.mark.parametrize("law", ["w_hat", "a_d_hat", "w_I_hat"])
 def test_a_sign_error_in_an_adaptation_law_breaks_V_star(law, monkeypatch):
-    original = dynamic.adaptation_rates
-
-    def flipped(**kw):
-        rates = list(original(**kw))
-        rates[law] = -rates[law]
-        return tuple(rates)
-
-    monkeypatch.setattr(dynamic, "adaptation_rates", flipped)
+    flip_law(monkeypatch, law)
     V = _lyapunov_run()
     rise = np.max(np.nan_to_num(V - np.minimum.accumulate(V), nan=np.inf))
     assert rise > V_TOLERANCE * V[0]

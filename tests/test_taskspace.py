@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import dynmod_drake.dynamic as dynamic
-import dynmod_drake.kinematic as kinematic
 from dynmod_drake import lyapunov
+from conftest import flip_law
 from dynmod_drake.models import load_plant
 from dynmod_drake.regressors import DynamicRegressor
 from dynmod_drake.runner import build, collect_logs, make_simulator, run
@@ -117,23 +117,6 @@ def test_tracking_beats_the_kinematic_controller(tracking):
 K_STAR = np.array([1800.0, 900.0, 300.0])     # K K_P of the simulated arm, for w_hat(0) only
 
 
-def _flip(monkeypatch, law):
-    """Introduce a sign error in one adaptation law."""
-    if law == "a_k_hat":
-        original = kinematic.AdaptiveJacobian._rate
-        monkeypatch.setattr(kinematic.AdaptiveJacobian, "_rate", lambda self, c: -original(self, c))
-        return
-    index = ("w_hat", "a_d_hat", "w_I_hat").index(law)
-    original = dynamic.adaptation_rates
-
-    def flipped(**kw):
-        rates = list(original(**kw))
-        rates[index] = -rates[index]
-        return tuple(rates)
-
-    monkeypatch.setattr(dynamic, "adaptation_rates", flipped)
-
-
 def _simulate(scn, duration):
     scn.divergence_limit = 1e6
     built = build(scn)
@@ -172,7 +155,7 @@ def test_theorem1_lyapunov_V_does_not_increase():
 
 @pytest.mark.parametrize("law", ["w_hat", "a_d_hat", "w_I_hat", "a_k_hat"])
 def test_theorem1_sign_error_breaks_V(law, monkeypatch):
-    _flip(monkeypatch, law)
+    flip_law(monkeypatch, law)
     V = _theorem1_run()
     assert _rise(V) > V1_TOLERANCE * V[0]
 
@@ -208,7 +191,7 @@ def test_theorem2_lyapunov_functions_do_not_increase():
 
 @pytest.mark.parametrize("law", ["w_hat", "a_d_hat", "w_I_hat", "a_k_hat"])
 def test_theorem2_sign_error_breaks_V_star_or_V_star_star(law, monkeypatch):
-    _flip(monkeypatch, law)
+    flip_law(monkeypatch, law)
     V_star, V_star_star = _theorem2_run()
     assert (_rise(V_star) > V2_TOLERANCE * V_star[0]
             or _rise(V_star_star) > V2_STAR_STAR_TOLERANCE * abs(V_star_star[0]))
