@@ -190,7 +190,8 @@ def _delay_block(builder, name, *, period, ticks, n):
 
 
 class _Vendor(Diagram):
-    """What both vendor diagrams share: their read-only configuration."""
+    """What both vendor diagrams share: their read-only configuration and the
+    held voltage."""
 
     # -- read-only configuration -------------------------------------------
     @property
@@ -223,6 +224,10 @@ class _Vendor(Diagram):
         """Per-joint voltage limit, or None."""
         return None if self._voltage_limit is None else self._voltage_limit.copy()
 
+    def get_held_voltage(self, context):
+        """The held (unsaturated) voltage u (the first n entries of the law's state)."""
+        ctx = self.GetSubsystemContext(self._core, _own_context(self, context))
+        return ctx.get_discrete_state_vector().value()[: self._n].copy()
 
 
 # ---------------------------------------------------------------------------
@@ -348,11 +353,6 @@ class PIVelocityVendor(_Vendor):
         """The vendor's current integral q_c (the position it servos to)."""
         ctx = self.GetSubsystemContext(self._core, _own_context(self, context))
         return ctx.get_discrete_state_vector().value()[self._n:].copy()
-
-    def get_held_voltage(self, context):
-        """The held (unsaturated) voltage u."""
-        ctx = self.GetSubsystemContext(self._core, _own_context(self, context))
-        return ctx.get_discrete_state_vector().value()[: self._n].copy()
 
 
 # ---------------------------------------------------------------------------
@@ -632,11 +632,6 @@ class PIDPositionVendor(_Vendor):
         """The integral S = h * sum_{j<k} (q_j - r_j)."""
         ctx = self.GetSubsystemContext(self._core, _own_context(self, context))
         return ctx.get_discrete_state_vector().value()[self._n:].copy()
-
-    def get_held_voltage(self, context):
-        """The held (unsaturated) voltage u."""
-        ctx = self.GetSubsystemContext(self._core, _own_context(self, context))
-        return ctx.get_discrete_state_vector().value()[: self._n].copy()
 
 
 # ---------------------------------------------------------------------------
