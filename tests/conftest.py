@@ -38,3 +38,23 @@ def flip_law(monkeypatch, law):
         return tuple(rates)
 
     monkeypatch.setattr(dynamic, "adaptation_rates", flipped)
+
+
+def simulate(scn, duration):
+    """Build and simulate a scenario for ``duration`` seconds without the
+    divergence limit; a run that blows up stops at DivergedError. Returns
+    (built, logs)."""
+    from dynmod_drake.runner import build, collect_logs, make_simulator
+    scn.divergence_limit = 1e6
+    built = build(scn)
+    sim = make_simulator(scn, built)
+    try:
+        sim.AdvanceTo(duration)
+    except dynamic.DivergedError:
+        pass
+    return built, collect_logs(built)
+
+
+def rise(V):
+    """Largest increase of V above its running minimum (inf if V blew up)."""
+    return float(np.max(np.nan_to_num(V - np.minimum.accumulate(V), nan=np.inf)))

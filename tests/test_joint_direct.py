@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import SimulatorConfig
 
-import dynmod_drake.dynamic as dynamic
 from dynmod_drake.lyapunov import V_star
-from conftest import flip_law
-from dynmod_drake.runner import build, collect_logs, make_simulator, run
+from conftest import flip_law, rise, simulate
+from dynmod_drake.runner import run
 from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 SCENARIO = EXPERIMENTS_DIR / "joint_direct.yaml"
@@ -66,14 +65,7 @@ def test_paper_gains_at_20ms_diverge_by_the_sampled_data_mechanism(runs):
 def _lyapunov_run(duration=2.0):
     scn = load_scenario(SCENARIO)
     scn.gains = dataclasses.replace(scn.gains, period=scn.robot.vendor.period)   # T = vendor period
-    scn.divergence_limit = 1e6
-    built = build(scn)
-    sim = make_simulator(scn, built)
-    try:
-        sim.AdvanceTo(duration)
-    except dynamic.DivergedError:
-        pass
-    log = collect_logs(built, sim.get_context())
+    built, log = simulate(scn, duration)
     return V_star(log, built, alpha_bar=scn.gains.alpha_bar, trajectory=scn.desired)
 
 
@@ -84,8 +76,7 @@ V_TOLERANCE = 1e-5
 
 def test_lyapunov_V_star_does_not_increase():
     V = _lyapunov_run()
-    rise = np.max(V - np.minimum.accumulate(V))
-    assert rise <= V_TOLERANCE * V[0]
+    assert rise(V) <= V_TOLERANCE * V[0]
     assert V[-1] < V[0]
 
 
@@ -94,8 +85,7 @@ def test_lyapunov_V_star_does_not_increase():
 def test_a_sign_error_in_an_adaptation_law_breaks_V_star(law, monkeypatch):
     flip_law(monkeypatch, law)
     V = _lyapunov_run()
-    rise = np.max(np.nan_to_num(V - np.minimum.accumulate(V), nan=np.inf))
-    assert rise > V_TOLERANCE * V[0]
+    assert rise(V) > V_TOLERANCE * V[0]
 
 
 @pytest.mark.slow

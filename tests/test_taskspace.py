@@ -4,12 +4,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-import dynmod_drake.dynamic as dynamic
 from dynmod_drake import lyapunov
-from conftest import flip_law
+from conftest import flip_law, rise, simulate
 from dynmod_drake.models import load_plant
 from dynmod_drake.regressors import DynamicRegressor
-from dynmod_drake.runner import build, collect_logs, make_simulator, run
+from dynmod_drake.runner import run
 from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 pytestmark = pytest.mark.slow
@@ -117,28 +116,12 @@ def test_tracking_beats_the_kinematic_controller(tracking):
 K_STAR = np.array([1800.0, 900.0, 300.0])     # K K_P of the simulated arm, for w_hat(0) only
 
 
-def _simulate(scn, duration):
-    scn.divergence_limit = 1e6
-    built = build(scn)
-    sim = make_simulator(scn, built)
-    try:
-        sim.AdvanceTo(duration)
-    except dynamic.DivergedError:
-        pass
-    return built, collect_logs(built, sim.get_context())
-
-
-def _rise(V):
-    """Largest increase of V above its running minimum (inf if V blew up)."""
-    return float(np.max(np.nan_to_num(V - np.minimum.accumulate(V), nan=np.inf)))
-
-
 def _theorem1_run():
     scn = variants(load_scenario(EXPERIMENTS_DIR / "filter_regulation.yaml"))["filter_regulation"]
     scn.gains = dataclasses.replace(scn.gains, period=scn.robot.vendor.period, K1=[5.0], K2=[1.0],
                                     Lambda=[0.5], Gamma_d=[0.05], Lambda_I=[1e4], w_I0=[0.1],
                                     w0=list(1.0 / K_STAR))
-    built, log = _simulate(scn, 5.0)
+    built, log = simulate(scn, 5.0)
     g = scn.gains
     return lyapunov.V_theorem1(log, built, K1=g.K1, K2=g.K2, alpha=g.alpha, Gamma_k=g.Gamma_k)
 
@@ -149,7 +132,7 @@ V1_TOLERANCE = 1e-5
 
 def test_theorem1_lyapunov_V_does_not_increase():
     V = _theorem1_run()
-    assert _rise(V) <= V1_TOLERANCE * V[0]
+    assert rise(V) <= V1_TOLERANCE * V[0]
     assert V[-1] < V[0]
 
 
@@ -157,7 +140,7 @@ def test_theorem1_lyapunov_V_does_not_increase():
 def test_theorem1_sign_error_breaks_V(law, monkeypatch):
     flip_law(monkeypatch, law)
     V = _theorem1_run()
-    assert _rise(V) > V1_TOLERANCE * V[0]
+    assert rise(V) > V1_TOLERANCE * V[0]
 
 
 def _theorem2_run():
@@ -170,7 +153,7 @@ def _theorem2_run():
     scn.gains = dataclasses.replace(scn.gains, period=h, beta=1.0, gamma=1.0, Lambda=[0.01],
                                     Gamma_d=[0.05], Lambda_I=[3000.0], w_I0=[0.1],
                                     w0=list(0.5 / K_STAR), a_d0=list(0.5 * a_d))
-    built, log = _simulate(scn, 4.0)
+    built, log = simulate(scn, 4.0)
     g = scn.gains
     s = lyapunov.observer_s(log, built, gamma=g.gamma, trajectory=scn.desired)
     V_star = lyapunov.dynamic_terms(log, built, s)
@@ -184,8 +167,8 @@ V2_TOLERANCE, V2_STAR_STAR_TOLERANCE = 5e-6, 1e-4
 
 def test_theorem2_lyapunov_functions_do_not_increase():
     V_star, V_star_star = _theorem2_run()
-    assert _rise(V_star) <= V2_TOLERANCE * V_star[0]
-    assert _rise(V_star_star) <= V2_STAR_STAR_TOLERANCE * abs(V_star_star[0])
+    assert rise(V_star) <= V2_TOLERANCE * V_star[0]
+    assert rise(V_star_star) <= V2_STAR_STAR_TOLERANCE * abs(V_star_star[0])
     assert V_star[-1] < V_star[0] and V_star_star[-1] < V_star_star[0]
 
 
@@ -193,8 +176,8 @@ def test_theorem2_lyapunov_functions_do_not_increase():
 def test_theorem2_sign_error_breaks_V_star_or_V_star_star(law, monkeypatch):
     flip_law(monkeypatch, law)
     V_star, V_star_star = _theorem2_run()
-    assert (_rise(V_star) > V2_TOLERANCE * V_star[0]
-            or _rise(V_star_star) > V2_STAR_STAR_TOLERANCE * abs(V_star_star[0]))
+    assert (rise(V_star) > V2_TOLERANCE * V_star[0]
+            or rise(V_star_star) > V2_STAR_STAR_TOLERANCE * abs(V_star_star[0]))
 
 
 def test_taskspace_pid_converges_with_bounded_compensation():
