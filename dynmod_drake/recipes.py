@@ -90,7 +90,6 @@ class Built:
     recorder: object = None
     controller: object = None                     # the DynamicLoop, if any
     regressor: object = None
-    period: float = 0.0
     kinematics: object = None                     # task space: the outer loop's kinematic model
     schedule: object = None                       # the outer loop's TickSchedule
     sampled_data_index: float = None              # kinematic loop's sampled-data index at q0
@@ -228,7 +227,7 @@ def joint_direct(scn):
     ref = builder.AddNamedSystem("kinematic_loop", JointReference(
         n=robot.n, alpha_bar=g.alpha_bar, trajectory=scn.desired))
     builder.Connect(robot.GetOutputPort("state_measured"), ref.GetInputPort("state"))
-    built = Built(diagram=None, robot=robot, period=g.period)
+    built = Built(diagram=None, robot=robot)
     built.logs["q_d"] = ref.GetOutputPort("q_d")
     return _outer_loop(builder, scn, robot, ref, ref.GetOutputPort("error"), built)
 
@@ -272,7 +271,7 @@ def taskspace(scn):
     builder.AddNamedSystem("kinematic_loop", ref)
     builder.Connect(state, ref.GetInputPort("state"))
     builder.Connect(x, ref.GetInputPort("x"))
-    built = Built(diagram=None, robot=robot, period=T, kinematics=kin)
+    built = Built(diagram=None, robot=robot, kinematics=kin)
     q0 = np.asarray(scn.q0, float)
     x0 = PlantKinematics(controller_model(scn), scn.robot.task_frame).position(q0)
     if kin.num_params:

@@ -41,7 +41,7 @@ def make_simulator(scn, built):
     return sim
 
 
-def collect_logs(built, context=None):
+def collect_logs(built):
     """Recorded signals as arrays with one row per outer tick, and "t"."""
     return built.recorder.log()
 
@@ -69,7 +69,7 @@ def _run(scn):
     except RuntimeError as e:           # e.g. a Drake integrator failure
         diverged, diverged_at, reason = True, sim.get_context().get_time(), str(e)
     wall = time.perf_counter() - start
-    log = collect_logs(built, sim.get_context())
+    log = collect_logs(built)
     metrics = compute_metrics(
         log, error_kind=ERROR_KIND[scn.controller], duration=scn.duration,
         sim_seconds=sim.get_context().get_time(), wall_seconds=wall,
