@@ -4,14 +4,15 @@ Three closed-loop simulations of the main ``joint_direct`` run
 (``experiments/joint_direct.yaml``) over the same bench duration, with the
 scenario's simulator config and from the scenario's q(0):
 
-* ``scenario``: the full recipe (outer loop, kinematic loop, loggers,
-  divergence monitor, closed-architecture robot), built with
-  :func:`dynmod_drake.runner.build`;
+* ``scenario``: the full recipe (outer loop, kinematic loop,
+  closed-architecture robot), built with :func:`dynmod_drake.runner.build`
+  and run with its recording and divergence check
+  (:func:`dynmod_drake.runner.simulate`);
 * ``robot``: the same ClosedArchitectureRobot alone, with a constant zero
   velocity command and no outer controller;
 * ``plant``: the MultibodyPlant alone, with a constant zero actuation torque.
 
-Only ``Simulator.AdvanceTo`` is timed (not the build, nor ``Initialize``).
+Only the simulation is timed (not the build, nor ``Initialize``).
 The three runs are repeated ``repeats`` times, interleaved, and the minimum
 of each is kept (robust to a noisy shared machine); the ratios are computed
 from the minima:
@@ -36,7 +37,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from .models import ARM3_SDF, UR10_URDF, load_plant
 from .recipes import add_robot
 from .regressors import DynamicRegressor
-from .runner import build, make_simulator
+from .runner import build, make_simulator, simulate
 from .scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
@@ -65,15 +66,18 @@ def _timed_advance(sim, duration):
 
 
 def time_scenario(scn):
-    """(wall seconds of AdvanceTo(scn.duration), integrator steps, outer
-    ticks) for the full scenario."""
+    """(wall seconds of the recorded run to scn.duration, integrator steps,
+    outer ticks) for the full scenario, recording included (``runner.simulate``,
+    as ``dynmod reproduce`` runs it)."""
     built = build(scn)
     sim = make_simulator(scn, built)
-    wall, steps = _timed_advance(sim, scn.duration)
-    # Outer ticks = DynamicLoop updates taken. The loggers publish at the same
-    # times (same period, offset 0); AdvanceTo(t_end) also publishes at t_end
-    # but leaves the discrete update due at t_end to the next step, so the
-    # ticks are the logged samples strictly before t_end.
+    start = time.perf_counter()
+    simulate(sim, built, scn.duration)
+    wall, steps = time.perf_counter() - start, sim.get_num_steps_taken()
+    # Outer ticks = DynamicLoop updates taken. The recorder samples at the same
+    # times (same period, offset 0), each before the updates due then; the
+    # update due at t_end is left to a next step, so the ticks are the
+    # samples strictly before t_end.
     times = built.recorder.log()["t"]
     ticks = int(np.count_nonzero(times < sim.get_context().get_time()))
     return wall, steps, ticks

@@ -121,6 +121,7 @@ class DynamicLoop(LeafSystem):
         - w_P_hat
         - a_d_hat
         - tau_hat
+        - controller_state
 
     ``q_r_dot``, ``q_r_ddot`` are the kinematic loop's reference velocity and
     its derivative (q_r', q_r'' of eqs. (8), (22), (39), (60)).
@@ -141,6 +142,8 @@ class DynamicLoop(LeafSystem):
 
     ``tau_hat`` is the compensation of the last tick (for the sampled-data
     check T Lambda tau_hat^2 < 2 of shared/FACTS.md section 6).
+    ``controller_state`` is the whole state vector (evaluated in C++, the
+    cheapest port to record); :meth:`unpack` / :meth:`log_parts` split it.
 
     Parameters (keyword-only)
     -------------------------
@@ -255,11 +258,19 @@ class DynamicLoop(LeafSystem):
                 port, sl.stop - sl.start,
                 lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xd).value()[sl]),
                 prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareStateOutputPort("controller_state", self._xd)
 
     def unpack(self, x):
         """Split a discrete state vector (or a log of them, columns = time)
         into a dict of named parts."""
         return {name: x[sl] for name, sl in self._slices.items()}
+
+    def log_parts(self, X):
+        """The recorded ``controller_state`` (rows = samples) as the logged
+        signals q_c, q_r, w_hat, w_I_hat, a_d_hat, tau_hat (and w_P_hat over a
+        PID position vendor)."""
+        names = ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat") + (("w_P_hat",) if self._pid else ())
+        return {name: X[:, self._slices[name]] for name in names}
 
     def _update(self, context, discrete_state):
         n, T = self.n, self.period

@@ -1,7 +1,8 @@
 """Recipes: one function per controller family, wiring the blocks in a
 DiagramBuilder from a Scenario. Each returns a ``Built`` with the diagram, the
-robot (for setting the initial state) and the loggers of the signals the
-experiment plots.
+robot (for setting the initial state) and the Recorder of the signals the
+experiment plots (sampled between simulator steps by
+:func:`dynmod_drake.recording.advance`, not a system of the diagram).
 
 Registered recipes (``Scenario.controller``):
 
@@ -22,15 +23,16 @@ position vendor and ``joint_pid`` is ``joint_direct`` over one.
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 
 from .baselines import add_kinematic_baseline
 from .composite import Composite
-from .dynamic import DivergedError, DynamicLoop
+from .dynamic import DynamicLoop
 from .kinematic import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
                         ObserverReference)
 from .kinematics import Arm3Kinematics, PlantKinematics
 from .models import load_plant
+from .recording import Recorder
 from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_check, sampled_data_check
 from .regressors import DynamicRegressor
 from .flexible import FlexibleJointRobot
@@ -38,56 +40,12 @@ from .robot import ClosedArchitectureRobot
 from .schedule import TickSchedule
 
 
-class Recorder(LeafSystem):
-    """Records named signals at the outer ticks and stops a run (raises
-    DivergedError) when the tracking error is not finite or its norm exceeds
-    ``limit``. One system for all logging, since every extra system costs
-    time at each integrator step.
-
-    .. pydrake_system::
-
-        name: Recorder
-        input_ports:
-        - <one per recorded signal, e.g. error, state, q_c, w_hat>
-
-    The samples at t_j are taken before the blocks' updates at t_j (Drake
-    publishes before the discrete updates of the same time). They are kept in
-    the system itself: build a new diagram for each simulation.
-    """
-
-    def __init__(self, *, signals, period, limit, error="error"):
-        super().__init__()
-        self._limit = float(limit)
-        self._ports = {name: self.DeclareVectorInputPort(name, size) for name, size in signals.items()}
-        self._error = self._ports[error]
-        self.times, self.samples = [], {name: [] for name in signals}
-        self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=0.0, publish=self._record)
-
-    def _record(self, context):
-        self.times.append(context.get_time())
-        for name, port in self._ports.items():
-            self.samples[name].append(port.Eval(context).copy())
-        e = self.samples["error"][-1] if "error" in self.samples else self._error.Eval(context)
-        if not np.all(np.isfinite(e)):
-            raise DivergedError(context.get_time(), "non-finite tracking error")
-        if np.linalg.norm(e) > self._limit:
-            raise DivergedError(context.get_time(),
-                                f"|error| = {np.linalg.norm(e):.3g} > limit {self._limit:g}")
-
-    def log(self):
-        """The recorded signals as arrays (one row per tick) and "t"."""
-        k = len(self.times)
-        out = {name: np.array(rows[:k]).reshape(k, -1) for name, rows in self.samples.items()}
-        out["t"] = np.array(self.times)
-        return out
-
-
 @dataclass
 class Built:
     diagram: object
     robot: ClosedArchitectureRobot
     logs: dict = field(default_factory=dict)      # name -> output port to record
-    recorder: object = None
+    recorder: Recorder = None                     # samples ``logs`` (recording.advance)
     controller: object = None                     # the DynamicLoop, if any
     regressor: object = None
     kinematics: object = None                     # task space: the outer loop's kinematic model
@@ -167,13 +125,14 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
 def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
     """The part every recipe shares: the dynamic loop (or, for the kinematic
     baseline, a hold of q_r' straight to the vendor), the divergence monitor
-    and the loggers of the dynamic loop and the error."""
+    and the recorder of the dynamic loop, the error and the state."""
     g, n = scn.gains, robot.n
     T = g.period
     state = robot.GetOutputPort("state_measured")
     pid = scn.robot.vendor.type == "pid_position"
     schedule = TickSchedule(period=T, jitter=g.period_jitter, seed=g.jitter_seed, grid=g.tick_grid)
     built.schedule = schedule
+    splitters = {}
     if scn.kinematic_baseline:
         # the vendor gets q_r' (velocity vendor) or q_r = q(0) + int q_r' (position vendor)
         u, y = add_kinematic_baseline(builder, n=n, schedule=schedule, position=pid, q0=scn.q0)
@@ -201,19 +160,16 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
         if tau_extra is not None:
             builder.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
         builder.Connect(dyn.GetOutputPort("command"), robot.GetInputPort("command"))
-        for name in ("q_c", "q_r", "w_hat", "w_I_hat", "a_d_hat", "tau_hat") + (("w_P_hat",) if pid else ()):
-            built.logs[name] = dyn.GetOutputPort(name)
+        built.logs["controller_state"] = dyn.GetOutputPort("controller_state")
+        splitters["controller_state"] = dyn.log_parts
         if scn.controller == "joint_composite_cf":
             for name in ("Lambda_gain", "Lambda_I_gain", "Gamma_d_gain"):
                 built.logs[name] = dyn.GetOutputPort(name)
         built.controller, built.regressor = dyn, regressor
     built.logs["error"] = error_port
     built.logs["state"] = state
-    built.recorder = builder.AddNamedSystem("recorder", Recorder(
-        signals={name: port.size() for name, port in built.logs.items()}, period=min(T, LOG_PERIOD),
-        limit=scn.divergence_limit))
-    for name, port in built.logs.items():
-        builder.Connect(port, built.recorder.GetInputPort(name))
+    built.recorder = Recorder(ports=built.logs, period=min(T, LOG_PERIOD),
+                              limit=scn.divergence_limit, splitters=splitters)
     built.diagram = builder.Build()
     return built
 

@@ -14,6 +14,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from .dynamic import DivergedError
 from .metrics import compute_metrics
 from .recipes import ERROR_KIND, RECIPES
+from .recording import advance
 
 
 @dataclass
@@ -41,8 +42,15 @@ def make_simulator(scn, built):
     return sim
 
 
+def simulate(sim, built, duration):
+    """Advance a built scenario's simulator to ``duration`` while its
+    recorder samples the logged signals (raises DivergedError on divergence;
+    the samples up to it are kept)."""
+    advance(sim, built.recorder, duration)
+
+
 def collect_logs(built):
-    """Recorded signals as arrays with one row per outer tick, and "t"."""
+    """Recorded signals as arrays with one row per sample, and "t"."""
     return built.recorder.log()
 
 
@@ -63,7 +71,7 @@ def _run(scn):
     diverged, diverged_at, reason = False, None, ""
     start = time.perf_counter()
     try:
-        sim.AdvanceTo(scn.duration)
+        simulate(sim, built, scn.duration)
     except DivergedError as e:
         diverged, diverged_at, reason = True, e.time, e.reason
     except RuntimeError as e:           # e.g. a Drake integrator failure

@@ -44,15 +44,15 @@ def simulate(scn, duration):
     """Build and simulate a scenario for ``duration`` seconds without the
     divergence limit; a run that blows up stops at DivergedError. Returns
     (built, logs)."""
-    from dynmod_drake.runner import build, collect_logs, make_simulator
+    from dynmod_drake import runner
     scn.divergence_limit = 1e6
-    built = build(scn)
-    sim = make_simulator(scn, built)
+    built = runner.build(scn)
+    sim = runner.make_simulator(scn, built)
     try:
-        sim.AdvanceTo(duration)
+        runner.simulate(sim, built, duration)
     except dynamic.DivergedError:
         pass
-    return built, collect_logs(built)
+    return built, runner.collect_logs(built)
 
 
 def rise(V):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dynmod_drake.flexible import recommended_simulator_config, vendor_loop_spectral_radius
-from dynmod_drake.runner import build, collect_logs, make_simulator, run
+from dynmod_drake.runner import build, collect_logs, make_simulator, run, simulate
 from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 pytestmark = pytest.mark.slow
@@ -48,7 +48,7 @@ def _closed_loop(scn, duration, rigid_damping=None):
         ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
         for i, name in enumerate(("joint1", "joint2", "joint3")):
             plant.GetJointByName(name).SetDamping(ctx, rigid_damping[i])
-    sim.AdvanceTo(duration)
+    simulate(sim, built, duration)
     return collect_logs(built)["state"][:, :3]
 
 

@@ -1,0 +1,99 @@
+"""Recording a simulation: named output ports sampled at a fixed period, and
+the divergence check.
+
+The Recorder is not a system of the diagram. Every system in a Diagram costs
+time at each integrator step (about 0.6 us for a C++ leaf and 1.1 us for a
+Python one here, at 2000 steps per simulated second), so the samples are
+taken between ``Simulator.AdvanceTo`` calls instead: :func:`advance` stops
+the simulation at each sample time t_k = k * period and evaluates the ports.
+
+At t_k the sample sees the state before the discrete updates due at t_k:
+``AdvanceTo(t_k)`` integrates up to t_k and leaves the updates of that time
+to the next call (the same instant a publish event at t_k would see).
+"""
+import numpy as np
+
+from .dynamic import DivergedError
+
+
+class Recorder:
+    """Samples named output ports of a diagram and stops a run (raises
+    DivergedError) when the tracking error is not finite or its norm exceeds
+    ``limit``.
+
+    Parameters
+    ----------
+    ports : dict name -> OutputPort of a system of the diagram (or of the
+        diagram itself).
+    period : sampling period (s).
+    limit : largest allowed norm of the ``error`` signal.
+    error : name of the tracking-error signal in ``ports``.
+    splitters : optional dict name -> function; the samples of ``name``
+        (one row per sample) are replaced in :meth:`log` by the dict of named
+        arrays the function returns (e.g. a controller's state vector split
+        into its estimates).
+    """
+
+    def __init__(self, *, ports, period, limit, error="error", splitters=None):
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"period must be positive, got {period!r}")
+        if error not in ports:
+            raise ValueError(f"the recorded signals must include the error signal {error!r}")
+        self.period = float(period)
+        self._limit = float(limit)
+        self._ports = dict(ports)
+        self._error = error
+        self._splitters = dict(splitters or {})
+        self._root = None
+        self._contexts = None
+        self.times, self.samples = [], {name: [] for name in ports}
+
+    def sample(self, root_context):
+        """Record every port at the root context's time, then check the error."""
+        if self._root is not root_context:
+            self._root = root_context
+            self._contexts = [(name, port, port.get_system().GetMyContextFromRoot(root_context))
+                              for name, port in self._ports.items()]
+        t = root_context.get_time()
+        self.times.append(t)
+        for name, port, context in self._contexts:
+            self.samples[name].append(port.Eval(context).copy())
+        e = self.samples[self._error][-1]
+        norm = float(np.sqrt(e @ e))
+        if not np.isfinite(norm):
+            raise DivergedError(t, "non-finite tracking error")
+        if norm > self._limit:
+            raise DivergedError(t, f"|error| = {norm:.3g} > limit {self._limit:g}")
+
+    def log(self):
+        """The recorded signals as arrays (one row per sample) and "t"."""
+        k = len(self.times)
+        out = {}
+        for name, rows in self.samples.items():
+            X = np.array(rows[:k]).reshape(k, -1)
+            if name in self._splitters:
+                out.update(self._splitters[name](X))
+            else:
+                out[name] = X
+        out["t"] = np.array(self.times)
+        return out
+
+
+def advance(simulator, recorder, t_final):
+    """Advance ``simulator`` to ``t_final``, sampling ``recorder`` at every
+    t_k = k * period in [current time, t_final] (the first sample at the
+    current time if it is a sample time and not yet recorded). Raises the
+    DivergedError of a block or of the recorder; the samples up to it are kept."""
+    context = simulator.get_context()
+    T = recorder.period
+    k = int(np.ceil(context.get_time() / T - 1e-9))
+    if recorder.times and k * T <= recorder.times[-1]:
+        k += 1
+    while k * T <= t_final:
+        # AdvanceTo(now) would run the updates due now: sample without it.
+        if k * T > context.get_time():
+            simulator.AdvanceTo(k * T)
+        recorder.sample(context)
+        k += 1
+    if context.get_time() < t_final:
+        simulator.AdvanceTo(t_final)
