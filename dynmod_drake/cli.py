@@ -121,7 +121,8 @@ def cmd_robustness(args):
     from .robustness import run_robustness, summary
     out = Path(args.out)
     rows = run_robustness(out, jobs=args.jobs)
-    print(summary(rows))
+    print("against q_r = q(0) + int q_r*':", summary(rows))
+    print("against the q_r of eq. (45):", summary(rows, "ratio_eq45"))
     metrics_file = out / "metrics.json"
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
     write_report(out, metrics)

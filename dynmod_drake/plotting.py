@@ -68,7 +68,7 @@ def plot_comparison(results, *, title, error_kind, outfile):
         ax.semilogy(r.log["t"], np.maximum(norms, 1e-10), label=label)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"|error| ({UNITS[error_kind]})")
-    ax.set_title(f"{title}: the four runs")
+    ax.set_title(f"{title}: all runs")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

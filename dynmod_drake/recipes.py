@@ -133,10 +133,19 @@ def _outer_loop(builder, scn, robot, ref, error_port, built, tau_extra=None):
     schedule = TickSchedule(period=T, jitter=g.period_jitter, seed=g.jitter_seed, grid=g.tick_grid)
     built.schedule = schedule
     splitters = {}
+    if scn.baseline_q_r not in ("integrated", "eq45"):
+        raise ValueError(f"baseline_q_r must be 'integrated' or 'eq45', got {scn.baseline_q_r!r}")
+    if scn.baseline_q_r == "eq45" and not pid:
+        raise ValueError("baseline_q_r 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
     if scn.kinematic_baseline:
-        # the vendor gets q_r' (velocity vendor) or q_r = q(0) + int q_r' (position vendor)
-        u, y = add_kinematic_baseline(builder, n=n, schedule=schedule, position=pid, q0=scn.q0)
+        # the vendor gets q_r' (velocity vendor) or q_r = q(0) + int q_r' (position vendor),
+        # or with baseline_q_r "eq45" the q_r of eq. (45)
+        K_c = _per_joint(g.K_c, n, "gains.K_c") if scn.baseline_q_r == "eq45" else None
+        u, y, q_in = add_kinematic_baseline(builder, n=n, schedule=schedule, position=pid,
+                                            q0=scn.q0, K_c=K_c)
         builder.Connect(ref.GetOutputPort("q_r_dot"), u)
+        if q_in is not None:
+            builder.Connect(robot.GetOutputPort("position_measured"), q_in)
         builder.Connect(y, robot.GetInputPort("command"))
     else:
         # The controller's own model: same file, a separate plant (it reads the

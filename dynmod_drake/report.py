@@ -45,7 +45,7 @@ def write_report(out, metrics, extra_scenarios=()):
             lines += [f"Main-run gains: {scn.retuned.reason}", ""]
         comparison = metrics.get("_comparisons", {}).get(name)
         if comparison and (out / name / comparison).is_file():
-            lines += [f"![{name}: the four runs]({name}/{comparison})", ""]
+            lines += [f"![{name}: all runs]({name}/{comparison})", ""]
         lines += ["| run | status | " + " | ".join(f"{h} ({units})" if k.endswith("error") or k == "rms_error"
                                                    else h for k, h in _COLUMNS) + " |",
                   "|---" * (len(_COLUMNS) + 2) + "|"]

@@ -1,7 +1,10 @@
 """Robustness of the UR10 claim (paper Figs 24-25): the proposed controller
 and the kinematic one over a seeded set of hidden vendor gains and outer-loop
 jitter levels. Each pair runs on the same vendor, jitter and seed; the result
-is the ratio of their RMS task errors after the first circle (2 pi s)."""
+is the ratio of their RMS task errors after the first circle (2 pi s).
+Two kinematic controllers are compared: q_r = q(0) + int q_r*' (``kinematic``)
+and the q_r of eq. (45) (``kinematic_eq45``, the proposed controller's own
+q_r without the compensation)."""
 import csv
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
@@ -14,7 +17,10 @@ from .scenarios import EXPERIMENTS_DIR, load_scenario, variants
 SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
 JITTERS = (0.0, 0.1, 0.2)
 FIELDS = ("gain_set", "K_D_scale", "K_P_scale", "K_I_scale", "jitter", "rms_proposed", "rms_kinematic",
-          "ratio", "diverged_proposed", "diverged_kinematic")
+          "ratio", "diverged_proposed", "diverged_kinematic", "rms_kinematic_eq45", "ratio_eq45",
+          "diverged_kinematic_eq45")
+ROLES = (("proposed", "ur10_tracking"), ("kinematic", "ur10_tracking_kinematic"),
+         ("kinematic_eq45", "ur10_tracking_kinematic_eq45"))
 
 
 def gain_sets(count=5, seed=2024):
@@ -40,7 +46,7 @@ def _pair(job):
     from .runner import run
     index, (kd, kp, ki), jitter = job
     out = {"gain_set": index, "K_D_scale": kd, "K_P_scale": kp, "K_I_scale": ki, "jitter": jitter}
-    for role, name in (("proposed", "ur10_tracking"), ("kinematic", "ur10_tracking_kinematic")):
+    for role, name in ROLES:
         scn = variants(load_scenario(SCENARIO))[name]
         v = scn.robot.vendor
         v.K_D, v.K_P, v.K_I = ([g * kd for g in v.K_D], [g * kp for g in v.K_P], [g * ki for g in v.K_I])
@@ -48,8 +54,10 @@ def _pair(job):
         r = run(scn)
         out[f"rms_{role}"] = _rms_after_first_circle(r)
         out[f"diverged_{role}"] = r.metrics["diverged"]
-    p, k = out["rms_proposed"], out["rms_kinematic"]
-    out["ratio"] = p / k if p is not None and k is not None else None
+    p = out["rms_proposed"]
+    for suffix in ("", "_eq45"):
+        k = out["rms_kinematic" + suffix]
+        out["ratio" + suffix] = p / k if p is not None and k is not None else None
     return out
 
 
@@ -70,8 +78,10 @@ def run_robustness(out, *, jobs=2, count=5, jitters=JITTERS):
     return rows
 
 
-def summary(rows):
-    ratios = np.array([r["ratio"] for r in rows if r["ratio"] not in (None, "")], float)
+def summary(rows, key="ratio"):
+    """Wins and ratio statistics of ``key`` ("ratio": against the integrated
+    q_r, "ratio_eq45": against the q_r of eq. 45)."""
+    ratios = np.array([r.get(key) for r in rows if r.get(key) not in (None, "")], float)
     wins = int(np.sum(ratios < 1.0))
     return {"pairs": len(rows), "compared": int(ratios.size), "proposed_wins": wins,
             "median_ratio": float(np.median(ratios)) if ratios.size else None,
@@ -87,18 +97,25 @@ def report_section(out):
     with open(path) as f:
         rows = [{k: (float(v) if k.startswith(("rms", "ratio", "K_", "jitter")) and v not in ("", "None")
                      else (None if v in ("", "None") else v)) for k, v in r.items()} for r in csv.DictReader(f)]
-    s = summary(rows)
+    def sentence(s, against):
+        if not s["compared"]:
+            return f"against {against}: no pair could be compared."
+        return (f"against {against}: the proposed controller has the smaller RMS error after the "
+                f"first circle in **{s['proposed_wins']} of {s['compared']}** pairs; ratio proposed / "
+                f"kinematic: median {s['median_ratio']:.3g}, range {s['min_ratio']:.3g} to "
+                f"{s['max_ratio']:.3g}.")
     lines = ["## UR10 robustness: proposed vs kinematic over vendor gains and jitter", "",
-             f"{s['pairs']} pairs (hidden vendor gain sets x outer-period jitter levels, `dynmod robustness`); "
-             f"the proposed controller has the smaller RMS error after the first circle in "
-             f"**{s['proposed_wins']} of {s['compared']}**; ratio proposed / kinematic: median "
-             f"{s['median_ratio']:.3g}, range {s['min_ratio']:.3g} to {s['max_ratio']:.3g}." if s["compared"] else
-             "no pair could be compared", "",
-             "| gain set | K_D, K_P, K_I scale | jitter | RMS proposed (m) | RMS kinematic (m) | ratio |",
-             "|---|---|---|---|---|---|"]
+             f"{len(rows)} pairs (hidden vendor gain sets x outer-period jitter levels, `dynmod robustness`).", "",
+             "- " + sentence(summary(rows), "the kinematic controller with q_r = q(0) + int q_r*'"),
+             "- " + sentence(summary(rows, "ratio_eq45"),
+                             "the kinematic controller with the q_r of eq. (45) (the proposed one's q_r, "
+                             "no compensation)"), "",
+             "| gain set | K_D, K_P, K_I scale | jitter | RMS proposed (m) | RMS kinematic (m) | ratio "
+             "| RMS kinematic eq. 45 (m) | ratio eq. 45 |",
+             "|---|---|---|---|---|---|---|---|"]
     fmt = (lambda x: "diverged" if x is None else f"{x:.4g}")
     for r in rows:
         lines.append(f"| {r['gain_set']} | {r['K_D_scale']:.2f}, {r['K_P_scale']:.2f}, {r['K_I_scale']:.2f} | "
                      f"{r['jitter']:.2f} | {fmt(r['rms_proposed'])} | {fmt(r['rms_kinematic'])} | "
-                     f"{fmt(r['ratio'])} |")
+                     f"{fmt(r['ratio'])} | {fmt(r.get('rms_kinematic_eq45'))} | {fmt(r.get('ratio_eq45'))} |")
     return lines + [""]

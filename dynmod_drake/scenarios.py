@@ -124,6 +124,7 @@ class ExtraRun:
     gains: Retune = field(default_factory=Retune)   # changes on top of the main run's gains
     kinematics: str = ""               # "" keeps the scenario's
     kinematic_baseline: bool = False
+    baseline_q_r: str = ""             # "" keeps the scenario's
     description: str = ""
 
 
@@ -141,6 +142,9 @@ class Scenario:
     description: str = ""
     controller: str = "joint_direct"   # recipe name, see dynmod_drake.recipes
     kinematic_baseline: bool = False   # true: the vendor gets q_r' (or q_r) only
+    # the baseline's q_r over a PID position vendor: "integrated" (q(0) + int q_r') or
+    # "eq45" (q_r' = q_r*' + K_c (q - q_r), the q_r of Sec. III-D without compensation)
+    baseline_q_r: str = "integrated"
     kinematics: str = "arm3"           # task space: "arm3" (a_k = [l2, l3, lE] estimated) or "known"
     task_feedback: str = "observer"    # observer_tracking: "observer" (x_o, eq. 21) or "measured" (x, Sec. VI)
     duration: float = 20.0             # simulated seconds
@@ -248,6 +252,7 @@ def variants(scn):
         run.gains = _apply(main.gains, extra.gains)
         run.kinematics = extra.kinematics or main.kinematics
         run.kinematic_baseline = extra.kinematic_baseline
+        run.baseline_q_r = extra.baseline_q_r or main.baseline_q_r
         run.description = extra.description
         runs[f"{scn.name}_{key}"] = run
     for name, run in runs.items():

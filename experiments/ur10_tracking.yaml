@@ -63,4 +63,18 @@ retuned:
     and there is little for the dynamic compensation to remove, while the Sec. III-D reference
     q_r' = q_r*' + K_c (q - q_r) (eq. 45) drags q_r toward the lagging q. A 5x weaker vendor loop
     and a 20 ms outer period did not reverse the result (4.9 vs 2.9 cm; 0.70 vs 0.40 cm).
+    Read the paper's kinematic controller as the q_r of eq. (45) itself (extra run
+    ur10_tracking_kinematic_eq45: the proposed controller's q_r without the compensation) and the
+    two are level: 2.19 vs 2.20 cm here; over the 15 robustness pairs the proposed one wins 9
+    (median ratio 0.98, 0.81 to 1.17; all 5 gain sets without jitter, 0.81 to 0.98), so the
+    compensation does a little, never the paper's "apparently improved".
 fast_period: 0.02
+extra_runs:
+  kinematic_eq45:
+    kinematic_baseline: true
+    baseline_q_r: eq45
+    description: >-
+      The kinematic controller with the q_r of Sec. III-D as the position command
+      (q_r' = q_r*' + K_c (q - q_r), eq. 45, K_c = 0.8): the q_r on which the proposed controller
+      builds q_c, without the dynamic compensation. Read this way, "q_r as the joint position
+      command" differs from the proposed controller only by the compensation.

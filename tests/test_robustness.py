@@ -18,18 +18,22 @@ def test_gain_sets_are_seeded_and_start_with_the_scenarios_own():
 
 def test_summary_and_report_section(tmp_path):
     rows = [dict(gain_set=0, K_D_scale=1.0, K_P_scale=1.0, K_I_scale=1.0, jitter=0.0, rms_proposed=0.01,
-                 rms_kinematic=0.02, ratio=0.5, diverged_proposed=False, diverged_kinematic=False),
+                 rms_kinematic=0.02, ratio=0.5, diverged_proposed=False, diverged_kinematic=False,
+                 rms_kinematic_eq45=0.005, ratio_eq45=2.0, diverged_kinematic_eq45=False),
             dict(gain_set=1, K_D_scale=2.0, K_P_scale=1.0, K_I_scale=1.0, jitter=0.1, rms_proposed=0.03,
-                 rms_kinematic=0.02, ratio=1.5, diverged_proposed=False, diverged_kinematic=False),
+                 rms_kinematic=0.02, ratio=1.5, diverged_proposed=False, diverged_kinematic=False,
+                 rms_kinematic_eq45=0.006, ratio_eq45=5.0, diverged_kinematic_eq45=False),
             dict(gain_set=2, K_D_scale=2.0, K_P_scale=1.0, K_I_scale=1.0, jitter=0.2, rms_proposed=None,
                  rms_kinematic=0.02, ratio=None, diverged_proposed=True, diverged_kinematic=False)]
     s = summary(rows)
     assert (s["pairs"], s["compared"], s["proposed_wins"]) == (3, 2, 1)
     assert s["median_ratio"] == pytest.approx(1.0)
+    s45 = summary(rows, "ratio_eq45")
+    assert (s45["compared"], s45["proposed_wins"], s45["median_ratio"]) == (2, 0, pytest.approx(3.5))
     with open(tmp_path / "ur10_robustness.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(rows)
     text = "\n".join(report_section(tmp_path))
-    assert "**1 of 2**" in text and "diverged" in text
+    assert "**1 of 2**" in text and "**0 of 2**" in text and "diverged" in text
     assert report_section(tmp_path / "nothing") == []

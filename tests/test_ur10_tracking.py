@@ -45,13 +45,14 @@ def test_jittered_schedule(rng):
 
 @pytest.mark.slow
 def test_ur10_tracking_runs_both_controllers():
-    """Both controllers track the circle on the simulated UR10 without
-    diverging, with bounded estimates. (The paper's claim that the proposed
+    """Both controllers (and the kinematic one with the q_r of eq. 45)
+    track the circle on the simulated UR10 without diverging, with bounded
+    estimates. (The paper's claim that the proposed
     controller is clearly better does NOT hold on this simulated UR10: see the
     note in experiments/ur10_tracking.yaml. The ratio is reported, not
     asserted.)"""
     runs = {k: run(v) for k, v in variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml")).items()
-            if k in ("ur10_tracking", "ur10_tracking_kinematic")}
+            if k in ("ur10_tracking", "ur10_tracking_kinematic", "ur10_tracking_kinematic_eq45")}
     for r in runs.values():
         assert not r.metrics["diverged"]
         t, e = r.log["t"], np.linalg.norm(r.log["error"], axis=1)
