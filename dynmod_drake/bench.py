@@ -10,7 +10,12 @@ scenario's simulator config and from the scenario's q(0):
   (:func:`dynmod_drake.runner.simulate`);
 * ``robot``: the same ClosedArchitectureRobot alone, with a constant zero
   velocity command and no outer controller;
-* ``plant``: the MultibodyPlant alone, with a constant zero actuation torque.
+* ``plant``: the MultibodyPlant alone, with a constant zero actuation torque;
+* ``kinematic``: the scenario's kinematic baseline (``joint_direct_kinematic``:
+  the same kinematic loop and recording, a C++ hold instead of the dynamic
+  loop), which splits the outer overhead into the part every outer loop in
+  this diagram pays (a Python reference block, the recording) and the
+  dynamic loop's own.
 
 Only the simulation is timed (not the build, nor ``Initialize``).
 The three runs are repeated ``repeats`` times, interleaved, and the minimum
@@ -18,12 +23,23 @@ of each is kept (robust to a noisy shared machine); the ratios are computed
 from the minima:
 
 * ``outer_overhead_ratio = scenario_wall_s / robot_only_wall_s`` (target <= 1.2),
-* ``vendor_overhead_ratio = robot_only_wall_s / plant_only_wall_s`` (target <= 1.3).
+* ``vendor_overhead_ratio = robot_only_wall_s / plant_only_wall_s`` (target <= 1.3),
+* ``kinematic_overhead_ratio = kinematic_wall_s / robot_only_wall_s`` (no target),
+  and ``dynamic_loop_us_per_tick`` = (scenario - kinematic) / ticks.
+
+What the outer overhead is made of (measured here, 2000 integrator steps per
+simulated second): every system of a Diagram costs time at each integrator
+step whether or not it has an event due, about 0.6 us for a C++ leaf and
+1.1 us for a Python leaf (Drake calls each leaf's derivative and event
+methods at every step and RK3 stage), i.e. 0.035-0.04 of the ratio per
+Python leaf; the rest is the work at the ticks (500 per 10 s), most of it the
+dynamic loop's update (the regressor alone is ``yd_eval_us_arm3``).
 
 Also measured: the mean cost of one base-regressor evaluation
 ``DynamicRegressor(plant)(q, v, zeta, zeta_dot)`` on arm3 and on the UR10
 (best of 5 batches of 200 calls at random states).
 """
+import copy
 import json
 import math
 import time
@@ -81,6 +97,18 @@ def time_scenario(scn):
     times = built.recorder.log()["t"]
     ticks = int(np.count_nonzero(times < sim.get_context().get_time()))
     return wall, steps, ticks
+
+
+def time_kinematic(scn):
+    """(wall seconds, integrator steps) of the scenario's kinematic baseline,
+    recorded like the scenario."""
+    kin = copy.deepcopy(scn)
+    kin.kinematic_baseline = True
+    built = build(kin)
+    sim = make_simulator(kin, built)
+    start = time.perf_counter()
+    simulate(sim, built, kin.duration)
+    return time.perf_counter() - start, sim.get_num_steps_taken()
 
 
 def time_robot_only(scn):
@@ -150,6 +178,7 @@ def format_table(result):
         ("scenario_wall_s", "s"), ("robot_only_wall_s", "s"), ("plant_only_wall_s", "s"),
         ("outer_ticks", ""), ("outer_us_per_tick", "us"),
         ("outer_overhead_ratio", ""), ("vendor_overhead_ratio", ""),
+        ("kinematic_wall_s", "s"), ("kinematic_overhead_ratio", ""), ("dynamic_loop_us_per_tick", "us"),
         ("yd_eval_us_arm3", "us"), ("yd_eval_us_ur10", "us"),
     ]
     lines = [f"{'name':24s} {'value':>12s} {'unit':4s} {'target':>10s}  result",
@@ -181,15 +210,16 @@ def run_bench(out, *, duration=10.0, repeats=3):
         raise ValueError(f"repeats must be at least 1, got {repeats!r}")
     repeats = int(repeats)
     scn = bench_scenario(duration)
-    runs = {"scenario": [], "robot_only": [], "plant_only": []}
+    runs = {"scenario": [], "robot_only": [], "plant_only": [], "kinematic": []}
     steps = {}
     for _ in range(repeats):                           # interleaved
         wall, steps["scenario"], ticks = time_scenario(scn)
         runs["scenario"].append(wall)
-        for name, timer in (("robot_only", time_robot_only), ("plant_only", time_plant_only)):
+        for name, timer in (("robot_only", time_robot_only), ("plant_only", time_plant_only),
+                            ("kinematic", time_kinematic)):
             wall, steps[name] = timer(scn)
             runs[name].append(wall)
-    scenario_wall, robot_wall, plant_wall = (min(runs[k]) for k in runs)
+    scenario_wall, robot_wall, plant_wall, kinematic_wall = (min(runs[k]) for k in runs)
     result = {
         "bench_sim_seconds": float(duration),
         "repeats": repeats,
@@ -201,6 +231,9 @@ def run_bench(out, *, duration=10.0, repeats=3):
         "vendor_overhead_ratio": robot_wall / plant_wall,
         "outer_ticks": int(ticks),
         "outer_us_per_tick": 1e6 * (scenario_wall - robot_wall) / ticks,
+        "kinematic_wall_s": kinematic_wall,
+        "kinematic_overhead_ratio": kinematic_wall / robot_wall,
+        "dynamic_loop_us_per_tick": 1e6 * (scenario_wall - kinematic_wall) / ticks,
         "yd_eval_us_arm3": time_regressor(ARM3_SDF),
         "yd_eval_us_ur10": time_regressor(UR10_URDF),
         "targets": {k: f"{op} {bound:g}" for k, (op, bound) in TARGETS.items()},

@@ -11,6 +11,7 @@ KEYS = (
     "bench_sim_seconds", "repeats", "scenario_wall_s", "robot_only_wall_s",
     "plant_only_wall_s", "outer_overhead_ratio", "vendor_overhead_ratio",
     "outer_ticks", "outer_us_per_tick", "yd_eval_us_arm3", "yd_eval_us_ur10",
+    "kinematic_wall_s", "kinematic_overhead_ratio", "dynamic_loop_us_per_tick",
 )
 
 
@@ -23,7 +24,8 @@ def test_run_bench_short(tmp_path, capsys):
         assert key in result and key in written, key
         value = result[key]
         assert isinstance(value, (int, float)) and not isinstance(value, bool), key
-        assert math.isfinite(value) and value > 0, (key, value)
+        # a difference of two short noisy runs may come out at or below 0
+        assert math.isfinite(value) and (value > 0 or key == "dynamic_loop_us_per_tick"), (key, value)
         assert written[key] == pytest.approx(value, rel=1e-12), key
     assert result["bench_sim_seconds"] == 1.0
     assert result["repeats"] == 1
@@ -34,6 +36,10 @@ def test_run_bench_short(tmp_path, capsys):
     assert result["outer_us_per_tick"] == pytest.approx(
         1e6 * (result["scenario_wall_s"] - result["robot_only_wall_s"]) / result["outer_ticks"],
         rel=1e-12)
+    assert result["kinematic_overhead_ratio"] == pytest.approx(
+        result["kinematic_wall_s"] / result["robot_only_wall_s"], rel=1e-12)
+    assert result["dynamic_loop_us_per_tick"] == pytest.approx(
+        1e6 * (result["scenario_wall_s"] - result["kinematic_wall_s"]) / result["outer_ticks"], rel=1e-12)
     # Outer updates at 0, T, ..., duration - T (T = 20 ms in joint_direct.yaml).
     assert result["outer_ticks"] == 50
     assert result["yd_eval_us_ur10"] < 5000.0          # sanity bound only
