@@ -14,6 +14,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import AffineSystem, Multiplexer, ZeroOrderHold
 
+from .dynamic import _diag_gain
+
 
 class KinematicCommand(LeafSystem):
     """q_r' held (``mode="velocity"``) or q_r integrated by Euler over the
@@ -42,7 +44,7 @@ class KinematicCommand(LeafSystem):
         x0 = np.asarray(q0, float) if self._position else np.zeros(n)
         self._x = self.DeclareDiscreteState(BasicVector(x0))
         self._u = self.DeclareVectorInputPort("q_r_dot", n)
-        self._K_c = None if K_c is None else np.asarray(K_c, float)
+        self._K_c = None if K_c is None else _diag_gain(K_c, n, "K_c")
         self._q = None if K_c is None else self.DeclareVectorInputPort("q", n)
         self.DeclareStateOutputPort("command", self._x)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=schedule.event_period, offset_sec=0.0,
@@ -67,7 +69,7 @@ def add_kinematic_baseline(builder, *, n, schedule, position, q0, K_c=None):
     if K_c is not None:
         if not position:
             raise ValueError("K_c (eq. 45) applies to a position command only")
-        K_c = np.asarray(K_c, float)
+        K_c = _diag_gain(K_c, n, "K_c")              # positive definite (eq. 45)
     if not schedule.periodic:
         block = builder.AddNamedSystem("kinematic_baseline", KinematicCommand(
             n=n, schedule=schedule, mode="position" if position else "velocity", q0=q0, K_c=K_c))

@@ -11,6 +11,8 @@ At t_k the sample sees the state before the discrete updates due at t_k:
 ``AdvanceTo(t_k)`` integrates up to t_k and leaves the updates of that time
 to the next call (the same instant a publish event at t_k would see).
 """
+import math
+
 import numpy as np
 
 from .dynamic import DivergedError
@@ -49,17 +51,21 @@ class Recorder:
         self.times, self.samples = [], {name: [] for name in ports}
 
     def sample(self, root_context):
-        """Record every port at the root context's time, then check the error."""
+        """Record every port at the root context's time, then check the error.
+        A Recorder records one simulation: a second root context, or a time
+        before the last sample, is a ValueError."""
+        t = root_context.get_time()
+        if self.times and (self._root is not root_context or t < self.times[-1]):
+            raise ValueError("a Recorder records one simulation (one context, time moving forward); "
+                             "build the scenario again for another run")
         if self._root is not root_context:
             self._root = root_context
             self._contexts = [(name, port, port.get_system().GetMyContextFromRoot(root_context))
                               for name, port in self._ports.items()]
-        t = root_context.get_time()
         self.times.append(t)
         for name, port, context in self._contexts:
             self.samples[name].append(port.Eval(context).copy())
-        e = self.samples[self._error][-1]
-        norm = float(np.sqrt(e @ e))
+        norm = math.hypot(*self.samples[self._error][-1])     # no overflow for huge errors
         if not np.isfinite(norm):
             raise DivergedError(t, "non-finite tracking error")
         if norm > self._limit:
@@ -83,8 +89,12 @@ def advance(simulator, recorder, t_final):
     """Advance ``simulator`` to ``t_final``, sampling ``recorder`` at every
     t_k = k * period in [current time, t_final] (the first sample at the
     current time if it is a sample time and not yet recorded). Raises the
-    DivergedError of a block or of the recorder; the samples up to it are kept."""
+    DivergedError of a block or of the recorder (the samples up to it are
+    kept), and ValueError for a t_final before the current time."""
     context = simulator.get_context()
+    if t_final < context.get_time():
+        raise ValueError(f"cannot advance backwards: t_final = {t_final} < current time "
+                         f"{context.get_time()}")
     T = recorder.period
     k = int(np.ceil(context.get_time() / T - 1e-9))
     if recorder.times and k * T <= recorder.times[-1]:

@@ -248,6 +248,9 @@ def variants(scn):
     runs = {scn.name: main, scn.name + "_kinematic": kinematic,
             scn.name + "_paper_gains": paper, scn.name + "_fast": fast}
     for key, extra in scn.extra_runs.items():
+        if extra.baseline_q_r and not extra.kinematic_baseline:
+            raise ValueError(f"extra_runs.{key}.baseline_q_r applies to a kinematic baseline "
+                             "(set kinematic_baseline: true)")
         run = copy.deepcopy(main)
         run.gains = _apply(main.gains, extra.gains)
         run.kinematics = extra.kinematics or main.kinematics

@@ -70,3 +70,37 @@ def test_bad_baseline_q_r_is_rejected(value, match):
     scn.baseline_q_r = value                      # joint_direct runs over a PI velocity vendor
     with pytest.raises(ValueError, match=match):
         build(scn)
+
+
+@pytest.mark.parametrize("K_c", [[-1.0], [0.0], [np.nan]])
+@pytest.mark.parametrize("jitter", [0.0, 0.1])
+def test_eq45_rejects_a_gain_that_is_not_positive(K_c, jitter):
+    with pytest.raises(ValueError, match="K_c must be a positive"):
+        add_kinematic_baseline(DiagramBuilder(), n=2, schedule=TickSchedule(period=0.2, jitter=jitter),
+                               position=True, q0=np.zeros(2), K_c=K_c)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.1])
+def test_eq45_baseline_reads_the_measured_joint_position(jitter):
+    """In the UR10 recipe the q input of the eq. 45 block comes from the
+    robot's position_measured port."""
+    from dynmod_drake.runner import build
+    from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))["ur10_tracking_kinematic_eq45"]
+    scn.gains.period_jitter = jitter
+    diagram = build(scn).diagram
+    name = "kinematic_baseline" if jitter else "kinematic_baseline_inputs"
+    block = diagram.GetSubsystemByName(name)
+    q_port = block.GetInputPort("q") if jitter else block.get_input_port(1)
+    sources = {(dst.get_name(), port): (src.get_name(), src_port)
+               for (dst, port), (src, src_port) in diagram.connection_map().items()}
+    robot = diagram.GetSubsystemByName("robot")
+    assert sources[(name, q_port.get_index())] == (
+        "robot", robot.GetOutputPort("position_measured").get_index())
+
+
+def test_extra_run_baseline_q_r_needs_a_kinematic_baseline():
+    from dynmod_drake.scenarios import loads_scenario, variants
+    scn = loads_scenario("name: x\nextra_runs:\n  odd:\n    baseline_q_r: eq45\n")
+    with pytest.raises(ValueError, match="kinematic_baseline: true"):
+        variants(scn)

@@ -118,3 +118,17 @@ def test_user_urdf_ur10_six_joints():
     assert np.all(np.ptp(q, axis=0) > 0.5)            # every joint moves (0.6 rad peak to peak)
     assert m["max_error_last_5s"] < 0.5 * m["max_error_first_5s"]
     assert m["rms_error_last_5s"] < k["rms_error_last_5s"]
+
+
+def test_a_recorder_records_one_simulation():
+    """Reusing a built scenario with a second simulator is refused (its log
+    would mix two runs), and so is advancing backwards."""
+    from dynmod_drake import runner
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct_kinematic"]
+    built = runner.build(scn)
+    sim = runner.make_simulator(scn, built)
+    runner.simulate(sim, built, 0.1)
+    with pytest.raises(ValueError, match="backwards"):
+        runner.simulate(sim, built, 0.05)
+    with pytest.raises(ValueError, match="one simulation"):
+        runner.simulate(runner.make_simulator(scn, built), built, 0.1)
