@@ -75,7 +75,7 @@ def cmd_list(_args):
 
 
 def cmd_reproduce(args):
-    from .plotting import plot_comparison
+    from .plotting import plot_comparison, plot_error_panels
     from .recipes import ERROR_KIND
     from .report import write_report
     plan = _resolve(args.names)
@@ -110,6 +110,9 @@ def cmd_reproduce(args):
             metrics.setdefault("_comparisons", {})[scn.name] = plot_comparison(
                 runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
                 outfile=out / scn.name / "comparison.png")
+            metrics.setdefault("_error_panels", {})[scn.name] = plot_error_panels(
+                runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
+                outfile=out / scn.name / "errors_same_scale.png")
     metrics_file.write_text(json.dumps(metrics, indent=2, sort_keys=True))
     write_report(out, metrics, [scn for _, scn in experiments])
     print(f"wrote {metrics_file} and {out / 'report.md'}")

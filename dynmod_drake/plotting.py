@@ -75,3 +75,24 @@ def plot_comparison(results, *, title, error_kind, outfile):
     fig.savefig(outfile, dpi=110)
     plt.close(fig)
     return outfile.name
+
+
+def plot_error_panels(results, *, title, error_kind, outfile):
+    """The tracking errors of the runs that did not diverge, one panel per
+    run, on shared axes (the same error scale for the proposed and the
+    kinematic controllers)."""
+    kept = [r for r in results if not r.metrics["diverged"]]
+    if not kept:
+        return None
+    fig, axes = plt.subplots(len(kept), 1, figsize=(7, 1.2 + 2.0 * len(kept)), sharex=True, sharey=True,
+                             squeeze=False)
+    for ax, r in zip(axes[:, 0], kept):
+        e = np.degrees(r.log["error"]) if error_kind == "joint" else r.log["error"]
+        _series(ax, r.log["t"], e, "e", "error", UNITS[error_kind])
+        ax.set_title(r.name, fontsize=9)
+        ax.label_outer()
+    fig.suptitle(f"{title}: {_ERROR_LABELS[error_kind]}, same scale")
+    fig.tight_layout()
+    fig.savefig(outfile, dpi=110)
+    plt.close(fig)
+    return outfile.name

@@ -62,9 +62,10 @@ class Recorder:
             self._root = root_context
             self._contexts = [(name, port, port.get_system().GetMyContextFromRoot(root_context))
                               for name, port in self._ports.items()]
-        self.times.append(t)
-        for name, port, context in self._contexts:
-            self.samples[name].append(port.Eval(context).copy())
+        values = [(name, port.Eval(context).copy()) for name, port, context in self._contexts]
+        self.times.append(t)                  # after every port evaluated: rows stay aligned
+        for name, value in values:
+            self.samples[name].append(value)
         norm = math.hypot(*self.samples[self._error][-1])     # no overflow for huge errors
         if not np.isfinite(norm):
             raise DivergedError(t, "non-finite tracking error")

@@ -46,6 +46,9 @@ def write_report(out, metrics, extra_scenarios=()):
         comparison = metrics.get("_comparisons", {}).get(name)
         if comparison and (out / name / comparison).is_file():
             lines += [f"![{name}: all runs]({name}/{comparison})", ""]
+        panels = metrics.get("_error_panels", {}).get(name)
+        if panels and (out / name / panels).is_file():
+            lines += [f"![{name}: errors on one scale]({name}/{panels})", ""]
         lines += ["| run | status | " + " | ".join(f"{h} ({units})" if k.endswith("error") or k == "rms_error"
                                                    else h for k, h in _COLUMNS) + " |",
                   "|---" * (len(_COLUMNS) + 2) + "|"]

@@ -51,9 +51,38 @@ def test_reproduce_writes_the_contract_outputs(tmp_path):
     assert metrics["joint_direct_paper_gains"]["diverged"] is True
     report = (out / "report.md").read_text()
     assert "joint_direct_kinematic" in report and "comparison.png" in report
+    assert "errors_same_scale.png" in report and (out / "joint_direct" / "errors_same_scale.png").is_file()
     # a single variant adds to the existing results without losing the others
     assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), "--duration", "0.5"]) == 0
     metrics2 = json.loads((out / "metrics.json").read_text())
     assert set(runs) <= set(metrics2)
     assert metrics2["joint_direct_kinematic"]["sim_seconds"] == pytest.approx(0.5)
     assert metrics2["joint_direct"] == metrics["joint_direct"]
+
+
+def test_error_panels_share_one_scale_and_leave_out_diverged_runs(tmp_path):
+    import matplotlib.pyplot as plt
+    from dynmod_drake import plotting
+    from dynmod_drake.runner import RunResult
+
+    t = np.linspace(0.0, 1.0, 11)
+    def result(name, scale, diverged=False):
+        return RunResult(name=name, metrics={"diverged": diverged},
+                         log={"t": t, "error": scale * np.c_[t, -t, 0 * t]})
+    seen = {}
+    original = plt.Figure.savefig
+    def capture(fig, *a, **k):
+        seen["ylims"] = [ax.get_ylim() for ax in fig.axes]
+        seen["titles"] = [ax.get_title() for ax in fig.axes]
+        return original(fig, *a, **k)
+    plt.Figure.savefig = capture
+    try:
+        name = plotting.plot_error_panels([result("a", 1.0), result("b", 5.0), result("c", 1e3, True)],
+                                          title="x", error_kind="task", outfile=tmp_path / "p.png")
+    finally:
+        plt.Figure.savefig = original
+    assert name == "p.png" and (tmp_path / "p.png").is_file()
+    assert seen["titles"] == ["a", "b"]                       # the diverged run is left out
+    assert seen["ylims"][0] == seen["ylims"][1] and seen["ylims"][0][1] >= 5.0
+    assert plotting.plot_error_panels([result("c", 1.0, True)], title="x", error_kind="task",
+                                      outfile=tmp_path / "q.png") is None
