@@ -28,8 +28,11 @@ def _resolve(names):
         return [(path, None) for path in files.values()]
     valid = {}
     for exp, path in files.items():
-        for run_name in variants(load_scenario(path)):
-            valid[run_name] = (path, exp)
+        scn = load_scenario(path)
+        for run_name in variants(scn):
+            valid[run_name] = (path, exp, run_name)
+        for alias, run_name in scn.aliases.items():
+            valid[alias] = (path, exp, run_name)
     plan = {}
     for name in names:
         p = Path(name)
@@ -40,11 +43,11 @@ def _resolve(names):
             raise UsageError(
                 f"unknown experiment {name!r}. Valid names:\n  " + "\n  ".join(sorted(valid))
                 + "\n(or the path of a scenario .yaml file)")
-        path, exp = valid[name]
-        if name == exp:
+        path, exp, run_name = valid[name]
+        if run_name == exp:
             plan[path] = None
-        elif plan.get(path, []) is not None:
-            plan.setdefault(path, []).append(name)
+        elif plan.get(path, []) is not None and run_name not in plan.get(path, []):
+            plan.setdefault(path, []).append(run_name)
     return list(plan.items())
 
 
@@ -71,6 +74,8 @@ def cmd_list(_args):
         scn = load_scenario(path)
         print(f"{name:24s} {scn.figures:14s} {scn.description}")
         print(f"{'':24s} runs: " + ", ".join(variants(scn)))
+        if scn.aliases:
+            print(f"{'':24s} also: " + ", ".join(f"{a} = {r}" for a, r in scn.aliases.items()))
     return 0
 
 

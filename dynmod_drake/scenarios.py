@@ -156,6 +156,7 @@ class Scenario:
     retuned: Retune = field(default_factory=Retune)    # for the main run
     fast_period: float = 0.002         # outer period of the NAME_fast run
     extra_runs: Dict[str, ExtraRun] = field(default_factory=dict)   # NAME_<key>: further runs
+    aliases: Dict[str, str] = field(default_factory=dict)   # other names of runs: alias -> run name
     divergence_limit: float = 3.14     # error norm (rad or m) beyond which a run is "diverged"
 
 
@@ -183,6 +184,9 @@ def _check_fields(schema, data, where):
             for k, v in value.items():
                 if dataclasses.is_dataclass(vtype):
                     _check_fields(vtype, v, f"{path}.{k}")
+                elif vtype is str:
+                    if not isinstance(v, str):
+                        raise ValueError(f"field {path}.{k!s} must be a string, got {v!r}")
                 elif isinstance(v, bool) or not isinstance(v, (int, float)):
                     raise ValueError(f"field {path}.{k!s} must be a number, got {v!r}")
         elif typing.get_origin(ftype) is list:
@@ -260,4 +264,8 @@ def variants(scn):
         runs[f"{scn.name}_{key}"] = run
     for name, run in runs.items():
         run.name = name
+    for alias, target in scn.aliases.items():
+        if target not in runs or alias in runs:
+            raise ValueError(f"aliases.{alias}: must name one of the runs {sorted(runs)} "
+                             f"and not be one itself, got {target!r}")
     return runs

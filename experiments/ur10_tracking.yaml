@@ -78,3 +78,5 @@ extra_runs:
       (q_r' = q_r*' + K_c (q - q_r), eq. 45, K_c = 0.8): the q_r on which the proposed controller
       builds q_c, without the dynamic compensation. Read this way, "q_r as the joint position
       command" differs from the proposed controller only by the compensation.
+aliases:   # the paper's Fig 25 run
+  ur10_kinematic: ur10_tracking_kinematic

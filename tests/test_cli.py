@@ -86,3 +86,12 @@ def test_error_panels_share_one_scale_and_leave_out_diverged_runs(tmp_path):
     assert seen["ylims"][0] == seen["ylims"][1] and seen["ylims"][0][1] >= 5.0
     assert plotting.plot_error_panels([result("c", 1.0, True)], title="x", error_kind="task",
                                       outfile=tmp_path / "q.png") is None
+
+
+def test_an_alias_runs_its_variant():
+    """The UR10 issue names the kinematic run of Fig 25 ``ur10_kinematic``."""
+    from dynmod_drake.cli import _resolve
+    [(path, runs)] = _resolve(["ur10_kinematic"])
+    assert path.name == "ur10_tracking.yaml" and runs == ["ur10_tracking_kinematic"]
+    [(_, runs)] = _resolve(["ur10_kinematic", "ur10_tracking_kinematic"])
+    assert runs == ["ur10_tracking_kinematic"]               # once, not twice

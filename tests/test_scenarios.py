@@ -30,6 +30,7 @@ def test_paper_values_of_joint_direct():
     ("name: x\nrobot: {vendor: {K_PP: [1]}}", "'robot.vendor.K_PP'"),
     ("name: x\nkinematic_baseline: 3", "'kinematic_baseline'"),
     ("name: x\nrobot: [1, 2]", "robot"),
+    ("name: x\naliases: {a: 3}", "aliases.a"),
 ])
 def test_bad_fields_are_named(text, field):
     with pytest.raises(ValueError, match=field):
@@ -56,3 +57,12 @@ fast_period: 0.002
     assert runs["demo_fast"].gains.Lambda == [0.5] and runs["demo_fast"].gains.period == 0.002
     assert not runs["demo"].kinematic_baseline
     assert scn.gains.Lambda == [0.5]          # the source scenario is untouched
+
+
+def test_aliases_must_name_a_run():
+    assert "ur10_kinematic" in load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml").aliases
+    for target in ("x_nope", "x"):
+        scn = loads_scenario(f"name: x\naliases: {{x_kinematic: {target}}}\n")
+        with pytest.raises(ValueError, match="aliases.x_kinematic"):
+            variants(scn)
+    assert variants(loads_scenario("name: x\naliases: {fig: x_kinematic}\n"))
