@@ -20,7 +20,10 @@ def error_norms(log, error_kind):
 
 
 def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
-                    diverged, diverged_at=None, reason=""):
+                    diverged, diverged_at=None, reason="", first_period=None):
+    """The metrics of one run. ``first_period``: the period of the desired
+    trajectory, for ``rms_error_after_first_period`` (None: not periodic,
+    or the run diverged)."""
     t = np.asarray(log.get("t", []), float)
     norms = error_norms(log, error_kind)
     ok = np.isfinite(norms)
@@ -48,7 +51,12 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
         "diverged": bool(diverged),
         "diverged_at": None if diverged_at is None else float(diverged_at),
         "diverged_reason": reason,
+        "rms_error_after_first_period": None,
     }
+    if first_period is not None and not diverged:
+        after = t_ok > first_period
+        if np.any(after):
+            m["rms_error_after_first_period"] = _finite_or_none(np.sqrt(np.mean(n_ok[after] ** 2)))
     if "q_c" in log and "q_r" in log:
         d = np.abs(np.asarray(log["q_c"]) - np.asarray(log["q_r"]))
         d = d[np.all(np.isfinite(d), axis=1)]

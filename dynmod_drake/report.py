@@ -6,6 +6,7 @@ from .scenarios import experiment_files, load_scenario, variants
 
 _COLUMNS = (("final_error", "final |e|"), ("max_error_first_5s", "max |e| first 5 s"),
             ("max_error_last_5s", "max |e| last 5 s"), ("rms_error", "RMS |e|"),
+            ("rms_error_after_first_period", "RMS |e| after the 1st period"),
             ("max_abs_qc_minus_qr", "max |q_c - q_r|"), ("sampled_data_index", "max T Lambda tau^2"),
             ("kinematic_sampled_data_index", "kinematic-loop index at q(0)"),
             ("wall_seconds", "wall s"))
@@ -17,6 +18,26 @@ def _fmt(x):
     if isinstance(x, float):
         return f"{x:.4g}"
     return str(x)
+
+
+def _kinematic_ratios(name, all_runs, runs, metrics):
+    """``proposed / kinematic = ratio`` of rms_error_after_first_period for
+    every kinematic-baseline run of an experiment; its proposed counterpart
+    is the run of the same name without ``_kinematic`` if there is one (e.g.
+    ``NAME_known_kinematics`` for ``NAME_known_kinematics_kinematic``), else
+    the main run ``NAME``."""
+    key = "rms_error_after_first_period"
+    out = []
+    for run in runs:
+        if not all_runs[run].kinematic_baseline:
+            continue
+        proposed = run[:-len("_kinematic")] if run.endswith("_kinematic") else name
+        if proposed not in runs or all_runs[proposed].kinematic_baseline:
+            proposed = name
+        p, k = metrics.get(proposed, {}).get(key), metrics[run].get(key)
+        if p is not None and k:
+            out.append(f"`{proposed}` / `{run}` = {p / k:.3g}")
+    return out
 
 
 def write_report(out, metrics, extra_scenarios=()):
@@ -49,14 +70,19 @@ def write_report(out, metrics, extra_scenarios=()):
         panels = metrics.get("_error_panels", {}).get(name)
         if panels and (out / name / panels).is_file():
             lines += [f"![{name}: errors on one scale]({name}/{panels})", ""]
-        lines += ["| run | status | " + " | ".join(f"{h} ({units})" if k.endswith("error") or k == "rms_error"
-                                                   else h for k, h in _COLUMNS) + " |",
+        with_units = ("final_error", "rms_error", "rms_error_after_first_period")
+        lines += ["| run | status | " + " | ".join(f"{h} ({units})" if k in with_units else h
+                                                   for k, h in _COLUMNS) + " |",
                   "|---" * (len(_COLUMNS) + 2) + "|"]
         for run in runs:
             m = metrics[run]
             status = f"diverged at {m['diverged_at']:.3f} s" if m["diverged"] else "ok"
             lines.append(f"| {run} | {status} | " + " | ".join(_fmt(m.get(k)) for k, _ in _COLUMNS) + " |")
         lines.append("")
+        ratios = _kinematic_ratios(name, all_runs, runs, metrics)
+        if ratios:
+            lines += ["RMS error after the first period of the desired trajectory, proposed / kinematic: "
+                      + "; ".join(ratios) + ".", ""]
         notes = [f"* `{r}`: {all_runs[r].description}" for r in runs if all_runs[r].description]
         warned = [f"* `{r}`: " + "; ".join(metrics[r]["warnings"]) for r in runs if metrics[r].get("warnings")]
         if notes:

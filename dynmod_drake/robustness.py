@@ -36,12 +36,6 @@ def gain_sets(count=5, seed=2024):
     return sets
 
 
-def _rms_after_first_circle(result):
-    t, e = result.log["t"], np.linalg.norm(result.log["error"], axis=1)
-    sel = (t > 2 * np.pi) & np.isfinite(e)
-    return float(np.sqrt(np.mean(e[sel] ** 2))) if np.any(sel) and not result.metrics["diverged"] else None
-
-
 def _pair(job):
     from .runner import run
     index, (kd, kp, ki), jitter = job
@@ -52,7 +46,7 @@ def _pair(job):
         v.K_D, v.K_P, v.K_I = ([g * kd for g in v.K_D], [g * kp for g in v.K_P], [g * ki for g in v.K_I])
         scn.gains.period_jitter, scn.gains.jitter_seed = jitter, index
         r = run(scn)
-        out[f"rms_{role}"] = _rms_after_first_circle(r)
+        out[f"rms_{role}"] = r.metrics["rms_error_after_first_period"]     # t > 2 pi, None if diverged
         out[f"diverged_{role}"] = r.metrics["diverged"]
     p = out["rms_proposed"]
     for suffix in ("", "_eq45"):

@@ -81,7 +81,7 @@ def _run(scn):
     metrics = compute_metrics(
         log, error_kind=ERROR_KIND[scn.controller], duration=scn.duration,
         sim_seconds=sim.get_context().get_time(), wall_seconds=wall,
-        diverged=diverged, diverged_at=diverged_at, reason=reason)
+        diverged=diverged, diverged_at=diverged_at, reason=reason, first_period=scn.desired.period())
     dyn = built.controller
     if dyn is not None and "tau_hat" in log and len(log["t"]) > 1:
         # Sampled-data index of shared/FACTS.md section 6: the Euler-discretized

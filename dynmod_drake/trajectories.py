@@ -35,6 +35,12 @@ class Sinusoid:
     def size(self):
         return self._arrays()[0].size
 
+    def period(self):
+        """2 pi / omega, or None for a constant (regulation) target."""
+        if self.omega <= 0 or not np.any(self._arrays()[1]):
+            return None
+        return 2.0 * np.pi / float(self.omega)
+
     def __call__(self, t):
         """Return (y_d, y_d', y_d'') at time t."""
         return self.compiled()(t)

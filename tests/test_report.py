@@ -1,0 +1,42 @@
+"""metrics.json's RMS after the first period and the report's proposed / kinematic ratios."""
+import numpy as np
+import pytest
+
+from dynmod_drake.metrics import compute_metrics
+from dynmod_drake.report import _kinematic_ratios
+from dynmod_drake.scenarios import loads_scenario, variants
+from dynmod_drake.trajectories import Sinusoid
+
+
+def test_desired_period():
+    assert Sinusoid(bias=[1.0], amplitude=[0.1], omega=2.0).period() == pytest.approx(np.pi)
+    assert Sinusoid(bias=[1.0], amplitude=[0.0], omega=2.0).period() is None      # regulation
+    assert Sinusoid(bias=[1.0], amplitude=[0.1], omega=0.0).period() is None
+
+
+def test_rms_after_the_first_period_against_a_hand_computation():
+    t = np.linspace(0.0, 10.0, 501)
+    err = np.c_[np.where(t > 2.0, 0.1, 5.0), np.zeros_like(t)]        # 5 before t = 2 s, 0.1 after
+    err[t > 6.0] = [0.3, 0.4]                                         # |e| = 0.5 after 6 s
+    kw = dict(error_kind="task", duration=10.0, sim_seconds=10.0, wall_seconds=1.0)
+    m = compute_metrics({"t": t, "error": err}, diverged=False, first_period=2.0, **kw)
+    n = np.where(t > 6.0, 0.5, 0.1)[t > 2.0]
+    assert m["rms_error_after_first_period"] == pytest.approx(np.sqrt(np.mean(n ** 2)), rel=1e-12)
+    assert compute_metrics({"t": t, "error": err}, diverged=True, first_period=2.0,
+                           **kw)["rms_error_after_first_period"] is None
+    assert compute_metrics({"t": t, "error": err}, diverged=False, **kw)["rms_error_after_first_period"] is None
+
+
+def test_each_kinematic_run_is_compared_with_its_own_proposed_run():
+    runs = variants(loads_scenario("""
+name: x
+extra_runs:
+  known: {kinematics: known}
+  known_kinematic: {kinematics: known, kinematic_baseline: true}
+  other_kinematic: {kinematic_baseline: true}
+"""))
+    rms = {"x": 1.0, "x_kinematic": 2.0, "x_known": 0.5, "x_known_kinematic": 4.0, "x_other_kinematic": 0.5,
+           "x_paper_gains": None, "x_fast": 0.1}
+    metrics = {k: {"rms_error_after_first_period": v} for k, v in rms.items()}
+    assert _kinematic_ratios("x", runs, list(runs), metrics) == [
+        "`x` / `x_kinematic` = 0.5", "`x_known` / `x_known_kinematic` = 0.125", "`x` / `x_other_kinematic` = 2"]
