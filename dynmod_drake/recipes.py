@@ -36,7 +36,7 @@ from .recording import Recorder
 from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_check, sampled_data_check
 from .regressors import DynamicRegressor
 from .flexible import FlexibleJointRobot
-from .robot import ClosedArchitectureRobot
+from .robot import ClosedArchitectureRobot, IdealInnerLoopRobot
 from .schedule import TickSchedule
 
 
@@ -101,7 +101,16 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
     motor_gain = _per_joint(scn.robot.motor_gain, n, "robot.motor_gain")
     vendor = vendor_arguments(scn.robot.vendor, n, outer_period)
     flex = scn.robot.flexible
-    if flex.stiffness:
+    if scn.robot.ideal_inner_loop:
+        if vendor["type"] != "pid_position" or vendor.get("velocity_reference") != "interpolate":
+            raise ValueError("robot.ideal_inner_loop follows the reference of a pid_position vendor "
+                             "with velocity_reference: interpolate")
+        if flex.stiffness:
+            raise ValueError("robot.ideal_inner_loop is a rigid-joint analysis (no flexible joints)")
+        # no plant dynamics: the motor gain, the friction and the vendor's gains are not used
+        robot = IdealInnerLoopRobot(plant, period=vendor["period"], command_period=vendor["command_period"],
+                                    task_frame=task_frame)
+    elif flex.stiffness:
         if scn.robot.coulomb:
             raise ValueError("Coulomb friction is not modelled for flexible joints")
         reflected = np.array([plant.get_joint_actuator(i).default_reflected_inertia()

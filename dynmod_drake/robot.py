@@ -9,9 +9,10 @@ estimates, controllers never do).
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.symbolic import Variable, tanh
-from pydrake.systems.primitives import Demultiplexer, MatrixGain, SymbolicVectorSystem
+from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain, Multiplexer,
+                                        SymbolicVectorSystem)
 
-from .vendor import PIDPositionVendor, PIVelocityVendor
+from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block
 
 
 class TaskSpaceSensor(LeafSystem):
@@ -164,3 +165,81 @@ class ClosedArchitectureRobot(Diagram):
         """The vendor gains and motor gain, for tests and Lyapunov checks only."""
         return dict(type=self.vendor_type, motor_gain=self._K.copy(), coulomb=self._coulomb,
                     **self._vendor_args)
+
+
+class IdealInnerLoopRobot(Diagram):
+    """The "fast enough inner loop" of the paper's introduction, made exact:
+    the joints follow the position reference of a PID position vendor's
+    servoj-like interpolation with no dynamics at all, q = r, q' = r'.
+
+    .. pydrake_system::
+
+        name: IdealInnerLoopRobot
+        input_ports:
+        - command
+        output_ports:
+        - position_measured
+        - velocity_measured
+        - state_measured
+        - x_measured
+
+    r is built exactly as in ``PIDPositionVendor(velocity_reference=
+    "interpolate")``: r' = (c_k - c_{k-N}) / T_c, r_{k+1} = r_k + h r'_k
+    (N = T_c / h), from the same C++ primitives. A conventional kinematic
+    controller on this robot shows the error its own sampling leaves, the
+    floor that no dynamic compensation can lower (an analysis tool: there is
+    no plant to control, the controller's model is only used for J and x).
+
+    Parameters
+    ----------
+    plant : finalized MultibodyPlant of the robot (for the task-space sensor
+        and the joint count; it is not simulated).
+    period : vendor period h; command_period : T_c.
+    task_frame : name of the frame whose position is x, or None.
+    """
+
+    def __init__(self, plant, *, period, command_period, task_frame=None):
+        super().__init__()
+        n = self.n = plant.num_velocities()
+        h, Tc = float(period), float(command_period)
+        N = int(round(Tc / h))
+        if not (h > 0 and N >= 1 and abs(Tc / h - N) <= 1e-9 * max(1.0, Tc / h)):
+            raise ValueError(f"command_period ({Tc!r}) must be a positive integer multiple of period ({h!r})")
+        self._plant = plant
+        builder = DiagramBuilder()
+        I = np.eye(n)
+        delay = self._delay = _delay_block(builder, "interpolation_delay", period=h, ticks=N, n=n)
+        pair = builder.AddNamedSystem("command_pair", Multiplexer([n, n]))
+        rate = builder.AddNamedSystem("reference_rate", MatrixGain(np.hstack([I, -I]) / Tc))
+        self._integrator = builder.AddNamedSystem("interpolator", LinearSystem(
+            A=I, B=h * I, C=I, D=np.zeros((n, n)), time_period=h))
+        state = builder.AddNamedSystem("state", Multiplexer([n, n]))
+        command = builder.ExportInput(delay.get_input_port(), "command")
+        builder.ConnectInput(command, pair.get_input_port(0))
+        builder.Connect(delay.get_output_port(), pair.get_input_port(1))
+        builder.Connect(pair.get_output_port(), rate.get_input_port())
+        builder.Connect(rate.get_output_port(), self._integrator.get_input_port())
+        builder.Connect(self._integrator.get_output_port(), state.get_input_port(0))
+        builder.Connect(rate.get_output_port(), state.get_input_port(1))
+        builder.ExportOutput(self._integrator.get_output_port(), "position_measured")
+        builder.ExportOutput(rate.get_output_port(), "velocity_measured")
+        builder.ExportOutput(state.get_output_port(), "state_measured")
+        if task_frame is not None:
+            sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
+            builder.Connect(state.get_output_port(), sensor.get_input_port())
+            builder.ExportOutput(sensor.get_output_port(), "x_measured")
+        builder.BuildInto(self)
+
+    def plant(self):
+        """The robot's model (not simulated)."""
+        return self._plant
+
+    def set_initial_state(self, context, q0, v0=None):
+        """Start at rest at q0: the reference and every delayed command at q0."""
+        q0 = np.asarray(q0, float)
+        if v0 is not None and np.any(np.asarray(v0, float) != 0):
+            raise ValueError("the ideal inner loop starts at rest (its velocity is r')")
+        self.GetMutableSubsystemContext(self._integrator, context).SetDiscreteState(q0)
+        delay_context = self.GetMutableSubsystemContext(self._delay, context)
+        size = delay_context.get_discrete_state_vector().size()
+        delay_context.SetDiscreteState(np.tile(q0, size // self.n))

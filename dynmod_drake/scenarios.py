@@ -62,6 +62,9 @@ class RobotConfig:
     coulomb: List[float] = field(default_factory=list)           # Coulomb levels D of the plant (empty: none)
     coulomb_smoothing: float = 0.01    # rad/s: the plant's friction is -D tanh(q' / smoothing)
     flexible: FlexibleConfig = field(default_factory=FlexibleConfig)
+    # true: no plant, the joints follow the PID position vendor's interpolated reference
+    # exactly (IdealInnerLoopRobot): the error floor of the outer loop's own sampling
+    ideal_inner_loop: bool = False
 
 
 @dataclass
@@ -125,6 +128,7 @@ class ExtraRun:
     kinematics: str = ""               # "" keeps the scenario's
     kinematic_baseline: bool = False
     baseline_q_r: str = ""             # "" keeps the scenario's
+    ideal_inner_loop: bool = False     # true: on the IdealInnerLoopRobot (robot.ideal_inner_loop)
     description: str = ""
 
 
@@ -260,6 +264,7 @@ def variants(scn):
         run.kinematics = extra.kinematics or main.kinematics
         run.kinematic_baseline = extra.kinematic_baseline
         run.baseline_q_r = extra.baseline_q_r or main.baseline_q_r
+        run.robot.ideal_inner_loop = extra.ideal_inner_loop or main.robot.ideal_inner_loop
         run.description = extra.description
         runs[f"{scn.name}_{key}"] = run
     for name, run in runs.items():

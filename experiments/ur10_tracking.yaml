@@ -57,8 +57,10 @@ retuned:
     None: the paper's gains are the main run. FINDING (not tuned away): on this simulated UR10 the
     proposed controller does not beat the kinematic one (RMS error after the first circle about
     2.2 cm against 1.8 cm). The error budget is dominated by the sampled kinematic loop itself:
-    with a perfect inner loop (q = q_r exactly) the forward-Euler integration of eq. (39) at
-    T = 0.2 s with gamma = 0.5 already leaves 1.55 cm RMS (0.16 cm at 20 ms). The simulated
+    on an ideal inner loop (extra run ur10_tracking_kinematic_ideal: the joints follow the vendor's
+    interpolated reference exactly) the kinematic controller still leaves 1.63 cm RMS (1.56 cm
+    without jitter; 0.16 cm at a 20 ms period), so the simulated vendor adds only 0.2 cm that a
+    dynamic compensation could remove. The simulated
     vendor PID loop tracks q_r within a few mm, so the "fast enough inner loop" assumption holds
     and there is little for the dynamic compensation to remove, while the Sec. III-D reference
     q_r' = q_r*' + K_c (q - q_r) (eq. 45) drags q_r toward the lagging q. A 5x weaker vendor loop
@@ -78,5 +80,12 @@ extra_runs:
       (q_r' = q_r*' + K_c (q - q_r), eq. 45, K_c = 0.8): the q_r on which the proposed controller
       builds q_c, without the dynamic compensation. Read this way, "q_r as the joint position
       command" differs from the proposed controller only by the compensation.
+  kinematic_ideal:
+    kinematic_baseline: true
+    ideal_inner_loop: true
+    description: >-
+      The kinematic controller on an ideal inner loop (IdealInnerLoopRobot: the joints follow the
+      vendor's interpolated reference exactly, no dynamics): the error the outer loop's own 0.2 s
+      sampling leaves, which no dynamic compensation can remove.
 aliases:   # the paper's Fig 25 run
   ur10_kinematic: ur10_tracking_kinematic

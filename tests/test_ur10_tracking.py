@@ -45,18 +45,24 @@ def test_jittered_schedule(rng):
 
 @pytest.mark.slow
 def test_ur10_tracking_runs_both_controllers():
-    """Both controllers (and the kinematic one with the q_r of eq. 45)
-    track the circle on the simulated UR10 without diverging, with bounded
-    estimates. (The paper's claim that the proposed
+    """Both controllers (and the kinematic one with the q_r of eq. 45, and
+    on an ideal inner loop) track the circle on the simulated UR10 without
+    diverging, with bounded estimates. (The paper's claim that the proposed
     controller is clearly better does NOT hold on this simulated UR10: see the
     note in experiments/ur10_tracking.yaml. The ratio is reported, not
     asserted.)"""
     runs = {k: run(v) for k, v in variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml")).items()
-            if k in ("ur10_tracking", "ur10_tracking_kinematic", "ur10_tracking_kinematic_eq45")}
+            if k in ("ur10_tracking", "ur10_tracking_kinematic", "ur10_tracking_kinematic_eq45",
+                     "ur10_tracking_kinematic_ideal")}
     for r in runs.values():
         assert not r.metrics["diverged"]
         t, e = r.log["t"], np.linalg.norm(r.log["error"], axis=1)
         assert np.sqrt(np.mean(e[t > 2 * np.pi] ** 2)) < 0.05        # within 5 cm of a 10 cm circle
+    # The explanation written in experiments/ur10_tracking.yaml: most of the kinematic
+    # controller's error is the outer loop's own sampling, i.e. it stays on an ideal inner loop
+    # (q = the vendor's reference), and the simulated vendor adds the smaller part.
+    rms = {k: r.metrics["rms_error_after_first_period"] for k, r in runs.items()}
+    assert 0.5 * rms["ur10_tracking_kinematic"] < rms["ur10_tracking_kinematic_ideal"] < rms["ur10_tracking_kinematic"]
     a = runs["ur10_tracking"].log
     for key in ("w_hat", "w_P_hat", "w_I_hat", "a_d_hat"):
         assert np.all(np.isfinite(a[key]))
@@ -65,3 +71,56 @@ def test_ur10_tracking_runs_both_controllers():
     changes = a["t"][1:][np.any(np.diff(a["q_c"], axis=0) != 0, axis=1)]
     gaps = np.diff(changes)
     assert gaps.min() < 0.2 - 0.005 and gaps.max() > 0.2 + 0.005
+
+
+def test_ideal_inner_loop_follows_the_vendors_own_reference(ur10, rng):
+    """IdealInnerLoopRobot's q is the r of PIDPositionVendor("interpolate")
+    driven by the same position commands (the vendor itself is the oracle),
+    and q' = (c_k - c_{k-N}) / T_c."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+    from dynmod_drake.models import load_plant
+    from dynmod_drake.robot import IdealInnerLoopRobot
+    from dynmod_drake.vendor import PIDPositionVendor
+
+    h, Tc, q0 = 0.0005, 0.2, np.array([0.1, -0.2, 0.3])
+    plant = load_plant("models/ur10.urdf", held_joints=HELD)
+    breaks = np.arange(0.0, 1.21, 0.2)
+    values = q0[:, None] + np.cumsum(rng.normal(scale=0.1, size=(3, breaks.size)), axis=1)
+    b = DiagramBuilder()
+    command = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values)))
+    ideal = b.AddSystem(IdealInnerLoopRobot(plant, period=h, command_period=Tc, task_frame="tool0"))
+    vendor = b.AddSystem(PIDPositionVendor(K_D=[1.0] * 3, K_P=[1.0] * 3, K_I=[1.0] * 3, period=h,
+                                           velocity_reference="interpolate", command_period=Tc))
+    b.Connect(command.get_output_port(), ideal.GetInputPort("command"))
+    b.Connect(command.get_output_port(), vendor.GetInputPort("command"))
+    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port(),
+              vendor.GetInputPort("measured_state"))
+    diagram = b.Build()
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    ideal.set_initial_state(ideal.GetMyMutableContextFromRoot(root), q0)
+    vendor.set_initial_command_position(root, q0)
+    moved = 0.0
+    zoh = PiecewisePolynomial.ZeroOrderHold(breaks, values)
+    for t in np.arange(0.0125, 1.0, 0.05):                # away from the command breaks
+        sim.AdvanceTo(t)
+        ictx = ideal.GetMyContextFromRoot(root)
+        q = ideal.GetOutputPort("position_measured").Eval(ictx)
+        np.testing.assert_allclose(q, vendor.get_reference_position(root), rtol=0, atol=1e-12)
+        c = command.get_output_port().Eval(command.GetMyContextFromRoot(root))
+        c_old = q0 if t < Tc else zoh.value(t - Tc)[:, 0]        # the delay starts full of q(0)
+        np.testing.assert_allclose(ideal.GetOutputPort("velocity_measured").Eval(ictx), (c - c_old) / Tc,
+                                   atol=1e-9)
+        moved = max(moved, float(np.abs(q - q0).max()))
+    assert moved > 0.05                                  # the commands did move it
+
+
+def test_ideal_inner_loop_needs_an_interpolating_position_vendor():
+    from dynmod_drake.runner import build
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct_kinematic"]
+    scn.robot.ideal_inner_loop = True                 # joint_direct: a PI velocity vendor
+    with pytest.raises(ValueError, match="interpolate"):
+        build(scn)
