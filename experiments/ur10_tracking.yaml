@@ -30,8 +30,7 @@ robot:
     K_D: [40.0, 40.0, 15.0]
     K_P: [500.0, 500.0, 187.5]
     K_I: [200.0, 200.0, 75.0]
-    velocity_reference: interpolate
-    command_period: 0.2
+    velocity_reference: interpolate   # over the outer period (command_period 0: the outer period)
 desired:   # x_d = [-0.45 + 0.1 sin t, 0.45 + 0.1 cos t, 0.5]
   bias: [-0.45, 0.45, 0.5]
   amplitude: [0.1, 0.1, 0.0]
@@ -59,12 +58,14 @@ retuned:
     2.2 cm against 1.8 cm). The error budget is dominated by the sampled kinematic loop itself:
     on an ideal inner loop (extra run ur10_tracking_kinematic_ideal: the joints follow the vendor's
     interpolated reference exactly) the kinematic controller still leaves 1.63 cm RMS (1.56 cm
-    without jitter; 0.16 cm at a 20 ms period), so the simulated vendor adds only 0.2 cm that a
-    dynamic compensation could remove. The simulated
-    vendor PID loop tracks q_r within a few mm, so the "fast enough inner loop" assumption holds
-    and there is little for the dynamic compensation to remove, while the Sec. III-D reference
-    q_r' = q_r*' + K_c (q - q_r) (eq. 45) drags q_r toward the lagging q. A 5x weaker vendor loop
-    and a 20 ms outer period did not reverse the result (4.9 vs 2.9 cm; 0.70 vs 0.40 cm).
+    without jitter; 0.16 cm at a 20 ms period): the simulated vendor PID loop adds only 0.2 cm, so
+    the "fast enough inner loop" assumption nearly holds and there is little for the dynamic
+    compensation to remove, while the Sec. III-D reference q_r' = q_r*' + K_c (q - q_r) (eq. 45)
+    drags q_r toward the lagging q. A weaker vendor loop
+    and a 20 ms outer period did not reverse the result (K_P, K_I x 0.2 with K_D kept: 4.9 vs
+    2.9 cm; 20 ms: 0.70 vs 0.40 cm); with all three vendor gains (or the motor gain) x 0.2 the
+    proposed controller diverges (|e| > 1 m at 11.7 s) while the kinematic one leaves 2.8 cm. A
+    vendor command delay narrows the gap: 2.13 vs 2.00 cm at 16 ms, 2.27 vs 2.33 cm at 40 ms.
     Read the paper's kinematic controller as the q_r of eq. (45) itself (extra run
     ur10_tracking_kinematic_eq45: the proposed controller's q_r without the compensation) and the
     two are level: 2.19 vs 2.20 cm here; over the 15 robustness pairs the proposed one wins 9
