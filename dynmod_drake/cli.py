@@ -1,7 +1,7 @@
 """The ``dynmod`` command line (DESIGN.md contract).
 
     dynmod list
-    dynmod reproduce [NAME ...] [--out DIR] [--jobs N] [--duration SECONDS]
+    dynmod reproduce [NAME ...] [--out DIR] [--jobs N] [--duration SECONDS] [--no-robustness]
     dynmod bench [--out FILE]
     dynmod map NAME [--out DIR] [--quick] [--resume] [--workers N] [--scheduler ADDRESS] [--duration S]
 """
@@ -119,6 +119,12 @@ def cmd_reproduce(args):
                 runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
                 outfile=out / scn.name / "errors_same_scale.png")
     metrics_file.write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    if not args.names and args.duration is None and not args.no_robustness:
+        # the whole job: the UR10 robustness pairs belong to the report too (about a minute)
+        from .robustness import run_robustness, summary
+        rows = run_robustness(out, jobs=max(1, args.jobs))
+        print(f"UR10 robustness ({out / 'ur10_robustness.csv'}): proposed vs integrated q_r "
+              f"{summary(rows)}; vs the q_r of eq. (45) {summary(rows, 'ratio_eq45')}")
     write_report(out, metrics, [scn for _, scn in experiments])
     print(f"wrote {metrics_file} and {out / 'report.md'}")
     return 0
@@ -191,6 +197,8 @@ def main(argv=None):
     rep.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
     rep.add_argument("--duration", type=float, default=None,
                      help="override the simulated seconds (quick checks)")
+    rep.add_argument("--no-robustness", action="store_true",
+                     help="skip the UR10 robustness pairs (run by default with all experiments)")
     rep.set_defaults(func=cmd_reproduce)
     rob = sub.add_parser("robustness", help="UR10: proposed vs kinematic over hidden vendor gains and jitter")
     rob.add_argument("--out", default="results", help="output folder (default: results/)")

@@ -95,3 +95,14 @@ def test_an_alias_runs_its_variant():
     assert path.name == "ur10_tracking.yaml" and runs == ["ur10_tracking_kinematic"]
     [(_, runs)] = _resolve(["ur10_kinematic", "ur10_tracking_kinematic"])
     assert runs == ["ur10_tracking_kinematic"]               # once, not twice
+
+
+@pytest.mark.parametrize("argv, expected", [([], True), (["--no-robustness"], False),
+                                             (["--duration", "1"], False), (["joint_direct"], False)])
+def test_the_whole_job_includes_the_ur10_robustness_pairs(tmp_path, monkeypatch, argv, expected):
+    from dynmod_drake import cli, robustness
+    calls = []
+    monkeypatch.setattr(cli, "_resolve", lambda names: [])           # no experiment runs here
+    monkeypatch.setattr(robustness, "run_robustness", lambda out, jobs: calls.append(out) or [])
+    assert main(["reproduce", "--out", str(tmp_path)] + argv) == 0
+    assert bool(calls) == expected
