@@ -121,22 +121,24 @@ def cmd_reproduce(args):
     metrics_file.write_text(json.dumps(metrics, indent=2, sort_keys=True))
     if not args.names and args.duration is None and not args.no_robustness:
         # the whole job: the UR10 robustness pairs belong to the report too (about a minute)
-        from .robustness import run_robustness, summary
-        rows = run_robustness(out, jobs=max(1, args.jobs))
-        print(f"UR10 robustness ({out / 'ur10_robustness.csv'}): proposed vs integrated q_r "
-              f"{summary(rows)}; vs the q_r of eq. (45) {summary(rows, 'ratio_eq45')}")
+        from .robustness import run_robustness
+        _print_robustness(run_robustness(out, jobs=max(1, args.jobs)))
     write_report(out, metrics, [scn for _, scn in experiments])
     print(f"wrote {metrics_file} and {out / 'report.md'}")
     return 0
 
 
+def _print_robustness(rows):
+    from .robustness import summary
+    print("UR10 robustness, proposed against q_r = q(0) + int q_r*':", summary(rows))
+    print("UR10 robustness, proposed against the q_r of eq. (45):", summary(rows, "ratio_eq45"))
+
+
 def cmd_robustness(args):
     from .report import write_report
-    from .robustness import run_robustness, summary
+    from .robustness import run_robustness
     out = Path(args.out)
-    rows = run_robustness(out, jobs=args.jobs)
-    print("against q_r = q(0) + int q_r*':", summary(rows))
-    print("against the q_r of eq. (45):", summary(rows, "ratio_eq45"))
+    _print_robustness(run_robustness(out, jobs=args.jobs))
     metrics_file = out / "metrics.json"
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
     write_report(out, metrics)
