@@ -25,7 +25,11 @@ from the minima:
 * ``outer_overhead_ratio = scenario_wall_s / robot_only_wall_s`` (target <= 1.2),
 * ``vendor_overhead_ratio = robot_only_wall_s / plant_only_wall_s`` (target <= 1.3),
 * ``kinematic_overhead_ratio = kinematic_wall_s / robot_only_wall_s`` (no target),
-  and ``dynamic_loop_us_per_tick`` = (scenario - kinematic) / ticks.
+  and ``dynamic_loop_us_per_tick`` = (scenario - kinematic) / ticks;
+* ``python_leaf_us_per_step`` / ``cpp_leaf_us_per_step``: the cost per
+  integrator step of one idle leaf (a Python LeafSystem with nothing declared,
+  a C++ ConstantVectorSource), from the robot-only run with IDLE_LEAVES of them
+  added.
 
 What the outer overhead is made of (measured here, 2000 integrator steps per
 simulated second): every system of a Diagram costs time at each integrator
@@ -47,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from .models import ARM3_SDF, UR10_URDF, load_plant
@@ -111,13 +115,24 @@ def time_kinematic(scn):
     return time.perf_counter() - start, sim.get_num_steps_taken()
 
 
-def time_robot_only(scn):
+#: idle leaves added to the robot-only diagram to measure the per-step cost of a leaf
+IDLE_LEAVES = 4
+
+
+class _IdleLeaf(LeafSystem):
+    """A Python leaf with no ports, state or events."""
+
+
+def time_robot_only(scn, idle_leaf=None):
     """(wall seconds, integrator steps) of the ClosedArchitectureRobot
-    alone, with a zero velocity command."""
+    alone, with a zero velocity command; with ``idle_leaf`` (a factory of
+    systems) and IDLE_LEAVES such systems added, unconnected."""
     builder = DiagramBuilder()
     robot = add_robot(builder, scn, scn.gains.period)
     command = builder.AddNamedSystem("zero_command", ConstantVectorSource(np.zeros(robot.n)))
     builder.Connect(command.get_output_port(), robot.GetInputPort("command"))
+    for i in range(IDLE_LEAVES if idle_leaf else 0):
+        builder.AddNamedSystem(f"idle_{i}", idle_leaf())
     diagram = builder.Build()
     sim = Simulator(diagram)
     ApplySimulatorConfig(scn.simulator, sim)
@@ -179,6 +194,7 @@ def format_table(result):
         ("outer_ticks", ""), ("outer_us_per_tick", "us"),
         ("outer_overhead_ratio", ""), ("vendor_overhead_ratio", ""),
         ("kinematic_wall_s", "s"), ("kinematic_overhead_ratio", ""), ("dynamic_loop_us_per_tick", "us"),
+        ("python_leaf_us_per_step", "us"), ("cpp_leaf_us_per_step", "us"),
         ("yd_eval_us_arm3", "us"), ("yd_eval_us_ur10", "us"),
     ]
     lines = [f"{'name':24s} {'value':>12s} {'unit':4s} {'target':>10s}  result",
@@ -210,16 +226,21 @@ def run_bench(out, *, duration=10.0, repeats=3):
         raise ValueError(f"repeats must be at least 1, got {repeats!r}")
     repeats = int(repeats)
     scn = bench_scenario(duration)
-    runs = {"scenario": [], "robot_only": [], "plant_only": [], "kinematic": []}
+    runs = {"scenario": [], "robot_only": [], "plant_only": [], "kinematic": [],
+            "robot_python_leaves": [], "robot_cpp_leaves": []}
     steps = {}
     for _ in range(repeats):                           # interleaved
         wall, steps["scenario"], ticks = time_scenario(scn)
         runs["scenario"].append(wall)
         for name, timer in (("robot_only", time_robot_only), ("plant_only", time_plant_only),
-                            ("kinematic", time_kinematic)):
+                            ("kinematic", time_kinematic),
+                            ("robot_python_leaves", lambda s: time_robot_only(s, _IdleLeaf)),
+                            ("robot_cpp_leaves", lambda s: time_robot_only(
+                                s, lambda: ConstantVectorSource(np.zeros(1))))):
             wall, steps[name] = timer(scn)
             runs[name].append(wall)
-    scenario_wall, robot_wall, plant_wall, kinematic_wall = (min(runs[k]) for k in runs)
+    scenario_wall, robot_wall, plant_wall, kinematic_wall, py_wall, cpp_wall = (min(runs[k]) for k in runs)
+    leaf_steps = IDLE_LEAVES * steps["robot_only"]
     result = {
         "bench_sim_seconds": float(duration),
         "repeats": repeats,
@@ -234,6 +255,8 @@ def run_bench(out, *, duration=10.0, repeats=3):
         "kinematic_wall_s": kinematic_wall,
         "kinematic_overhead_ratio": kinematic_wall / robot_wall,
         "dynamic_loop_us_per_tick": 1e6 * (scenario_wall - kinematic_wall) / ticks,
+        "python_leaf_us_per_step": 1e6 * (py_wall - robot_wall) / leaf_steps,
+        "cpp_leaf_us_per_step": 1e6 * (cpp_wall - robot_wall) / leaf_steps,
         "yd_eval_us_arm3": time_regressor(ARM3_SDF),
         "yd_eval_us_ur10": time_regressor(UR10_URDF),
         "targets": {k: f"{op} {bound:g}" for k, (op, bound) in TARGETS.items()},

@@ -12,7 +12,12 @@ KEYS = (
     "plant_only_wall_s", "outer_overhead_ratio", "vendor_overhead_ratio",
     "outer_ticks", "outer_us_per_tick", "yd_eval_us_arm3", "yd_eval_us_ur10",
     "kinematic_wall_s", "kinematic_overhead_ratio", "dynamic_loop_us_per_tick",
+    "python_leaf_us_per_step", "cpp_leaf_us_per_step",
 )
+
+
+# differences of two short noisy runs: may come out at or below 0
+DIFFERENCES = ("dynamic_loop_us_per_tick", "python_leaf_us_per_step", "cpp_leaf_us_per_step")
 
 
 def test_run_bench_short(tmp_path, capsys):
@@ -24,8 +29,7 @@ def test_run_bench_short(tmp_path, capsys):
         assert key in result and key in written, key
         value = result[key]
         assert isinstance(value, (int, float)) and not isinstance(value, bool), key
-        # a difference of two short noisy runs may come out at or below 0
-        assert math.isfinite(value) and (value > 0 or key == "dynamic_loop_us_per_tick"), (key, value)
+        assert math.isfinite(value) and (value > 0 or key in DIFFERENCES), (key, value)
         assert written[key] == pytest.approx(value, rel=1e-12), key
     assert result["bench_sim_seconds"] == 1.0
     assert result["repeats"] == 1
