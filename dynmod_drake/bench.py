@@ -1,6 +1,6 @@
 """Performance benchmark (``dynmod bench``): every ratio measured in one run.
 
-Three closed-loop simulations of the main ``joint_direct`` run
+Closed-loop simulations of the main ``joint_direct`` run
 (``experiments/joint_direct.yaml``) over the same bench duration, with the
 scenario's simulator config and from the scenario's q(0):
 
@@ -15,10 +15,12 @@ scenario's simulator config and from the scenario's q(0):
   the same kinematic loop and recording, a C++ hold instead of the dynamic
   loop), which splits the outer overhead into the part every outer loop in
   this diagram pays (a Python reference block, the recording) and the
-  dynamic loop's own.
+  dynamic loop's own;
+* ``robot_python_leaves`` / ``robot_cpp_leaves``: the robot-only run with
+  IDLE_LEAVES idle leaves added (below).
 
 Only the simulation is timed (not the build, nor ``Initialize``).
-The three runs are repeated ``repeats`` times, interleaved, and the minimum
+The runs are repeated ``repeats`` times, interleaved, and the minimum
 of each is kept (robust to a noisy shared machine); the ratios are computed
 from the minima:
 
@@ -33,7 +35,7 @@ from the minima:
 
 What the outer overhead is made of (measured here, 2000 integrator steps per
 simulated second): every system of a Diagram costs time at each integrator
-step whether or not it has an event due, about 0.6 us for a C++ leaf and
+step whether or not it has an event due, about 0.5 us for a C++ leaf and
 1.1 us for a Python leaf (Drake calls each leaf's derivative and event
 methods at every step and RK3 stage), i.e. 0.035-0.04 of the ratio per
 Python leaf; the rest is the work at the ticks (500 per 10 s), most of it the

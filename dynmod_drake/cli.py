@@ -29,10 +29,12 @@ def _resolve(names):
     valid = {}
     for exp, path in files.items():
         scn = load_scenario(path)
-        for run_name in variants(scn):
-            valid[run_name] = (path, exp, run_name)
-        for alias, run_name in scn.aliases.items():
-            valid[alias] = (path, exp, run_name)
+        names_here = [(run_name, run_name) for run_name in variants(scn)] + list(scn.aliases.items())
+        for name, run_name in names_here:
+            if name in valid:
+                raise ValueError(f"{path.name}: the run name or alias {name!r} is also used by "
+                                 f"{valid[name][0].name}")
+            valid[name] = (path, exp, run_name)
     plan = {}
     for name in names:
         p = Path(name)

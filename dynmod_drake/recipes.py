@@ -107,9 +107,9 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
                              "with velocity_reference: interpolate")
         if flex.stiffness:
             raise ValueError("robot.ideal_inner_loop is a rigid-joint analysis (no flexible joints)")
-        # no plant dynamics: the motor gain, the friction and the vendor's gains are not used
+        # no plant dynamics: the motor gain, the friction, the vendor's gains and voltage limit are not used
         robot = IdealInnerLoopRobot(plant, period=vendor["period"], command_period=vendor["command_period"],
-                                    task_frame=task_frame)
+                                    command_delay_steps=vendor["command_delay_steps"], task_frame=task_frame)
     elif flex.stiffness:
         if scn.robot.coulomb:
             raise ValueError("Coulomb friction is not modelled for flexible joints")

@@ -22,17 +22,18 @@ def _fmt(x):
 
 def _kinematic_ratios(name, all_runs, runs, metrics):
     """``proposed / kinematic = ratio`` of rms_error_after_first_period for
-    every kinematic-baseline run of an experiment; its proposed counterpart
-    is the run of the same name without ``_kinematic`` if there is one (e.g.
+    every kinematic-baseline run of an experiment on the simulated robot (not
+    on an ideal inner loop); its proposed counterpart is the run of the same
+    name without ``_kinematic`` if the experiment has one (e.g.
     ``NAME_known_kinematics`` for ``NAME_known_kinematics_kinematic``), else
     the main run ``NAME``."""
     key = "rms_error_after_first_period"
     out = []
     for run in runs:
-        if not all_runs[run].kinematic_baseline:
+        if not all_runs[run].kinematic_baseline or all_runs[run].robot.ideal_inner_loop:
             continue
         proposed = run[:-len("_kinematic")] if run.endswith("_kinematic") else name
-        if proposed not in runs or all_runs[proposed].kinematic_baseline:
+        if proposed not in all_runs or all_runs[proposed].kinematic_baseline:
             proposed = name
         p, k = metrics.get(proposed, {}).get(key), metrics[run].get(key)
         if p is not None and k:

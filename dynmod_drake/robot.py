@@ -185,20 +185,25 @@ class IdealInnerLoopRobot(Diagram):
 
     r is built exactly as in ``PIDPositionVendor(velocity_reference=
     "interpolate")``: r' = (c_k - c_{k-N}) / T_c, r_{k+1} = r_k + h r'_k
-    (N = T_c / h), from the same C++ primitives. A conventional kinematic
-    controller on this robot shows the error its own sampling leaves, the
-    floor that no dynamic compensation can lower (an analysis tool: there is
-    no plant to control, the controller's model is only used for J and x).
+    (N = T_c / h), from the same C++ primitives, with the same optional
+    command delay. ``position_measured`` is r; ``velocity_measured`` is r'
+    computed from the command input directly (between vendor ticks it is the
+    slope of the next tick; with a command held by the outer loop it equals
+    the vendor's r' at every tick). A conventional kinematic controller on
+    this robot shows the error its own sampling leaves when the inner loop is
+    perfect (an analysis tool: there is no plant to control, and the result
+    is a reference point, not a bound on what a compensation can reach).
 
     Parameters
     ----------
     plant : finalized MultibodyPlant of the robot (for the task-space sensor
         and the joint count; it is not simulated).
     period : vendor period h; command_period : T_c.
+    command_delay_steps : the vendor's command delay (vendor ticks).
     task_frame : name of the frame whose position is x, or None.
     """
 
-    def __init__(self, plant, *, period, command_period, task_frame=None):
+    def __init__(self, plant, *, period, command_period, command_delay_steps=0, task_frame=None):
         super().__init__()
         n = self.n = plant.num_velocities()
         h, Tc = float(period), float(command_period)
@@ -209,13 +214,24 @@ class IdealInnerLoopRobot(Diagram):
         builder = DiagramBuilder()
         I = np.eye(n)
         delay = self._delay = _delay_block(builder, "interpolation_delay", period=h, ticks=N, n=n)
+        self._command_delay = None
+        if int(command_delay_steps) != command_delay_steps or command_delay_steps < 0:
+            raise ValueError(f"command_delay_steps must be a non-negative integer, got {command_delay_steps!r}")
+        if command_delay_steps:
+            self._command_delay = _delay_block(builder, "command_delay", period=h,
+                                               ticks=int(command_delay_steps), n=n)
         pair = builder.AddNamedSystem("command_pair", Multiplexer([n, n]))
         rate = builder.AddNamedSystem("reference_rate", MatrixGain(np.hstack([I, -I]) / Tc))
         self._integrator = builder.AddNamedSystem("interpolator", LinearSystem(
             A=I, B=h * I, C=I, D=np.zeros((n, n)), time_period=h))
         state = builder.AddNamedSystem("state", Multiplexer([n, n]))
-        command = builder.ExportInput(delay.get_input_port(), "command")
-        builder.ConnectInput(command, pair.get_input_port(0))
+        if self._command_delay is None:
+            command = builder.ExportInput(delay.get_input_port(), "command")
+            builder.ConnectInput(command, pair.get_input_port(0))
+        else:
+            builder.ExportInput(self._command_delay.get_input_port(), "command")
+            builder.Connect(self._command_delay.get_output_port(), delay.get_input_port())
+            builder.Connect(self._command_delay.get_output_port(), pair.get_input_port(0))
         builder.Connect(delay.get_output_port(), pair.get_input_port(1))
         builder.Connect(pair.get_output_port(), rate.get_input_port())
         builder.Connect(rate.get_output_port(), self._integrator.get_input_port())
@@ -240,6 +256,8 @@ class IdealInnerLoopRobot(Diagram):
         if v0 is not None and np.any(np.asarray(v0, float) != 0):
             raise ValueError("the ideal inner loop starts at rest (its velocity is r')")
         self.GetMutableSubsystemContext(self._integrator, context).SetDiscreteState(q0)
-        delay_context = self.GetMutableSubsystemContext(self._delay, context)
-        size = delay_context.get_discrete_state_vector().size()
-        delay_context.SetDiscreteState(np.tile(q0, size // self.n))
+        for delay in (self._delay, self._command_delay):
+            if delay is not None:
+                delay_context = self.GetMutableSubsystemContext(delay, context)
+                size = delay_context.get_discrete_state_vector().size()
+                delay_context.SetDiscreteState(np.tile(q0, size // self.n))

@@ -63,7 +63,7 @@ class RobotConfig:
     coulomb_smoothing: float = 0.01    # rad/s: the plant's friction is -D tanh(q' / smoothing)
     flexible: FlexibleConfig = field(default_factory=FlexibleConfig)
     # true: no plant, the joints follow the PID position vendor's interpolated reference
-    # exactly (IdealInnerLoopRobot): the error floor of the outer loop's own sampling
+    # exactly (IdealInnerLoopRobot): what the outer loop's own sampling leaves
     ideal_inner_loop: bool = False
 
 

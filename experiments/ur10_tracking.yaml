@@ -87,6 +87,6 @@ extra_runs:
     description: >-
       The kinematic controller on an ideal inner loop (IdealInnerLoopRobot: the joints follow the
       vendor's interpolated reference exactly, no dynamics): the error the outer loop's own 0.2 s
-      sampling leaves, which no dynamic compensation can remove.
+      sampling leaves with a perfect inner loop (a reference point, not a bound).
 aliases:   # the paper's Fig 25 run
   ur10_kinematic: ur10_tracking_kinematic

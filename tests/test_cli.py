@@ -106,3 +106,12 @@ def test_the_whole_job_includes_the_ur10_robustness_pairs(tmp_path, monkeypatch,
     monkeypatch.setattr(robustness, "run_robustness", lambda out, jobs: calls.append(out) or [])
     assert main(["reproduce", "--out", str(tmp_path)] + argv) == 0
     assert bool(calls) == expected
+
+
+def test_a_name_used_by_two_scenario_files_is_an_error(tmp_path, monkeypatch):
+    from dynmod_drake import cli
+    (tmp_path / "a.yaml").write_text("name: a\naliases: {b_kinematic: a_kinematic}\n")
+    (tmp_path / "b.yaml").write_text("name: b\n")
+    monkeypatch.setattr(cli, "experiment_files", lambda: {"a": tmp_path / "a.yaml", "b": tmp_path / "b.yaml"})
+    with pytest.raises(ValueError, match="b_kinematic"):
+        cli._resolve(["a"])

@@ -34,9 +34,16 @@ extra_runs:
   known: {kinematics: known}
   known_kinematic: {kinematics: known, kinematic_baseline: true}
   other_kinematic: {kinematic_baseline: true}
+  ideal_kinematic: {kinematic_baseline: true, ideal_inner_loop: true}
 """))
     rms = {"x": 1.0, "x_kinematic": 2.0, "x_known": 0.5, "x_known_kinematic": 4.0, "x_other_kinematic": 0.5,
-           "x_paper_gains": None, "x_fast": 0.1}
+           "x_paper_gains": None, "x_fast": 0.1, "x_ideal_kinematic": 0.7}
     metrics = {k: {"rms_error_after_first_period": v} for k, v in rms.items()}
+    # the ideal inner loop is a reference point, not a kinematic controller to compare with
     assert _kinematic_ratios("x", runs, list(runs), metrics) == [
         "`x` / `x_kinematic` = 0.5", "`x_known` / `x_known_kinematic` = 0.125", "`x` / `x_other_kinematic` = 2"]
+    # a counterpart that has not been run yet gives no line (it is not replaced by the main run)
+    shown = [r for r in runs if r != "x_known"]
+    del metrics["x_known"]
+    assert _kinematic_ratios("x", runs, shown, metrics) == [
+        "`x` / `x_kinematic` = 0.5", "`x` / `x_other_kinematic` = 2"]

@@ -73,10 +73,12 @@ def test_ur10_tracking_runs_both_controllers():
     assert gaps.min() < 0.2 - 0.005 and gaps.max() > 0.2 + 0.005
 
 
-def test_ideal_inner_loop_follows_the_vendors_own_reference(ur10, rng):
+@pytest.mark.parametrize("delay", [0, 7])
+def test_ideal_inner_loop_follows_the_vendors_own_reference(ur10, rng, delay):
     """IdealInnerLoopRobot's q is the r of PIDPositionVendor("interpolate")
-    driven by the same position commands (the vendor itself is the oracle),
-    and q' = (c_k - c_{k-N}) / T_c."""
+    driven by the same position commands, with the same command delay (the
+    vendor itself is the oracle), and q' = (c_k - c_{k-N}) / T_c of the
+    delayed command."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
@@ -91,9 +93,11 @@ def test_ideal_inner_loop_follows_the_vendors_own_reference(ur10, rng):
     values = q0[:, None] + np.cumsum(rng.normal(scale=0.1, size=(3, breaks.size)), axis=1)
     b = DiagramBuilder()
     command = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values)))
-    ideal = b.AddSystem(IdealInnerLoopRobot(plant, period=h, command_period=Tc, task_frame="tool0"))
+    ideal = b.AddSystem(IdealInnerLoopRobot(plant, period=h, command_period=Tc, command_delay_steps=delay,
+                                            task_frame="tool0"))
     vendor = b.AddSystem(PIDPositionVendor(K_D=[1.0] * 3, K_P=[1.0] * 3, K_I=[1.0] * 3, period=h,
-                                           velocity_reference="interpolate", command_period=Tc))
+                                           velocity_reference="interpolate", command_period=Tc,
+                                           command_delay_steps=delay))
     b.Connect(command.get_output_port(), ideal.GetInputPort("command"))
     b.Connect(command.get_output_port(), vendor.GetInputPort("command"))
     b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port(),
@@ -110,8 +114,8 @@ def test_ideal_inner_loop_follows_the_vendors_own_reference(ur10, rng):
         ictx = ideal.GetMyContextFromRoot(root)
         q = ideal.GetOutputPort("position_measured").Eval(ictx)
         np.testing.assert_allclose(q, vendor.get_reference_position(root), rtol=0, atol=1e-12)
-        c = command.get_output_port().Eval(command.GetMyContextFromRoot(root))
-        c_old = q0 if t < Tc else zoh.value(t - Tc)[:, 0]        # the delay starts full of q(0)
+        held = lambda s: q0 if s < 0 else zoh.value(s)[:, 0]    # the delays start full of q(0)
+        c, c_old = held(t - delay * h), held(t - delay * h - Tc)
         np.testing.assert_allclose(ideal.GetOutputPort("velocity_measured").Eval(ictx), (c - c_old) / Tc,
                                    atol=1e-9)
         moved = max(moved, float(np.abs(q - q0).max()))
