@@ -64,7 +64,8 @@ retuned:
     drags q_r toward the lagging q. A weaker vendor loop
     and a 20 ms outer period did not reverse the result (K_P, K_I x 0.2 with K_D kept: 4.9 vs
     2.9 cm; 20 ms: 0.70 vs 0.40 cm); with all three vendor gains (or the motor gain) x 0.2 the
-    proposed controller diverges (|e| > 1 m at 11.7 s) while the kinematic one leaves 2.8 cm. A
+    proposed controller diverges (|e| > 1 m at 11.7 s; its sampled-data index T Lambda tau_hat^2
+    passes 2 at 9.0 s, the mechanism of FACTS section 6) while the kinematic one leaves 2.8 cm. A
     vendor command delay narrows the gap: 2.13 vs 2.00 cm at 16 ms, 2.27 vs 2.33 cm at 40 ms.
     Read the paper's kinematic controller as the q_r of eq. (45) itself (extra run
     ur10_tracking_kinematic_eq45: the proposed controller's q_r without the compensation) and the
