@@ -110,11 +110,8 @@ def time_kinematic(scn):
     recorded like the scenario."""
     kin = copy.deepcopy(scn)
     kin.kinematic_baseline = True
-    built = build(kin)
-    sim = make_simulator(kin, built)
-    start = time.perf_counter()
-    simulate(sim, built, kin.duration)
-    return time.perf_counter() - start, sim.get_num_steps_taken()
+    wall, steps, _ = time_scenario(kin)
+    return wall, steps
 
 
 #: idle leaves added to the robot-only diagram to measure the per-step cost of a leaf

@@ -12,7 +12,7 @@ from pydrake.symbolic import Variable, tanh
 from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain, Multiplexer,
                                         SymbolicVectorSystem)
 
-from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block
+from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 
 
 class TaskSpaceSensor(LeafSystem):
@@ -256,8 +256,4 @@ class IdealInnerLoopRobot(Diagram):
         if v0 is not None and np.any(np.asarray(v0, float) != 0):
             raise ValueError("the ideal inner loop starts at rest (its velocity is r')")
         self.GetMutableSubsystemContext(self._integrator, context).SetDiscreteState(q0)
-        for delay in (self._delay, self._command_delay):
-            if delay is not None:
-                delay_context = self.GetMutableSubsystemContext(delay, context)
-                size = delay_context.get_discrete_state_vector().size()
-                delay_context.SetDiscreteState(np.tile(q0, size // self.n))
+        fill_delays(self, context, (self._delay, self._command_delay), q0)

@@ -175,6 +175,16 @@ def _finish_vendor(builder, *, core, mux, n, command_sink, voltage_limit):
     return saturation
 
 
+def fill_delays(diagram, context, delays, q0):
+    """Set every DiscreteTimeDelay in ``delays`` (None entries skipped), a
+    subsystem of ``diagram`` (``context`` its own), to hold ``q0`` in each slot."""
+    for delay in delays:
+        if delay is not None:
+            dctx = diagram.GetMutableSubsystemContext(delay, context)
+            size = dctx.get_discrete_state_vector().size()
+            dctx.SetDiscreteState(np.tile(q0, size // len(q0)))
+
+
 def _delay_block(builder, name, *, period, ticks, n):
     """A DiscreteTimeDelay that, seen by a system updating at the same ticks,
     delays its input by ``ticks`` >= 1 vendor ticks.
@@ -609,11 +619,7 @@ class PIDPositionVendor(_Vendor):
         self.GetMutableSubsystemContext(self._core, ctx).SetDiscreteState(np.zeros(2 * n))
         if self._interpolator is not None:
             self.GetMutableSubsystemContext(self._interpolator, ctx).SetDiscreteState(q0)
-        for delay in (self._command_delay, self._previous_command, self._interp_delay):
-            if delay is not None:
-                dctx = self.GetMutableSubsystemContext(delay, ctx)
-                size = dctx.get_discrete_state_vector().size()
-                dctx.SetDiscreteState(np.tile(q0, size // n))
+        fill_delays(self, ctx, (self._command_delay, self._previous_command, self._interp_delay), q0)
 
     def get_reference_position(self, context):
         """The vendor's internal position state that the next tick uses:
