@@ -136,7 +136,8 @@ def time_robot_only(scn, idle_leaf=None):
     sim = Simulator(diagram)
     ApplySimulatorConfig(scn.simulator, sim)
     root = sim.get_mutable_context()
-    robot.set_initial_state(robot.GetMyMutableContextFromRoot(root), scn.q0)
+    robot.set_initial_state(robot.GetMyMutableContextFromRoot(root), scn.q0,
+                          holding=scn.robot.start_holding)
     sim.Initialize()
     return _timed_advance(sim, scn.duration)
 

@@ -263,7 +263,7 @@ class FlexibleJointRobot(Diagram):
         self._plant.SetPositions(ctx, np.asarray(q, float))
         return -self._plant.CalcGravityGeneralizedForces(ctx)
 
-    def set_initial_state(self, context, q0, v0=None, *, preload=True):
+    def set_initial_state(self, context, q0, v0=None, *, preload=True, holding=False):
         r"""Put the link at (q0, v0), the rotor at :math:`\theta = q_0 +
         K_s^{-1} g(q_0)`, :math:`\dot\theta = v_0`, and the vendor's command
         integral at q0 (held voltage 0).
@@ -278,8 +278,11 @@ class FlexibleJointRobot(Diagram):
         (:math:`\theta = q_0`) and the link starts to fall.
 
         ``context``: this diagram's context or the root context of a diagram
-        containing it.
+        containing it. ``holding`` (a vendor that already holds the robot, as
+        on the rigid robot) is not modelled for flexible joints: ValueError.
         """
+        if holding:
+            raise ValueError("robot.start_holding is not supported with flexible joints")
         n = self.n
         q0 = np.asarray(q0, float).reshape(-1)
         v0 = np.zeros(n) if v0 is None else np.asarray(v0, float).reshape(-1)

@@ -113,6 +113,8 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
     elif flex.stiffness:
         if scn.robot.coulomb:
             raise ValueError("Coulomb friction is not modelled for flexible joints")
+        if scn.robot.start_holding:
+            raise ValueError("robot.start_holding is not supported with flexible joints")
         reflected = np.array([plant.get_joint_actuator(i).default_reflected_inertia()
                               for i in plant.GetJointActuatorIndices()])
         robot = FlexibleJointRobot(

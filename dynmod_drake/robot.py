@@ -151,15 +151,26 @@ class ClosedArchitectureRobot(Diagram):
         """The simulated plant (for building regressors and for tests)."""
         return self._plant
 
-    def set_initial_state(self, context, q0, v0=None):
-        """Put the plant at (q0, v0) and the vendor's command integral at q0."""
+    def set_initial_state(self, context, q0, v0=None, *, holding=False):
+        """Put the plant at (q0, v0) and the vendor's command integral at q0.
+
+        With ``holding`` the robot was at rest at q0 under its own vendor loop
+        before t = 0, as a real robot is when an experiment starts: the
+        vendor's integral and held voltage are those that hold q0 against
+        gravity (K u0 = g(q0), from the plant's own gravity; at rest the
+        smoothed Coulomb friction is 0), so at rest q''(0) = 0. Without it
+        (default) they start at 0 and gravity is unbalanced at t = 0."""
         q0 = np.asarray(q0, float)
         v0 = np.zeros(self.n) if v0 is None else np.asarray(v0, float)
         plant_context = self.GetMutableSubsystemContext(self._plant, context)
         self._plant.SetPositions(plant_context, q0)
         self._plant.SetVelocities(plant_context, v0)
+        u0 = None
+        if holding:
+            # Gravity enters the plant as the generalized force tau_g = -g(q).
+            u0 = -self._plant.CalcGravityGeneralizedForces(plant_context) / self._K
         self._vendor.set_initial_command_position(
-            self.GetMutableSubsystemContext(self._vendor, context), q0)
+            self.GetMutableSubsystemContext(self._vendor, context), q0, holding_voltage=u0)
 
     def hidden_truth(self):
         """The vendor gains and motor gain, for tests and Lyapunov checks only."""
@@ -250,8 +261,9 @@ class IdealInnerLoopRobot(Diagram):
         """The robot's model (not simulated)."""
         return self._plant
 
-    def set_initial_state(self, context, q0, v0=None):
-        """Start at rest at q0: the reference and every delayed command at q0."""
+    def set_initial_state(self, context, q0, v0=None, *, holding=False):
+        """Start at rest at q0: the reference and every delayed command at q0.
+        (``holding`` changes nothing: without dynamics there is no load to hold.)"""
         q0 = np.asarray(q0, float)
         if v0 is not None and np.any(np.asarray(v0, float) != 0):
             raise ValueError("the ideal inner loop starts at rest (its velocity is r')")

@@ -37,7 +37,7 @@ def make_simulator(scn, built):
     ApplySimulatorConfig(scn.simulator, sim)
     context = sim.get_mutable_context()
     robot_context = built.robot.GetMyMutableContextFromRoot(context)
-    built.robot.set_initial_state(robot_context, scn.q0)
+    built.robot.set_initial_state(robot_context, scn.q0, holding=scn.robot.start_holding)
     sim.Initialize()
     return sim
 

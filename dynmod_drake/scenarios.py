@@ -65,6 +65,10 @@ class RobotConfig:
     # true: no plant, the joints follow the PID position vendor's interpolated reference
     # exactly (IdealInnerLoopRobot): what the outer loop's own sampling leaves
     ideal_inner_loop: bool = False
+    # true: the robot was at rest at q0 under its vendor loop before t = 0 (the vendor's integral
+    # holds q0 against gravity), as a real robot is when an experiment starts; false: the
+    # integral starts at 0 and gravity is unbalanced at t = 0 (the paper's simulations)
+    start_holding: bool = False
 
 
 @dataclass

@@ -145,6 +145,16 @@ def _position_vector(q0, n):
     return q0
 
 
+def _holding_voltage(u0, n):
+    """A holding voltage as a finite n-vector (None: zeros)."""
+    if u0 is None:
+        return np.zeros(n)
+    u = np.asarray(u0, dtype=float).reshape(-1)
+    if u.shape != (n,) or not np.all(np.isfinite(u)):
+        raise ValueError(f"holding_voltage must be {n} finite numbers, got {u0!r}")
+    return u
+
+
 def _own_context(system, context):
     """Return ``system``'s (mutable) context from its own context or from the
     root context of a diagram that contains it."""
@@ -343,9 +353,12 @@ class PIVelocityVendor(_Vendor):
         self.set_name("PIVelocityVendor")
 
     # -- state access --------------------------------------------------------
-    def set_initial_command_position(self, context, q0):
+    def set_initial_command_position(self, context, q0, holding_voltage=None):
         """Start the vendor's command integral at ``q0`` and the held
-        voltage at 0.
+        voltage at 0; or, with ``holding_voltage`` u0, in the state the loop
+        reaches after holding the robot at rest at q0 against a constant load:
+        held voltage u0 and integral q_c = q0 + K_I^-1 u0, so that at rest at
+        q0 with zero command eq. (6) gives u = u0 at every tick.
 
         Parameters
         ----------
@@ -354,10 +367,13 @@ class PIVelocityVendor(_Vendor):
             contains this vendor.
         q0 : array_like, shape (n,)
             The robot's initial joint position q(0).
+        holding_voltage : array_like, shape (n,), optional
+            The voltage that holds the robot at q0 (default: none, u0 = 0).
         """
         q0 = _position_vector(q0, self._n)
+        u0 = _holding_voltage(holding_voltage, self._n)
         ctx = self.GetMutableSubsystemContext(self._core, _own_context(self, context))
-        ctx.SetDiscreteState(np.concatenate([np.zeros(self._n), q0]))
+        ctx.SetDiscreteState(np.concatenate([u0, q0 + u0 / self._K_I]))
 
     def get_command_position(self, context):
         """The vendor's current integral q_c (the position it servos to)."""
@@ -601,9 +617,13 @@ class PIDPositionVendor(_Vendor):
         return self._K_D.copy()
 
     # -- state access --------------------------------------------------------
-    def set_initial_command_position(self, context, q0):
+    def set_initial_command_position(self, context, q0, holding_voltage=None):
         """Start every reference / delay / previous-command state at ``q0``
-        and the integral S and held voltage u at 0.
+        and the integral S and held voltage u at 0; or, with
+        ``holding_voltage`` u0, in the state the loop reaches after holding
+        the robot at rest at q0 against a constant load: held voltage u0 and
+        integral S = -K_I^-1 u0, so that at rest at q0 with command q0
+        eq. (42) gives u = u0 at every tick.
 
         Parameters
         ----------
@@ -612,11 +632,15 @@ class PIDPositionVendor(_Vendor):
             contains this vendor.
         q0 : array_like, shape (n,)
             The robot's initial joint position q(0) (= the first command).
+        holding_voltage : array_like, shape (n,), optional
+            The voltage that holds the robot at q0 (default: none, u0 = 0).
         """
         n = self._n
         q0 = _position_vector(q0, n)
+        u0 = _holding_voltage(holding_voltage, n)
         ctx = _own_context(self, context)
-        self.GetMutableSubsystemContext(self._core, ctx).SetDiscreteState(np.zeros(2 * n))
+        self.GetMutableSubsystemContext(self._core, ctx).SetDiscreteState(
+            np.concatenate([u0, -u0 / self._K_I]))
         if self._interpolator is not None:
             self.GetMutableSubsystemContext(self._interpolator, ctx).SetDiscreteState(q0)
         fill_delays(self, ctx, (self._command_delay, self._previous_command, self._interp_delay), q0)

@@ -24,6 +24,7 @@ robot:
   motor_gain: [13.58, 14.30, 11.37]          # drive gains (N m/A), FACTS.md section 3
   coulomb: [14.0, 17.0, 9.4]                 # N m (Petrone et al. 2025); plant: -D tanh(q'/0.01)
   coulomb_smoothing: 0.01
+  start_holding: true    # at t = 0 the vendor already holds q0 against gravity, as a real UR10 at rest
   vendor:            # plausible hidden gains: ratios K_P/K_D = 12.5, K_I/K_D = 5 (eq. 58 holds for K_c = 0.8)
     type: pid_position
     period: 0.0005

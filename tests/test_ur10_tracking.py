@@ -128,3 +128,52 @@ def test_ideal_inner_loop_needs_an_interpolating_position_vendor():
     scn.robot.ideal_inner_loop = True                 # joint_direct: a PI velocity vendor
     with pytest.raises(ValueError, match="interpolate"):
         build(scn)
+
+
+@pytest.mark.parametrize("vendor_type", ["pid_position", "pi_velocity"])
+def test_robot_can_start_holding_its_pose(vendor_type):
+    """robot.start_holding: the vendor starts in the state that holds q0
+    against gravity (a real robot at rest under its own controller), so at
+    rest with a constant command the arm does not move; without it the arm
+    first sags under gravity."""
+    from pydrake.multibody.tree import MultibodyForces
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+    from dynmod_drake.robot import ClosedArchitectureRobot
+
+    q0 = np.array([-1.118043, -1.174266, 1.336666])
+    K = np.array([13.58, 14.30, 11.37])
+    if vendor_type == "pid_position":
+        vendor = dict(type="pid_position", K_D=[40.0] * 3, K_P=[500.0] * 3, K_I=[200.0] * 3,
+                      velocity_reference="interpolate", command_period=0.2)
+        command = q0
+    else:
+        vendor = dict(type="pi_velocity", K_P=[40.0] * 3, K_I=[200.0] * 3)
+        command = np.zeros(3)
+
+    def drift(holding):
+        plant = load_plant("models/ur10.urdf", held_joints=HELD)
+        # the oracle: the torque that holds q0 at rest is the inverse dynamics at v = v' = 0
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, q0)
+        forces = MultibodyForces(plant)
+        plant.CalcForceElementsContribution(ctx, forces)       # gravity (and nothing else at rest)
+        hold_torque = plant.CalcInverseDynamics(ctx, np.zeros(3), forces)
+        b = DiagramBuilder()
+        robot = b.AddSystem(ClosedArchitectureRobot(plant, motor_gain=K, vendor=vendor,
+                                                    coulomb=[14.0, 17.0, 9.4]))
+        src = b.AddSystem(ConstantVectorSource(command))
+        b.Connect(src.get_output_port(), robot.GetInputPort("command"))
+        sim = Simulator(b.Build())
+        root = sim.get_mutable_context()
+        robot.set_initial_state(robot.GetMyMutableContextFromRoot(root), q0, holding=holding)
+        vctx = robot._vendor.GetMyContextFromRoot(root)
+        if holding:
+            np.testing.assert_allclose(K * robot._vendor.get_held_voltage(vctx), hold_torque, rtol=1e-9)
+        sim.AdvanceTo(0.5)
+        q = robot.GetOutputPort("position_measured").Eval(robot.GetMyContextFromRoot(root))
+        return np.max(np.abs(q - q0))
+
+    assert drift(True) < 1e-9
+    assert drift(False) > 1e-3

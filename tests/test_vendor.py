@@ -554,3 +554,28 @@ def test_gains_are_copied():
     kp[:] = 1.0
     np.testing.assert_array_equal(v.K_P, KP_PI)
     assert v.num_joints == 3 and v.period == H
+
+
+@pytest.mark.parametrize("make", [p for p in ALL_VENDORS if p.id != "python-pi"])
+def test_holding_voltage_is_an_equilibrium(make):
+    """With ``holding_voltage`` u0 the vendor starts as if it had held the
+    robot at rest at q0 against a load: at rest at q0 with the resting command
+    (q0, or zero velocity) the hand-written laws (6)/(42) give u = u0 at every
+    tick, so the held voltage stays u0."""
+    v = make()
+    pid = isinstance(v, PIDPositionVendor)
+    u0 = np.array([1.5, -2.0, 0.25])
+    ctx = v.CreateDefaultContext()
+    v.set_initial_command_position(ctx, Q0, holding_voltage=u0)
+    v.GetInputPort("command").FixValue(ctx, Q0 if pid else np.zeros(3))
+    v.GetInputPort("measured_state").FixValue(ctx, np.concatenate([Q0, np.zeros(3)]))
+    assert_close(v.get_held_voltage(ctx), u0)
+    if pid:
+        assert_close(-v.K_I * v.get_integral(ctx), u0)            # eq. (42) at rest: u = -K_I S
+    else:
+        assert_close(v.K_I * (v.get_command_position(ctx) - Q0), u0)   # eq. (6) at rest
+    for _ in range(6):
+        step(v, ctx)
+        assert_close(v.get_held_voltage(ctx), u0)
+    with pytest.raises(ValueError, match="holding_voltage"):
+        v.set_initial_command_position(ctx, Q0, holding_voltage=[1.0, 2.0])
