@@ -82,7 +82,7 @@ def cmd_list(_args):
 
 
 def cmd_reproduce(args):
-    from .plotting import plot_comparison, plot_error_panels
+    from .plotting import plot_comparison, plot_error_panels, plot_rms_per_period
     from .recipes import ERROR_KIND
     from .report import write_report
     plan = _resolve(args.names)
@@ -120,6 +120,10 @@ def cmd_reproduce(args):
             metrics.setdefault("_error_panels", {})[scn.name] = plot_error_panels(
                 runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
                 outfile=out / scn.name / "errors_same_scale.png")
+            if scn.desired.period() is not None:
+                metrics.setdefault("_rms_per_period", {})[scn.name] = plot_rms_per_period(
+                    runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
+                    period=scn.desired.period(), outfile=out / scn.name / "rms_per_period.png")
     metrics_file.write_text(json.dumps(metrics, indent=2, sort_keys=True))
     if not args.names and args.duration is None and not args.no_robustness:
         # the whole job: the UR10 robustness pairs belong to the report too (about a minute)

@@ -96,3 +96,26 @@ def plot_error_panels(results, *, title, error_kind, outfile):
     fig.savefig(outfile, dpi=110)
     plt.close(fig)
     return outfile.name
+
+
+def plot_rms_per_period(results, *, title, error_kind, period, outfile):
+    """RMS error over each period of a periodic desired trajectory, one line
+    per run (metrics ``rms_error_per_period``): whether the accuracy improves
+    as the estimates adapt. Returns None when no run has a complete period."""
+    kept = [r for r in results if r.metrics.get("rms_error_per_period")]
+    if not kept:
+        return None
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    for r in kept:
+        rms = np.array([np.nan if x is None else x for x in r.metrics["rms_error_per_period"]])
+        label = r.name + (f" (diverged at {r.metrics['diverged_at']:.1f} s)" if r.metrics["diverged"] else "")
+        ax.semilogy(period * np.arange(1, len(rms) + 1), rms, marker="o", markersize=3, label=label)
+    ax.set_xlabel("end of the period (s)")
+    ax.set_ylabel(f"RMS |error| over the period ({UNITS[error_kind]})")
+    ax.set_title(f"{title}: RMS error per period of the desired trajectory ({period:.3g} s)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(outfile, dpi=110)
+    plt.close(fig)
+    return outfile.name

@@ -20,24 +20,44 @@ def _fmt(x):
     return str(x)
 
 
+def _counterpart(name, run, all_runs):
+    """The proposed run that a kinematic-baseline run is compared with: the
+    run named without ``_kinematic`` (``NAME_X_kinematic`` -> ``NAME_X``,
+    ``NAME_kinematic_X`` -> ``NAME_X``) if the experiment has one, else the
+    main run ``NAME``."""
+    candidates = []
+    if run.endswith("_kinematic"):
+        candidates.append(run[:-len("_kinematic")])
+    if run.startswith(name + "_kinematic_"):
+        candidates.append(name + "_" + run[len(name + "_kinematic_"):])
+    for c in candidates:
+        if c in all_runs and not all_runs[c].kinematic_baseline:
+            return c
+    return name
+
+
 def _kinematic_ratios(name, all_runs, runs, metrics):
     """``proposed / kinematic = ratio`` of rms_error_after_first_period for
     every kinematic-baseline run of an experiment on the simulated robot (not
-    on an ideal inner loop); its proposed counterpart is the run of the same
-    name without ``_kinematic`` if the experiment has one (e.g.
-    ``NAME_known_kinematics`` for ``NAME_known_kinematics_kinematic``), else
-    the main run ``NAME``."""
+    on an ideal inner loop), against its counterpart (:func:`_counterpart`).
+    A diverged proposed run is compared period by period before it diverged
+    (rms_error_per_period)."""
     key = "rms_error_after_first_period"
     out = []
     for run in runs:
         if not all_runs[run].kinematic_baseline or all_runs[run].robot.ideal_inner_loop:
             continue
-        proposed = run[:-len("_kinematic")] if run.endswith("_kinematic") else name
-        if proposed not in all_runs or all_runs[proposed].kinematic_baseline:
-            proposed = name
-        p, k = metrics.get(proposed, {}).get(key), metrics[run].get(key)
+        proposed = _counterpart(name, run, all_runs)
+        pm, km = metrics.get(proposed, {}), metrics[run]
+        p, k = pm.get(key), km.get(key)
         if p is not None and k:
             out.append(f"`{proposed}` / `{run}` = {p / k:.3g}")
+        elif pm.get("diverged") and pm.get("rms_error_per_period") and km.get("rms_error_per_period"):
+            r = [a / b for a, b in zip(pm["rms_error_per_period"], km["rms_error_per_period"])
+                 if a is not None and b]
+            if r:
+                out.append(f"`{proposed}` (diverged at {pm['diverged_at']:.3g} s) / `{run}`, per period "
+                           f"before: {min(r):.3g} to {max(r):.3g} ({len(r)} periods)")
     return out
 
 
@@ -71,6 +91,9 @@ def write_report(out, metrics, extra_scenarios=()):
         panels = metrics.get("_error_panels", {}).get(name)
         if panels and (out / name / panels).is_file():
             lines += [f"![{name}: errors on one scale]({name}/{panels})", ""]
+        per_period = metrics.get("_rms_per_period", {}).get(name)
+        if per_period and (out / name / per_period).is_file():
+            lines += [f"![{name}: RMS error per period]({name}/{per_period})", ""]
         with_units = ("final_error", "rms_error", "rms_error_after_first_period")
         lines += ["| run | status | " + " | ".join(f"{h} ({units})" if k in with_units else h
                                                    for k, h in _COLUMNS) + " |",

@@ -133,6 +133,7 @@ class ExtraRun:
     kinematic_baseline: bool = False
     baseline_q_r: str = ""             # "" keeps the scenario's
     ideal_inner_loop: bool = False     # true: on the IdealInnerLoopRobot (robot.ideal_inner_loop)
+    duration: float = 0.0              # simulated seconds; 0 keeps the scenario's
     description: str = ""
 
 
@@ -269,6 +270,9 @@ def variants(scn):
         run.kinematic_baseline = extra.kinematic_baseline
         run.baseline_q_r = extra.baseline_q_r or main.baseline_q_r
         run.robot.ideal_inner_loop = extra.ideal_inner_loop or main.robot.ideal_inner_loop
+        if extra.duration < 0:
+            raise ValueError(f"extra_runs.{key}.duration must be positive (0 keeps the scenario's)")
+        run.duration = extra.duration or main.duration
         run.description = extra.description
         runs[f"{scn.name}_{key}"] = run
     for name, run in runs.items():

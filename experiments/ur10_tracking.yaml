@@ -90,5 +90,20 @@ extra_runs:
       The kinematic controller on an ideal inner loop (IdealInnerLoopRobot: the joints follow the
       vendor's interpolated reference exactly, no dynamics): the error the outer loop's own 0.2 s
       sampling leaves with a perfect inner loop (a reference point, not a bound).
+  kinematic_fast:
+    kinematic_baseline: true
+    gains: {period: 0.02}
+    description: >-
+      The kinematic controller at the 20 ms period of ur10_tracking_fast, its pair.
+  long:
+    duration: 120.0
+    description: >-
+      The main run (the paper's gains at about 0.2 s) for 120 s instead of 20 s: what the
+      adaptation does once it has had time to act (rms_per_period.png).
+  kinematic_long:
+    kinematic_baseline: true
+    duration: 120.0
+    description: >-
+      The kinematic controller for 120 s, the pair of ur10_tracking_long.
 aliases:   # the paper's Fig 25 run
   ur10_kinematic: ur10_tracking_kinematic

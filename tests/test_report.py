@@ -27,6 +27,22 @@ def test_rms_after_the_first_period_against_a_hand_computation():
     assert compute_metrics({"t": t, "error": err}, diverged=False, **kw)["rms_error_after_first_period"] is None
 
 
+def test_rms_per_period_against_a_hand_computation():
+    t = np.arange(0.0, 7.01, 0.5)                 # samples at 0, 0.5, ..., 7.0 s
+    err = np.c_[np.where(t < 3.0, 2.0, 0.0), np.where(t < 3.0, 0.0, 1.0)]   # |e| = 2, then 1
+    err[t == 2.5] = [3.0, 4.0]                    # |e| = 5 once
+    kw = dict(error_kind="task", duration=7.0, wall_seconds=1.0)
+    m = compute_metrics({"t": t, "error": err}, diverged=False, sim_seconds=7.0, first_period=3.0, **kw)
+    # periods [0, 3) and [3, 6); [6, 9) is not complete at 7 s
+    assert m["rms_error_per_period"] == pytest.approx([np.sqrt((5 * 4 + 25) / 6), 1.0], rel=1e-12)
+    # a diverged run: the periods completed before it stopped, non-finite samples left out
+    err[t == 5.5] = np.inf
+    m = compute_metrics({"t": t, "error": err}, diverged=True, sim_seconds=5.9, first_period=3.0, **kw)
+    assert m["rms_error_per_period"] == pytest.approx([np.sqrt((5 * 4 + 25) / 6)], rel=1e-12)
+    assert "rms_error_per_period" not in compute_metrics({"t": t, "error": err}, diverged=False,
+                                                         sim_seconds=7.0, **kw)
+
+
 def test_each_kinematic_run_is_compared_with_its_own_proposed_run():
     runs = variants(loads_scenario("""
 name: x
@@ -35,15 +51,25 @@ extra_runs:
   known_kinematic: {kinematics: known, kinematic_baseline: true}
   other_kinematic: {kinematic_baseline: true}
   ideal_kinematic: {kinematic_baseline: true, ideal_inner_loop: true}
+  kinematic_fast: {kinematic_baseline: true, gains: {period: 0.002}}
+  long: {duration: 100.0}
+  kinematic_long: {kinematic_baseline: true, duration: 100.0}
 """))
     rms = {"x": 1.0, "x_kinematic": 2.0, "x_known": 0.5, "x_known_kinematic": 4.0, "x_other_kinematic": 0.5,
-           "x_paper_gains": None, "x_fast": 0.1, "x_ideal_kinematic": 0.7}
+           "x_paper_gains": None, "x_fast": 0.1, "x_ideal_kinematic": 0.7, "x_kinematic_fast": 0.4,
+           "x_long": None, "x_kinematic_long": 2.0}
     metrics = {k: {"rms_error_after_first_period": v} for k, v in rms.items()}
+    # a diverged proposed run: compared period by period before it diverged
+    metrics["x_long"].update(diverged=True, diverged_at=42.0, rms_error_per_period=[1.0, 0.5, 3.0, None])
+    metrics["x_kinematic_long"]["rms_error_per_period"] = [2.0, 2.0, 2.0, 2.0, 2.0]
     # the ideal inner loop is a reference point, not a kinematic controller to compare with
     assert _kinematic_ratios("x", runs, list(runs), metrics) == [
-        "`x` / `x_kinematic` = 0.5", "`x_known` / `x_known_kinematic` = 0.125", "`x` / `x_other_kinematic` = 2"]
+        "`x` / `x_kinematic` = 0.5", "`x_known` / `x_known_kinematic` = 0.125", "`x` / `x_other_kinematic` = 2",
+        "`x_fast` / `x_kinematic_fast` = 0.25",
+        "`x_long` (diverged at 42 s) / `x_kinematic_long`, per period before: 0.25 to 1.5 (3 periods)"]
     # a counterpart that has not been run yet gives no line (it is not replaced by the main run)
-    shown = [r for r in runs if r != "x_known"]
-    del metrics["x_known"]
+    shown = [r for r in runs if r not in ("x_known", "x_fast", "x_long")]
+    for r in ("x_known", "x_fast", "x_long"):
+        del metrics[r]
     assert _kinematic_ratios("x", runs, shown, metrics) == [
         "`x` / `x_kinematic` = 0.5", "`x` / `x_other_kinematic` = 2"]

@@ -1,6 +1,7 @@
 """Scenario files: typed loading, errors that name the field, the four runs."""
 import pytest
 
+from dynmod_drake.runner import build
 from dynmod_drake.scenarios import (EXPERIMENTS_DIR, experiment_files, load_scenario,
                                     loads_scenario, variants)
 
@@ -66,3 +67,24 @@ def test_aliases_must_name_a_run():
         with pytest.raises(ValueError, match="aliases.x_kinematic"):
             variants(scn)
     assert variants(loads_scenario("name: x\naliases: {fig: x_kinematic}\n"))
+
+
+def test_extra_run_duration_and_start_holding():
+    runs = variants(loads_scenario("""
+name: x
+duration: 20.0
+robot: {start_holding: true}
+extra_runs:
+  long: {duration: 120.0}
+  same: {kinematic_baseline: true}
+"""))
+    assert runs["x_long"].duration == 120.0 and runs["x_same"].duration == 20.0 and runs["x"].duration == 20.0
+    assert all(r.robot.start_holding for r in runs.values())
+    assert not loads_scenario("name: x\n").robot.start_holding       # the paper's simulations: off
+    with pytest.raises(ValueError, match="extra_runs.bad.duration"):
+        variants(loads_scenario("name: x\nextra_runs: {bad: {duration: -1.0}}\n"))
+    with pytest.raises(ValueError, match="start_holding"):
+        build(loads_scenario("""
+name: x
+robot: {start_holding: true, flexible: {stiffness: [10000.0]}}
+"""))

@@ -48,9 +48,10 @@ def test_ur10_tracking_runs_both_controllers():
     """Both controllers (and the kinematic one with the q_r of eq. 45, and
     on an ideal inner loop) track the circle on the simulated UR10 without
     diverging, with bounded estimates. (The paper's claim that the proposed
-    controller is clearly better does NOT hold on this simulated UR10: see the
-    note in experiments/ur10_tracking.yaml. The ratio is reported, not
-    asserted.)"""
+    controller is clearly better does NOT hold over these 20 s on this
+    simulated UR10: the two are level. See the note in
+    experiments/ur10_tracking.yaml and the long runs below. The ratio is
+    reported, not asserted.)"""
     runs = {k: run(v) for k, v in variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml")).items()
             if k in ("ur10_tracking", "ur10_tracking_kinematic", "ur10_tracking_kinematic_eq45",
                      "ur10_tracking_kinematic_ideal")}
@@ -71,6 +72,30 @@ def test_ur10_tracking_runs_both_controllers():
     changes = a["t"][1:][np.any(np.diff(a["q_c"], axis=0) != 0, axis=1)]
     gaps = np.diff(changes)
     assert gaps.min() < 0.2 - 0.005 and gaps.max() > 0.2 + 0.005
+
+
+@pytest.mark.slow
+def test_ur10_long_run_improves_then_bursts():
+    """Over 120 s (experiments/ur10_tracking.yaml, runs _long and
+    _kinematic_long) the paper's gains at about 0.2 s do what the paper
+    claims for a while: in some period of the circle the proposed controller's
+    RMS error is well below the kinematic controller's in the same period.
+    They are not stable for ever: the estimates keep adapting on the
+    sampling's residual error until the sampled-data index T Lambda tau_hat^2
+    of FACTS section 6, below 2 for the first minute, passes 2, and then the
+    run diverges."""
+    runs = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))
+    prop, kin = run(runs["ur10_tracking_long"]), run(runs["ur10_tracking_kinematic_long"])
+    assert not kin.metrics["diverged"]
+    p, k = prop.metrics["rms_error_per_period"], kin.metrics["rms_error_per_period"]
+    ratios = [a / b for a, b in zip(p[1:], k[1:])]
+    assert len(ratios) >= 5 and min(ratios) < 0.7
+    assert prop.metrics["diverged"] and prop.metrics["diverged_at"] < 120.0
+    t, tau = prop.log["t"], prop.log["tau_hat"]
+    g = runs["ur10_tracking_long"].gains
+    index = g.period * g.Lambda[0] * np.max(tau ** 2, axis=1, initial=0.0, where=np.isfinite(tau))
+    assert np.all(index[t < 60.0] < 2.0)
+    assert t[np.argmax(index > 2.0)] < prop.metrics["diverged_at"] and np.any(index > 2.0)
 
 
 @pytest.mark.parametrize("delay", [0, 7])
