@@ -54,25 +54,28 @@ gains:     # the paper's (Sec. VI)
   coulomb_columns: true
 retuned:
   reason: >-
-    None: the paper's gains are the main run. FINDING (not tuned away): on this simulated UR10 the
-    proposed controller does not beat the kinematic one (RMS error after the first circle about
-    2.2 cm against 1.8 cm). The error budget is dominated by the sampled kinematic loop itself:
-    on an ideal inner loop (extra run ur10_tracking_kinematic_ideal: the joints follow the vendor's
-    interpolated reference exactly) the kinematic controller still leaves 1.63 cm RMS (1.56 cm
-    without jitter; 0.16 cm at a 20 ms period): the simulated vendor PID loop adds only 0.2 cm, so
-    the "fast enough inner loop" assumption nearly holds and there is little for the dynamic
-    compensation to remove, while the Sec. III-D reference q_r' = q_r*' + K_c (q - q_r) (eq. 45)
-    drags q_r toward the lagging q. A weaker vendor loop
-    and a 20 ms outer period did not reverse the result (K_P, K_I x 0.2 with K_D kept: 4.9 vs
-    2.9 cm; 20 ms: 0.70 vs 0.40 cm); with all three vendor gains (or the motor gain) x 0.2 the
-    proposed controller diverges (|e| > 1 m at 11.7 s; its sampled-data index T Lambda tau_hat^2
-    passes 2 at 9.0 s, the mechanism of FACTS section 6) while the kinematic one leaves 2.8 cm. A
-    vendor command delay narrows the gap: 2.13 vs 2.00 cm at 16 ms, 2.27 vs 2.33 cm at 40 ms.
-    Read the paper's kinematic controller as the q_r of eq. (45) itself (extra run
-    ur10_tracking_kinematic_eq45: the proposed controller's q_r without the compensation) and the
-    two are level: 2.19 vs 2.20 cm here; over the 15 robustness pairs the proposed one wins 9
-    (median ratio 0.98, 0.81 to 1.17; all 5 gain sets without jitter, 0.81 to 0.98), so the
-    compensation does a little, never the paper's "apparently improved".
+    None: the paper's gains are the main run. FINDING (not tuned away): over the scenario's 20 s
+    the proposed controller and the kinematic one are level on this simulated UR10 (RMS error
+    after the first circle 1.87 vs 1.83 cm; at a 20 ms outer period 0.415 vs 0.416 cm), not the
+    paper's "apparently improved". Why: (1) most of the error is the sampled kinematic loop itself:
+    on an ideal inner loop (ur10_tracking_kinematic_ideal: the joints follow the vendor's
+    interpolated reference exactly) the kinematic controller still leaves 1.63 cm (0.165 cm at
+    20 ms), so the vendor PID loop adds only 0.2 cm that a compensation could remove; (2) in 20 s
+    the adaptation has barely started (w_hat about 0.005 at 20 s, starting from w(0) = 0,
+    a_d(0) = 0); (3) the eq. 45 reference q_r' = q_r*' + K_c (q - q_r) drags q_r toward the
+    lagging q (ur10_tracking_kinematic_eq45, the proposed q_r without compensation: 1.93 cm,
+    which the compensation beats). Over 120 s (ur10_tracking_long, rms_per_period.png) the
+    compensation does what the paper says for a while (per-circle RMS down to 0.85 cm around
+    40 s against 2.2 cm kinematic), then the estimates keep adapting on the sampling's residual
+    error (w_hat grows steadily from 0.0004 to 0.03, |a_d_hat| from 1.1 to 5.5) until the sampled-data
+    index T Lambda tau_hat^2 (FACTS section 6) passes 2 and the run diverges at 88.8 s: the paper's
+    gains at 0.2 s are stable for 20 s, not for ever. Lambda Gamma_d^2 ten times smaller
+    (scratch probe) stays finite for 400 s but drifts the same way: 0.8-1.4 cm per circle around
+    100 s, 6-8 cm after 250 s. The robot starts holding q0 (start_holding): with the vendor
+    integral at 0 the arm first sagged 1.3 cm, which the eq. 45 q_r kept for seconds (proposed
+    2.19 vs 1.81 cm). Earlier probes, measured before start_holding (scratch): command delay 16 ms
+    2.13 vs 2.00 cm, 40 ms 2.27 vs 2.33 cm; K_P, K_I x 0.2 4.9 vs 2.9 cm; all vendor gains x 0.2:
+    the proposed controller diverged at 11.7 s (index past 2 at 9.0 s), kinematic 2.8 cm.
 fast_period: 0.02
 extra_runs:
   kinematic_eq45:
