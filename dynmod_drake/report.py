@@ -107,7 +107,8 @@ def write_report(out, metrics, extra_scenarios=()):
         if ratios:
             lines += ["RMS error after the first period of the desired trajectory, proposed / kinematic: "
                       + "; ".join(ratios) + ".", ""]
-        notes = [f"* `{r}`: {all_runs[r].description}" for r in runs if all_runs[r].description]
+        notes = [f"* `{r}`: {all_runs[r].description}" for r in runs
+                 if all_runs[r].description and all_runs[r].description != scn.description]
         warned = [f"* `{r}`: " + "; ".join(metrics[r]["warnings"]) for r in runs if metrics[r].get("warnings")]
         if notes:
             lines += ["Further runs:", ""] + notes + [""]
