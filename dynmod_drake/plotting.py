@@ -105,16 +105,18 @@ def plot_rms_per_period(results, *, title, error_kind, period, outfile):
     kept = [r for r in results if r.metrics.get("rms_error_per_period")]
     if not kept:
         return None
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    for r in kept:
+    fig, ax = plt.subplots(figsize=(10, 4.2))
+    colors = plt.get_cmap("tab20")(np.linspace(0.0, 1.0, 20))
+    for i, r in enumerate(kept):
         rms = np.array([np.nan if x is None else x for x in r.metrics["rms_error_per_period"]])
         label = r.name + (f" (diverged at {r.metrics['diverged_at']:.1f} s)" if r.metrics["diverged"] else "")
-        ax.semilogy(period * np.arange(1, len(rms) + 1), rms, marker="o", markersize=3, label=label)
+        ax.semilogy(period * np.arange(1, len(rms) + 1), rms, marker="o", markersize=3, label=label,
+                    color=colors[(2 * i) % 20 + (2 * i) // 20 % 2])
     ax.set_xlabel("end of the period (s)")
     ax.set_ylabel(f"RMS |error| over the period ({UNITS[error_kind]})")
     ax.set_title(f"{title}: RMS error per period of the desired trajectory ({period:.3g} s)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(outfile, dpi=110)
     plt.close(fig)

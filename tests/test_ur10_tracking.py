@@ -98,6 +98,21 @@ def test_ur10_long_run_improves_then_bursts():
     assert t[np.argmax(index > 2.0)] < prop.metrics["diverged_at"] and np.any(index > 2.0)
 
 
+@pytest.mark.slow
+def test_ur10_periodic_long_run_wins():
+    """With an exactly periodic 0.2 s outer loop (runs _long_periodic and
+    _kinematic_long_periodic, 300 s) the paper's gains stay stable and the
+    proposed controller ends clearly more accurate than the kinematic one:
+    the paper's claim, after a long adaptation."""
+    runs = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))
+    prop, kin = run(runs["ur10_tracking_long_periodic"]), run(runs["ur10_tracking_kinematic_long_periodic"])
+    assert not prop.metrics["diverged"] and not kin.metrics["diverged"]
+    p, k = prop.metrics["rms_error_per_period"], kin.metrics["rms_error_per_period"]
+    assert len(p) == len(k) >= 40
+    assert np.mean(p[-3:]) < 0.8 * np.mean(k[-3:])
+    assert prop.metrics["rms_error_after_first_period"] < kin.metrics["rms_error_after_first_period"]
+
+
 @pytest.mark.parametrize("delay", [0, 7])
 def test_ideal_inner_loop_follows_the_vendors_own_reference(ur10, rng, delay):
     """IdealInnerLoopRobot's q is the r of PIDPositionVendor("interpolate")
