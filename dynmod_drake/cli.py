@@ -117,9 +117,16 @@ def cmd_reproduce(args):
             metrics.setdefault("_comparisons", {})[scn.name] = plot_comparison(
                 runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
                 outfile=out / scn.name / "comparison.png")
-            metrics.setdefault("_error_panels", {})[scn.name] = plot_error_panels(
-                runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
-                outfile=out / scn.name / "errors_same_scale.png")
+            # one figure per duration (a 300 s run would squeeze the 20 s ones)
+            durations = {r.name: variants(scn)[r.name].duration for r in runs}
+            panels = []
+            for d in sorted(set(durations.values()), key=lambda d: (d != scn.duration, d)):
+                suffix = "" if d == scn.duration else f"_{d:g}s"
+                panels.append(plot_error_panels(
+                    [r for r in runs if durations[r.name] == d], title=scn.name,
+                    error_kind=ERROR_KIND[scn.controller],
+                    outfile=out / scn.name / f"errors_same_scale{suffix}.png"))
+            metrics.setdefault("_error_panels", {})[scn.name] = [p for p in panels if p]
             if scn.desired.period() is not None:
                 metrics.setdefault("_rms_per_period", {})[scn.name] = plot_rms_per_period(
                     runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],

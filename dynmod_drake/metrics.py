@@ -16,20 +16,23 @@ def error_norms(log, error_kind):
     e = np.asarray(log["error"], float)
     if error_kind == "joint":
         e = np.degrees(e)
-    return np.linalg.norm(e, axis=1) if e.size else np.zeros(0)
+    with np.errstate(over="ignore"):              # a huge error of a diverged run: inf
+        return np.linalg.norm(e, axis=1) if e.size else np.zeros(0)
 
 
 def rms_per_period(t, norms, period, t_end):
     """RMS of the error norm over each complete period [k P, (k+1) P) of the
     desired trajectory that ended by ``t_end`` (a diverged run: the periods
-    before it diverged): how the accuracy evolves while the estimates adapt."""
+    before it diverged): how the accuracy evolves while the estimates adapt.
+    A period with a non-finite sample gives None."""
     out = []
     k = 0
     while (k + 1) * period <= t_end + 1e-9:
         sel = (t >= k * period) & (t < (k + 1) * period)
         if not np.any(sel):
             break
-        out.append(_finite_or_none(np.sqrt(np.mean(norms[sel] ** 2))))
+        with np.errstate(over="ignore", invalid="ignore"):
+            out.append(_finite_or_none(np.sqrt(np.mean(norms[sel] ** 2))))
         k += 1
     return out
 
@@ -73,7 +76,7 @@ def compute_metrics(log, *, error_kind, duration, sim_seconds, wall_seconds,
         if np.any(after):
             m["rms_error_after_first_period"] = _finite_or_none(np.sqrt(np.mean(n_ok[after] ** 2)))
     if first_period is not None:
-        m["rms_error_per_period"] = rms_per_period(t_ok, n_ok, first_period, t_end)
+        m["rms_error_per_period"] = rms_per_period(t, norms, first_period, t_end)
     if "q_c" in log and "q_r" in log:
         d = np.abs(np.asarray(log["q_c"]) - np.asarray(log["q_r"]))
         d = d[np.all(np.isfinite(d), axis=1)]

@@ -92,7 +92,7 @@ def plot_error_panels(results, *, title, error_kind, outfile):
         ax.set_title(r.name, fontsize=9)
         ax.label_outer()
     fig.suptitle(f"{title}: {_ERROR_LABELS[error_kind]}, same scale")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / (1.2 + 2.0 * len(kept))))   # room for the title
     fig.savefig(outfile, dpi=110)
     plt.close(fig)
     return outfile.name

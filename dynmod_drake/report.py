@@ -24,7 +24,8 @@ def _counterpart(name, run, all_runs):
     """The proposed run that a kinematic-baseline run is compared with: the
     run named without ``_kinematic`` (``NAME_X_kinematic`` -> ``NAME_X``,
     ``NAME_kinematic_X`` -> ``NAME_X``) if the experiment has one, else the
-    main run ``NAME``."""
+    main run ``NAME`` if it runs as long and at the same outer period, else
+    None (nothing to compare with)."""
     candidates = []
     if run.endswith("_kinematic"):
         candidates.append(run[:-len("_kinematic")])
@@ -33,7 +34,10 @@ def _counterpart(name, run, all_runs):
     for c in candidates:
         if c in all_runs and not all_runs[c].kinematic_baseline:
             return c
-    return name
+    main, kin = all_runs[name], all_runs[run]
+    if main.duration == kin.duration and main.gains.period == kin.gains.period:
+        return name
+    return None
 
 
 def _kinematic_ratios(name, all_runs, runs, metrics):
@@ -48,6 +52,8 @@ def _kinematic_ratios(name, all_runs, runs, metrics):
         if not all_runs[run].kinematic_baseline or all_runs[run].robot.ideal_inner_loop:
             continue
         proposed = _counterpart(name, run, all_runs)
+        if proposed is None:
+            continue
         pm, km = metrics.get(proposed, {}), metrics[run]
         p, k = pm.get(key), km.get(key)
         if p is not None and k:
@@ -88,9 +94,10 @@ def write_report(out, metrics, extra_scenarios=()):
         comparison = metrics.get("_comparisons", {}).get(name)
         if comparison and (out / name / comparison).is_file():
             lines += [f"![{name}: all runs]({name}/{comparison})", ""]
-        panels = metrics.get("_error_panels", {}).get(name)
-        if panels and (out / name / panels).is_file():
-            lines += [f"![{name}: errors on one scale]({name}/{panels})", ""]
+        panels = metrics.get("_error_panels", {}).get(name) or []
+        for panel in [panels] if isinstance(panels, str) else panels:
+            if (out / name / panel).is_file():
+                lines += [f"![{name}: errors on one scale]({name}/{panel})", ""]
         per_period = metrics.get("_rms_per_period", {}).get(name)
         if per_period and (out / name / per_period).is_file():
             lines += [f"![{name}: RMS error per period]({name}/{per_period})", ""]

@@ -6,6 +6,8 @@ exports only the command input and the measurements; the vendor gains and K
 stay inside (tests may read them through ``hidden_truth()`` to check
 estimates, controllers never do).
 """
+import warnings
+
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.symbolic import Variable, tanh
@@ -158,10 +160,15 @@ class ClosedArchitectureRobot(Diagram):
         before t = 0, as a real robot is when an experiment starts: the
         vendor's integral and held voltage are those that hold q0 against
         gravity (K u0 = g(q0), from the plant's own gravity; at rest the
-        smoothed Coulomb friction is 0), so at rest q''(0) = 0. Without it
-        (default) they start at 0 and gravity is unbalanced at t = 0."""
+        smoothed Coulomb friction is 0), so q''(0) = 0. (A PI velocity
+        vendor's own integral then starts at q0 + K_I^-1 u0.) It needs v0 = 0;
+        a voltage limit below |u0| is warned about (the robot cannot hold q0
+        and starts to sag). Without it (default) the integral and the held
+        voltage start at 0 and gravity is unbalanced at t = 0."""
         q0 = np.asarray(q0, float)
         v0 = np.zeros(self.n) if v0 is None else np.asarray(v0, float)
+        if holding and np.any(v0 != 0):
+            raise ValueError("holding starts the robot at rest: v0 must be 0")
         plant_context = self.GetMutableSubsystemContext(self._plant, context)
         self._plant.SetPositions(plant_context, q0)
         self._plant.SetVelocities(plant_context, v0)
@@ -169,6 +176,12 @@ class ClosedArchitectureRobot(Diagram):
         if holding:
             # Gravity enters the plant as the generalized force tau_g = -g(q).
             u0 = -self._plant.CalcGravityGeneralizedForces(plant_context) / self._K
+            limit = self._vendor.voltage_limit
+            if limit is not None and np.any(np.abs(u0) > limit):
+                joints = np.nonzero(np.abs(u0) > limit)[0].tolist()
+                warnings.warn(f"the voltage that holds q0 against gravity, {np.round(u0, 3).tolist()}, "
+                              f"exceeds the vendor's voltage limit on joints {joints}: the robot cannot "
+                              "hold q0 and starts to sag", RuntimeWarning, stacklevel=2)
         self._vendor.set_initial_command_position(
             self.GetMutableSubsystemContext(self._vendor, context), q0, holding_voltage=u0)
 

@@ -65,6 +65,26 @@ def run(scn):
     return result
 
 
+def run_named(job):
+    """``job`` = (scenario file, run name): load the file, run that variant and
+    return its RunResult (a picklable worker for a process pool)."""
+    from .scenarios import load_scenario, variants
+    path, name = job
+    return run(variants(load_scenario(path))[name])
+
+
+def run_many(jobs, *, processes=2):
+    """RunResults of ``run_named`` for each job, in ``processes`` spawned
+    processes (one: in this process)."""
+    jobs = list(jobs)
+    if processes <= 1 or len(jobs) <= 1:
+        return [run_named(job) for job in jobs]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(min(processes, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as ex:
+        return list(ex.map(run_named, jobs))
+
+
 def _run(scn):
     built = build(scn)
     sim = make_simulator(scn, built)

@@ -13,6 +13,7 @@ One scenario file defines one experiment; ``variants`` derives its four runs
 * ``NAME_fast``: the paper's gains with the outer period ``fast_period``.
 """
 import copy
+import math
 import dataclasses
 import typing
 from dataclasses import dataclass, field
@@ -270,7 +271,7 @@ def variants(scn):
         run.kinematic_baseline = extra.kinematic_baseline
         run.baseline_q_r = extra.baseline_q_r or main.baseline_q_r
         run.robot.ideal_inner_loop = extra.ideal_inner_loop or main.robot.ideal_inner_loop
-        if extra.duration < 0:
+        if not (math.isfinite(extra.duration) and extra.duration >= 0):
             raise ValueError(f"extra_runs.{key}.duration must be positive (0 keeps the scenario's)")
         run.duration = extra.duration or main.duration
         run.description = extra.description

@@ -23,7 +23,8 @@ t_k = k * period, k = 0, 1, 2, ...):
   and updates its internal states;
 * u_k is stored in a discrete state, so ``voltage`` is a zero-order hold: it
   equals u_k for t in (t_k, t_{k+1}] (and at t_k after the update). Before the
-  first tick it equals the initial held voltage, 0. The output never depends
+  first tick it equals the initial held voltage (0, or the holding voltage
+  given to ``set_initial_command_position``). The output never depends
   directly on the inputs (no direct feedthrough), so the vendor can be wired in
   a feedback loop with a continuous plant without an algebraic loop;
 * with ``command_delay_steps = d`` the law at t_k uses the command sampled at
@@ -404,7 +405,7 @@ class PIDPositionVendor(_Vendor):
 
         u_k &= -K_D(\dot q_k - \dot r_k) - K_P (q_k - r_k) - K_I S_k
              \qquad \text{eq. (42)} \\
-        S_{k+1} &= S_k + h\,(q_k - r_k), \qquad S_0 = 0
+        S_{k+1} &= S_k + h\,(q_k - r_k)
 
     (:math:`S_k = h\sum_{j<k}(q_j - r_j)` is the forward-Euler integral of
     eq. (42)), and ``voltage`` holds :math:`u_k` until the next tick
@@ -424,10 +425,11 @@ class PIDPositionVendor(_Vendor):
         :math:`r_k = c_k`, :math:`\dot r_k = 0`.
 
     Call :meth:`set_initial_command_position` with q(0): it sets every
-    previous-command, delay and reference state to q(0) and S, u to 0, so that
-    at rest at q(0) with command q(0) the vendor outputs u = 0 and its
-    integral stays 0. (Without it these states start at 0, i.e. as if the
-    previous command had been q = 0.)
+    previous-command, delay and reference state to q(0) and S, u to 0 (S_0 =
+    0), so that at rest at q(0) with command q(0) the vendor outputs u = 0 and
+    its integral stays 0; with a holding voltage u0, S_0 = -K_I^-1 u0 and u =
+    u0 instead. (Without it these states start at 0, i.e. as if the previous
+    command had been q = 0.)
 
     Parameters
     ----------

@@ -61,7 +61,7 @@ retuned:
     on an ideal inner loop (ur10_tracking_kinematic_ideal: the joints follow the vendor's
     interpolated reference exactly) the kinematic controller still leaves 1.63 cm (0.165 cm at
     20 ms), and the vendor PID loop adds only 0.2 cm to it; (2) in 20 s
-    the adaptation has barely started (w_hat about 0.005 at 20 s, starting from w(0) = 0,
+    the adaptation has barely started (w_hat 0.003-0.011 at 20 s, starting from w(0) = 0,
     a_d(0) = 0); (3) the eq. 45 reference q_r' = q_r*' + K_c (q - q_r) drags q_r toward the
     lagging q (ur10_tracking_kinematic_eq45, the proposed q_r without compensation: 1.93 cm,
     which the compensation beats). Over 120 s (ur10_tracking_long, rms_per_period.png) the
@@ -70,15 +70,18 @@ retuned:
     error (w_hat grows steadily from 0.0004 to 0.03, |a_d_hat| from 1.1 to 5.5) until the sampled-data
     index T Lambda tau_hat^2 (FACTS section 6) passes 2 and the run diverges at 88.8 s: the paper's
     gains at 0.2 s with +-10 % jitter are stable for 20 s, not for ever (jitter seeds 1 and 2,
-    scratch: 4.5 cm per circle at 150 s, and diverged at 143.9 s). The jitter is what drives the
-    drift: with an exactly periodic 0.2 s loop (ur10_tracking_long_periodic, 300 s) the paper's
-    gains stay stable and the error keeps falling, 2.2 cm per circle at 60 s to 1.43 cm in the
-    last circle against 2.23 cm kinematic (RMS after the first circle 1.85 vs 2.21 cm; a 400 s
-    scratch run reaches 1.0 cm), below the 1.91 cm per circle that the kinematic controller
-    settles to even on an ideal inner loop (scratch, 300 s without jitter): the paper's claim,
-    after minutes of adaptation; the compensation also corrects part of the sampling's error. +-5 % jitter (scratch):
-    0.8-1.3 cm around 100 s, then 2.3-2.6 cm at 200 s. Lambda Gamma_d^2 ten times smaller with
-    +-10 % (scratch) stays finite for 400 s but drifts the same way: 0.8-1.4 cm per circle around
+    scratch: 4.5 cm per circle at 150 s, and diverged at 143.9 s). Without jitter
+    (ur10_tracking_long_periodic, 450 s) the same happens more slowly: the error keeps falling
+    for minutes, to 1.0 cm per circle around 400 s against 2.23 cm kinematic, below the 1.91 cm
+    per circle that the kinematic controller settles to even on an ideal inner loop (scratch,
+    300 s), so the compensation also corrects part of the sampling's error: the paper's claim,
+    after minutes of adaptation. But the estimates drift all along (|a_d_hat| 1.6, 3.6, 5.7 at
+    50, 150, 300 s; the index rises from 0.05 to 0.83 by 300 s; a 1 Hz oscillation in z grows,
+    std 0.65 against 0.16 cm kinematic) and the run diverges at 409.6 s: the pure gradient laws
+    (no robustness modification in the paper) integrate the residual error that the 0.2 s
+    sampling never lets vanish; jitter speeds that up. +-5 % jitter (scratch): 0.8-1.3 cm
+    around 100 s, then 2.3-2.6 cm at 200 s. Lambda Gamma_d^2 ten times smaller with +-10 %
+    (scratch) stays finite for 400 s but drifts the same way: 0.8-1.4 cm per circle around
     100 s, 6-8 cm after 250 s. Not the Euler step: integrating the outer states over the nominal
     0.2 s instead of the actual interval (scratch) drifts too (3-4 cm per circle at 100-120 s). The robot starts holding q0 (start_holding): with the vendor
     integral at 0 the arm first sagged 1.3 cm, which the eq. 45 q_r kept for seconds (proposed
@@ -118,16 +121,16 @@ extra_runs:
     description: >-
       The kinematic controller for 120 s, the pair of ur10_tracking_long.
   long_periodic:
-    duration: 300.0
+    duration: 450.0
     gains: {period_jitter: 0.0}
     description: >-
-      The main run for 300 s with an exactly periodic 0.2 s outer loop (no jitter): the
-      adaptation keeps improving the accuracy (rms_per_period.png).
+      The main run for 450 s with an exactly periodic 0.2 s outer loop (no jitter): the
+      adaptation improves the accuracy for minutes, then bursts (rms_per_period.png).
   kinematic_long_periodic:
     kinematic_baseline: true
-    duration: 300.0
+    duration: 450.0
     gains: {period_jitter: 0.0}
     description: >-
-      The kinematic controller for 300 s without jitter, the pair of ur10_tracking_long_periodic.
+      The kinematic controller for 450 s without jitter, the pair of ur10_tracking_long_periodic.
 aliases:   # the paper's Fig 25 run
   ur10_kinematic: ur10_tracking_kinematic

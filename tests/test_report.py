@@ -35,10 +35,16 @@ def test_rms_per_period_against_a_hand_computation():
     m = compute_metrics({"t": t, "error": err}, diverged=False, sim_seconds=7.0, first_period=3.0, **kw)
     # periods [0, 3) and [3, 6); [6, 9) is not complete at 7 s
     assert m["rms_error_per_period"] == pytest.approx([np.sqrt((5 * 4 + 25) / 6), 1.0], rel=1e-12)
-    # a diverged run: the periods completed before it stopped, non-finite samples left out
+    # a diverged run: the periods completed before it stopped; a non-finite sample: None
     err[t == 5.5] = np.inf
     m = compute_metrics({"t": t, "error": err}, diverged=True, sim_seconds=5.9, first_period=3.0, **kw)
     assert m["rms_error_per_period"] == pytest.approx([np.sqrt((5 * 4 + 25) / 6)], rel=1e-12)
+    m = compute_metrics({"t": t, "error": err}, diverged=True, sim_seconds=7.0, first_period=3.0, **kw)
+    assert m["rms_error_per_period"][0] == pytest.approx(np.sqrt((5 * 4 + 25) / 6), rel=1e-12)
+    assert m["rms_error_per_period"][1] is None
+    err[t == 5.5] = [1e200, 0.0]                  # finite, but its square overflows
+    m = compute_metrics({"t": t, "error": err}, diverged=True, sim_seconds=7.0, first_period=3.0, **kw)
+    assert m["rms_error_per_period"][1] is None
     assert "rms_error_per_period" not in compute_metrics({"t": t, "error": err}, diverged=False,
                                                          sim_seconds=7.0, **kw)
 
@@ -54,15 +60,17 @@ extra_runs:
   kinematic_fast: {kinematic_baseline: true, gains: {period: 0.002}}
   long: {duration: 100.0}
   kinematic_long: {kinematic_baseline: true, duration: 100.0}
+  kinematic_alone: {kinematic_baseline: true, duration: 50.0}
 """))
     rms = {"x": 1.0, "x_kinematic": 2.0, "x_known": 0.5, "x_known_kinematic": 4.0, "x_other_kinematic": 0.5,
            "x_paper_gains": None, "x_fast": 0.1, "x_ideal_kinematic": 0.7, "x_kinematic_fast": 0.4,
-           "x_long": None, "x_kinematic_long": 2.0}
+           "x_long": None, "x_kinematic_long": 2.0, "x_kinematic_alone": 1.0}
     metrics = {k: {"rms_error_after_first_period": v} for k, v in rms.items()}
     # a diverged proposed run: compared period by period before it diverged
     metrics["x_long"].update(diverged=True, diverged_at=42.0, rms_error_per_period=[1.0, 0.5, 3.0, None])
     metrics["x_kinematic_long"]["rms_error_per_period"] = [2.0, 2.0, 2.0, 2.0, 2.0]
-    # the ideal inner loop is a reference point, not a kinematic controller to compare with
+    # the ideal inner loop is a reference point, not a kinematic controller to compare with, and
+    # a kinematic run with no counterpart of its own duration and period is compared with nothing
     assert _kinematic_ratios("x", runs, list(runs), metrics) == [
         "`x` / `x_kinematic` = 0.5", "`x_known` / `x_known_kinematic` = 0.125", "`x` / `x_other_kinematic` = 2",
         "`x_fast` / `x_kinematic_fast` = 0.25",

@@ -83,6 +83,8 @@ extra_runs:
     assert not loads_scenario("name: x\n").robot.start_holding       # the paper's simulations: off
     with pytest.raises(ValueError, match="extra_runs.bad.duration"):
         variants(loads_scenario("name: x\nextra_runs: {bad: {duration: -1.0}}\n"))
+    with pytest.raises(ValueError, match="extra_runs.bad.duration"):
+        variants(loads_scenario("name: x\nextra_runs: {bad: {duration: .nan}}\n"))
     with pytest.raises(ValueError, match="start_holding"):
         build(loads_scenario("""
 name: x

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dynmod_drake.models import load_plant
-from dynmod_drake.runner import run
+from dynmod_drake.runner import run, run_many
 from dynmod_drake.schedule import TickSchedule
 from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
@@ -85,7 +85,8 @@ def test_ur10_long_run_improves_then_bursts():
     of FACTS section 6, below 2 for the first minute, passes 2, and then the
     run diverges."""
     runs = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))
-    prop, kin = run(runs["ur10_tracking_long"]), run(runs["ur10_tracking_kinematic_long"])
+    prop, kin = run_many([(EXPERIMENTS_DIR / "ur10_tracking.yaml", name) for name in
+                          ("ur10_tracking_long", "ur10_tracking_kinematic_long")])
     assert not kin.metrics["diverged"]
     p, k = prop.metrics["rms_error_per_period"], kin.metrics["rms_error_per_period"]
     ratios = [a / b for a, b in zip(p[1:], k[1:])]
@@ -99,18 +100,22 @@ def test_ur10_long_run_improves_then_bursts():
 
 
 @pytest.mark.slow
-def test_ur10_periodic_long_run_wins():
+def test_ur10_periodic_long_run_wins_for_minutes_then_bursts():
     """With an exactly periodic 0.2 s outer loop (runs _long_periodic and
-    _kinematic_long_periodic, 300 s) the paper's gains stay stable and the
-    proposed controller ends clearly more accurate than the kinematic one:
-    the paper's claim, after a long adaptation."""
-    runs = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))
-    prop, kin = run(runs["ur10_tracking_long_periodic"]), run(runs["ur10_tracking_kinematic_long_periodic"])
-    assert not prop.metrics["diverged"] and not kin.metrics["diverged"]
+    _kinematic_long_periodic, 450 s) the paper's gains improve the accuracy
+    for minutes: the proposed controller is more accurate than the kinematic
+    one in every period from the 20th to the 60th (t = 126-377 s), clearly so
+    over the 40th to the 60th (the paper's claim, after a long adaptation).
+    The estimates drift all the while and the run bursts later, but after
+    the jittered run of the test above (experiments/ur10_tracking.yaml)."""
+    prop, kin = run_many([(EXPERIMENTS_DIR / "ur10_tracking.yaml", name) for name in
+                          ("ur10_tracking_long_periodic", "ur10_tracking_kinematic_long_periodic")])
+    assert not kin.metrics["diverged"]
     p, k = prop.metrics["rms_error_per_period"], kin.metrics["rms_error_per_period"]
-    assert len(p) == len(k) >= 40
-    assert np.mean(p[-3:]) < 0.8 * np.mean(k[-3:])
-    assert prop.metrics["rms_error_after_first_period"] < kin.metrics["rms_error_after_first_period"]
+    assert len(p) >= 60
+    ratios = np.array(p[20:60]) / np.array(k[20:60])
+    assert np.all(ratios < 1.0) and np.mean(ratios[20:]) < 0.75
+    assert prop.metrics["diverged"] and prop.metrics["diverged_at"] > 120.0
 
 
 @pytest.mark.parametrize("delay", [0, 7])
@@ -217,3 +222,36 @@ def test_robot_can_start_holding_its_pose(vendor_type):
 
     assert drift(True) < 1e-9
     assert drift(False) > 1e-3
+    # a vendor that cannot hold q0 (voltage limit below the holding voltage) is warned about
+    vendor["voltage_limit"] = 1.0
+    with pytest.warns(RuntimeWarning, match="cannot hold q0"):
+        assert drift(True) > 1e-3
+    robot = ClosedArchitectureRobot(load_plant("models/ur10.urdf", held_joints=HELD), motor_gain=K,
+                                    vendor=vendor)
+    with pytest.raises(ValueError, match="at rest"):
+        robot.set_initial_state(robot.CreateDefaultContext(), q0, [0.1, 0.0, 0.0], holding=True)
+
+
+def test_the_ur10_scenario_starts_holding():
+    """runner.make_simulator passes robot.start_holding on: the UR10
+    scenario's vendor starts with K u = g(q0) (the plant's inverse dynamics
+    at rest), a scenario without it at u = 0."""
+    from pydrake.multibody.tree import MultibodyForces
+    from dynmod_drake import runner
+
+    for holding in (True, False):
+        scn = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))["ur10_tracking"]
+        assert scn.robot.start_holding
+        scn.robot.start_holding = holding
+        built = runner.build(scn)
+        sim = runner.make_simulator(scn, built)
+        robot = built.robot
+        rctx = robot.GetMyContextFromRoot(sim.get_context())
+        plant = robot.plant()
+        pctx = robot.GetSubsystemContext(plant, rctx)
+        forces = MultibodyForces(plant)
+        plant.CalcForceElementsContribution(pctx, forces)
+        hold = plant.CalcInverseDynamics(pctx, np.zeros(3), forces)
+        u = robot._vendor.get_held_voltage(robot._vendor.GetMyContextFromRoot(sim.get_context()))
+        K = robot.hidden_truth()["motor_gain"]
+        np.testing.assert_allclose(K * u, hold if holding else 0.0, rtol=1e-9, atol=1e-12)

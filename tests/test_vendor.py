@@ -574,8 +574,11 @@ def test_holding_voltage_is_an_equilibrium(make):
         assert_close(-v.K_I * v.get_integral(ctx), u0)            # eq. (42) at rest: u = -K_I S
     else:
         assert_close(v.K_I * (v.get_command_position(ctx) - Q0), u0)   # eq. (6) at rest
+    limit = np.inf if v.voltage_limit is None else v.voltage_limit
     for _ in range(6):
         step(v, ctx)
         assert_close(v.get_held_voltage(ctx), u0)
+        # the output is the held voltage, saturated by the limit if there is one
+        assert_close(v.GetOutputPort("voltage").Eval(ctx), np.clip(u0, -limit, limit))
     with pytest.raises(ValueError, match="holding_voltage"):
         v.set_initial_command_position(ctx, Q0, holding_voltage=[1.0, 2.0])
