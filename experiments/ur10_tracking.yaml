@@ -83,7 +83,10 @@ retuned:
     around 100 s, then 2.3-2.6 cm at 200 s. Lambda Gamma_d^2 ten times smaller with +-10 %
     (scratch) stays finite for 400 s but drifts the same way: 0.8-1.4 cm per circle around
     100 s, 6-8 cm after 250 s. Not the Euler step: integrating the outer states over the nominal
-    0.2 s instead of the actual interval (scratch) drifts too (3-4 cm per circle at 100-120 s). The robot starts holding q0 (start_holding): with the vendor
+    0.2 s instead of the actual interval (scratch) drifts too (3-4 cm per circle at 100-120 s).
+    A leakage term (sigma-modification, not in the paper; scratch: -0.005 or -0.02 /s times
+    w_hat and a_d_hat) stops the drift and the improvement with it: 2.0-2.2 cm per circle for
+    200 s, like the kinematic controller. The robot starts holding q0 (start_holding): with the vendor
     integral at 0 the arm first sagged 1.3 cm, which the eq. 45 q_r kept for seconds (proposed
     2.19 vs 1.81 cm). Earlier probes, measured before start_holding (scratch): command delay 16 ms
     2.13 vs 2.00 cm, 40 ms 2.27 vs 2.33 cm; K_P, K_I x 0.2 4.9 vs 2.9 cm; all vendor gains x 0.2:
