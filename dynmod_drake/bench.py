@@ -17,7 +17,11 @@ scenario's simulator config and from the scenario's q(0):
   this diagram pays (a Python reference block, the recording) and the
   dynamic loop's own;
 * ``robot_python_leaves`` / ``robot_cpp_leaves``: the robot-only run with
-  IDLE_LEAVES idle leaves added (below).
+  IDLE_LEAVES idle leaves added (below);
+* ``idle_update``: the full scenario with the dynamic loop's update replaced
+  by a no-op (the same diagram, events and recording; the controller's state
+  and command stay at their initial values, so the robot rests): the floor of
+  this diagram whatever the update computes.
 
 Only the simulation is timed (not the build, nor ``Initialize``).
 The runs are repeated ``repeats`` times, interleaved, and the minimum
@@ -28,6 +32,11 @@ from the minima:
 * ``vendor_overhead_ratio = robot_only_wall_s / plant_only_wall_s`` (target <= 1.3),
 * ``kinematic_overhead_ratio = kinematic_wall_s / robot_only_wall_s`` (no target),
   and ``dynamic_loop_us_per_tick`` = (scenario - kinematic) / ticks;
+* ``idle_update_overhead_ratio = idle_update_wall_s / robot_only_wall_s``,
+  ``update_us_per_tick`` = (scenario - idle_update) / ticks (what the update's
+  numerics cost inside the simulation) and ``update_budget_us_per_tick`` =
+  (1.2 robot_only - idle_update) / ticks (what they may cost for
+  outer_overhead_ratio to meet its target; negative: unreachable);
 * ``python_leaf_us_per_step`` / ``cpp_leaf_us_per_step``: the cost per
   integrator step of one idle leaf (a Python LeafSystem with nothing declared,
   a C++ ConstantVectorSource), from the robot-only run with IDLE_LEAVES of them
@@ -103,6 +112,21 @@ def time_scenario(scn):
     times = built.recorder.log()["t"]
     ticks = int(np.count_nonzero(times < sim.get_context().get_time()))
     return wall, steps, ticks
+
+
+def _no_update(self, context, discrete_state):
+    """A DynamicLoop update that leaves the state as it is."""
+
+
+def time_idle_update(scn):
+    """(wall seconds, integrator steps) of the full scenario with the dynamic
+    loop's update a no-op (patched on the class before the recipe builds it)."""
+    from unittest import mock
+
+    from .dynamic import DynamicLoop
+    with mock.patch.object(DynamicLoop, "_update", _no_update):
+        wall, steps, _ = time_scenario(scn)
+    return wall, steps
 
 
 def time_kinematic(scn):
@@ -194,6 +218,8 @@ def format_table(result):
         ("outer_ticks", ""), ("outer_us_per_tick", "us"),
         ("outer_overhead_ratio", ""), ("vendor_overhead_ratio", ""),
         ("kinematic_wall_s", "s"), ("kinematic_overhead_ratio", ""), ("dynamic_loop_us_per_tick", "us"),
+        ("idle_update_wall_s", "s"), ("idle_update_overhead_ratio", ""), ("update_us_per_tick", "us"),
+        ("update_budget_us_per_tick", "us"),
         ("python_leaf_us_per_step", "us"), ("cpp_leaf_us_per_step", "us"),
         ("yd_eval_us_arm3", "us"), ("yd_eval_us_ur10", "us"),
     ]
@@ -227,7 +253,7 @@ def run_bench(out, *, duration=10.0, repeats=3):
     repeats = int(repeats)
     scn = bench_scenario(duration)
     runs = {"scenario": [], "robot_only": [], "plant_only": [], "kinematic": [],
-            "robot_python_leaves": [], "robot_cpp_leaves": []}
+            "robot_python_leaves": [], "robot_cpp_leaves": [], "idle_update": []}
     steps = {}
     for _ in range(repeats):                           # interleaved
         wall, steps["scenario"], ticks = time_scenario(scn)
@@ -236,10 +262,12 @@ def run_bench(out, *, duration=10.0, repeats=3):
                             ("kinematic", time_kinematic),
                             ("robot_python_leaves", lambda s: time_robot_only(s, _IdleLeaf)),
                             ("robot_cpp_leaves", lambda s: time_robot_only(
-                                s, lambda: ConstantVectorSource(np.zeros(1))))):
+                                s, lambda: ConstantVectorSource(np.zeros(1)))),
+                            ("idle_update", time_idle_update)):
             wall, steps[name] = timer(scn)
             runs[name].append(wall)
-    scenario_wall, robot_wall, plant_wall, kinematic_wall, py_wall, cpp_wall = (min(runs[k]) for k in runs)
+    scenario_wall, robot_wall, plant_wall, kinematic_wall, py_wall, cpp_wall, idle_wall = (
+        min(runs[k]) for k in runs)
     leaf_steps = IDLE_LEAVES * steps["robot_only"]
     result = {
         "bench_sim_seconds": float(duration),
@@ -255,6 +283,10 @@ def run_bench(out, *, duration=10.0, repeats=3):
         "kinematic_wall_s": kinematic_wall,
         "kinematic_overhead_ratio": kinematic_wall / robot_wall,
         "dynamic_loop_us_per_tick": 1e6 * (scenario_wall - kinematic_wall) / ticks,
+        "idle_update_wall_s": idle_wall,
+        "idle_update_overhead_ratio": idle_wall / robot_wall,
+        "update_us_per_tick": 1e6 * (scenario_wall - idle_wall) / ticks,
+        "update_budget_us_per_tick": 1e6 * (TARGETS["outer_overhead_ratio"][1] * robot_wall - idle_wall) / ticks,
         "python_leaf_us_per_step": 1e6 * (py_wall - robot_wall) / leaf_steps,
         "cpp_leaf_us_per_step": 1e6 * (cpp_wall - robot_wall) / leaf_steps,
         "yd_eval_us_arm3": time_regressor(ARM3_SDF),

@@ -13,11 +13,13 @@ KEYS = (
     "outer_ticks", "outer_us_per_tick", "yd_eval_us_arm3", "yd_eval_us_ur10",
     "kinematic_wall_s", "kinematic_overhead_ratio", "dynamic_loop_us_per_tick",
     "python_leaf_us_per_step", "cpp_leaf_us_per_step",
+    "idle_update_wall_s", "idle_update_overhead_ratio", "update_us_per_tick", "update_budget_us_per_tick",
 )
 
 
 # differences of two short noisy runs: may come out at or below 0
-DIFFERENCES = ("dynamic_loop_us_per_tick", "python_leaf_us_per_step", "cpp_leaf_us_per_step")
+DIFFERENCES = ("dynamic_loop_us_per_tick", "python_leaf_us_per_step", "cpp_leaf_us_per_step",
+               "update_us_per_tick", "update_budget_us_per_tick")
 
 
 def test_run_bench_short(tmp_path, capsys):
@@ -44,12 +46,35 @@ def test_run_bench_short(tmp_path, capsys):
         result["kinematic_wall_s"] / result["robot_only_wall_s"], rel=1e-12)
     assert result["dynamic_loop_us_per_tick"] == pytest.approx(
         1e6 * (result["scenario_wall_s"] - result["kinematic_wall_s"]) / result["outer_ticks"], rel=1e-12)
+    assert result["idle_update_overhead_ratio"] == pytest.approx(
+        result["idle_update_wall_s"] / result["robot_only_wall_s"], rel=1e-12)
+    assert result["update_us_per_tick"] == pytest.approx(
+        1e6 * (result["scenario_wall_s"] - result["idle_update_wall_s"]) / result["outer_ticks"], rel=1e-12)
+    assert result["update_budget_us_per_tick"] == pytest.approx(
+        1e6 * (1.2 * result["robot_only_wall_s"] - result["idle_update_wall_s"]) / result["outer_ticks"],
+        rel=1e-12)
     # Outer updates at 0, T, ..., duration - T (T = 20 ms in joint_direct.yaml).
     assert result["outer_ticks"] == 50
     assert result["yd_eval_us_ur10"] < 5000.0          # sanity bound only
     table = capsys.readouterr().out
     for key in ("outer_overhead_ratio", "vendor_overhead_ratio", "yd_eval_us_arm3"):
         assert key in table
+
+
+def test_idle_update_patches_only_its_own_run():
+    """The idle-update run really skips the update (the controller state stays
+    at its initial value) and leaves DynamicLoop as it was."""
+    from dynmod_drake import bench
+    from dynmod_drake.dynamic import DynamicLoop
+    from dynmod_drake.runner import build, make_simulator, simulate
+
+    original = DynamicLoop._update
+    scn = bench.bench_scenario(0.2)
+    wall, steps = bench.time_idle_update(scn)
+    assert wall > 0 and steps > 0 and DynamicLoop._update is original
+    built = build(scn)
+    simulate(make_simulator(scn, built), built, 0.2)
+    assert len({tuple(row) for row in built.recorder.log()["q_c"]}) > 1     # the real update moves q_c
 
 
 def test_run_bench_rejects_bad_arguments(tmp_path):
