@@ -117,13 +117,13 @@ def cmd_reproduce(args):
             metrics.setdefault("_comparisons", {})[scn.name] = plot_comparison(
                 runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
                 outfile=out / scn.name / "comparison.png")
-            # one figure per duration (a 300 s run would squeeze the 20 s ones)
-            durations = {r.name: variants(scn)[r.name].duration for r in runs}
+            # one figure per duration (a 450 s run would squeeze the 20 s ones)
+            main_duration = args.duration if args.duration is not None else scn.duration
             panels = []
-            for d in sorted(set(durations.values()), key=lambda d: (d != scn.duration, d)):
-                suffix = "" if d == scn.duration else f"_{d:g}s"
+            for d in sorted({r.metrics["duration"] for r in runs}, key=lambda d: (d != main_duration, d)):
+                suffix = "" if d == main_duration else f"_{d:g}s"
                 panels.append(plot_error_panels(
-                    [r for r in runs if durations[r.name] == d], title=scn.name,
+                    [r for r in runs if r.metrics["duration"] == d], title=scn.name,
                     error_kind=ERROR_KIND[scn.controller],
                     outfile=out / scn.name / f"errors_same_scale{suffix}.png"))
             metrics.setdefault("_error_panels", {})[scn.name] = [p for p in panels if p]
