@@ -21,7 +21,12 @@ scenario's simulator config and from the scenario's q(0):
 * ``idle_update``: the full scenario with the dynamic loop's update replaced
   by a no-op (the same diagram, events and recording; the controller's state
   and command stay at their initial values, so the robot rests): the floor of
-  this diagram whatever the update computes.
+  this diagram whatever the update computes;
+* ``regressor_update``: the same, with the update reduced to what any
+  update of this controller must do: sample its inputs (measured state,
+  q_r', q_r'') and evaluate Y_d at them (the result is dropped, the state
+  held): the floor of any update that evaluates the regressor through
+  Drake's kinematics.
 
 Only the simulation is timed (not the build, nor ``Initialize``).
 The runs are repeated ``repeats`` times, interleaved, and the minimum
@@ -37,6 +42,11 @@ from the minima:
   numerics cost inside the simulation) and ``update_budget_us_per_tick`` =
   (1.2 robot_only - idle_update) / ticks (what they may cost for
   outer_overhead_ratio to meet its target; negative: unreachable);
+* ``regressor_update_overhead_ratio = regressor_update_wall_s /
+  robot_only_wall_s`` and ``regressor_update_us_per_tick`` =
+  (regressor_update - idle_update) / ticks (what sampling the inputs and
+  one Y_d cost inside the simulation); a ratio above 1.2 means that no
+  update that evaluates Y_d this way can meet outer_overhead_ratio <= 1.2;
 * ``python_leaf_us_per_step`` / ``cpp_leaf_us_per_step``: the cost per
   integrator step of one idle leaf (a Python LeafSystem with nothing declared,
   a C++ ConstantVectorSource), from the robot-only run with IDLE_LEAVES of them
@@ -125,6 +135,24 @@ def time_idle_update(scn):
 
     from .dynamic import DynamicLoop
     with mock.patch.object(DynamicLoop, "_update", _no_update):
+        wall, steps, _ = time_scenario(scn)
+    return wall, steps
+
+
+def _regressor_only_update(self, context, discrete_state):
+    """A DynamicLoop update that samples its inputs and evaluates Y_d at them,
+    and leaves the state as it is."""
+    qv = self._state.Eval(context)
+    self._Y(qv[:self.n], qv[self.n:], self._q_r_dot.Eval(context), self._q_r_ddot.Eval(context))
+
+
+def time_regressor_update(scn):
+    """(wall seconds, integrator steps) of the full scenario with the dynamic
+    loop's update reduced to sampling its inputs and one Y_d evaluation."""
+    from unittest import mock
+
+    from .dynamic import DynamicLoop
+    with mock.patch.object(DynamicLoop, "_update", _regressor_only_update):
         wall, steps, _ = time_scenario(scn)
     return wall, steps
 
@@ -220,6 +248,8 @@ def format_table(result):
         ("kinematic_wall_s", "s"), ("kinematic_overhead_ratio", ""), ("dynamic_loop_us_per_tick", "us"),
         ("idle_update_wall_s", "s"), ("idle_update_overhead_ratio", ""), ("update_us_per_tick", "us"),
         ("update_budget_us_per_tick", "us"),
+        ("regressor_update_wall_s", "s"), ("regressor_update_overhead_ratio", ""),
+        ("regressor_update_us_per_tick", "us"),
         ("python_leaf_us_per_step", "us"), ("cpp_leaf_us_per_step", "us"),
         ("yd_eval_us_arm3", "us"), ("yd_eval_us_ur10", "us"),
     ]
@@ -253,7 +283,8 @@ def run_bench(out, *, duration=10.0, repeats=3):
     repeats = int(repeats)
     scn = bench_scenario(duration)
     runs = {"scenario": [], "robot_only": [], "plant_only": [], "kinematic": [],
-            "robot_python_leaves": [], "robot_cpp_leaves": [], "idle_update": []}
+            "robot_python_leaves": [], "robot_cpp_leaves": [], "idle_update": [],
+            "regressor_update": []}
     steps = {}
     for _ in range(repeats):                           # interleaved
         wall, steps["scenario"], ticks = time_scenario(scn)
@@ -263,11 +294,12 @@ def run_bench(out, *, duration=10.0, repeats=3):
                             ("robot_python_leaves", lambda s: time_robot_only(s, _IdleLeaf)),
                             ("robot_cpp_leaves", lambda s: time_robot_only(
                                 s, lambda: ConstantVectorSource(np.zeros(1)))),
-                            ("idle_update", time_idle_update)):
+                            ("idle_update", time_idle_update),
+                            ("regressor_update", time_regressor_update)):
             wall, steps[name] = timer(scn)
             runs[name].append(wall)
-    scenario_wall, robot_wall, plant_wall, kinematic_wall, py_wall, cpp_wall, idle_wall = (
-        min(runs[k]) for k in runs)
+    (scenario_wall, robot_wall, plant_wall, kinematic_wall, py_wall, cpp_wall, idle_wall,
+     regressor_wall) = (min(runs[k]) for k in runs)
     leaf_steps = IDLE_LEAVES * steps["robot_only"]
     result = {
         "bench_sim_seconds": float(duration),
@@ -287,6 +319,9 @@ def run_bench(out, *, duration=10.0, repeats=3):
         "idle_update_overhead_ratio": idle_wall / robot_wall,
         "update_us_per_tick": 1e6 * (scenario_wall - idle_wall) / ticks,
         "update_budget_us_per_tick": 1e6 * (TARGETS["outer_overhead_ratio"][1] * robot_wall - idle_wall) / ticks,
+        "regressor_update_wall_s": regressor_wall,
+        "regressor_update_overhead_ratio": regressor_wall / robot_wall,
+        "regressor_update_us_per_tick": 1e6 * (regressor_wall - idle_wall) / ticks,
         "python_leaf_us_per_step": 1e6 * (py_wall - robot_wall) / leaf_steps,
         "cpp_leaf_us_per_step": 1e6 * (cpp_wall - robot_wall) / leaf_steps,
         "yd_eval_us_arm3": time_regressor(ARM3_SDF),

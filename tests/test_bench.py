@@ -14,12 +14,13 @@ KEYS = (
     "kinematic_wall_s", "kinematic_overhead_ratio", "dynamic_loop_us_per_tick",
     "python_leaf_us_per_step", "cpp_leaf_us_per_step",
     "idle_update_wall_s", "idle_update_overhead_ratio", "update_us_per_tick", "update_budget_us_per_tick",
+    "regressor_update_wall_s", "regressor_update_overhead_ratio", "regressor_update_us_per_tick",
 )
 
 
 # differences of two short noisy runs: may come out at or below 0
 DIFFERENCES = ("dynamic_loop_us_per_tick", "python_leaf_us_per_step", "cpp_leaf_us_per_step",
-               "update_us_per_tick", "update_budget_us_per_tick")
+               "update_us_per_tick", "update_budget_us_per_tick", "regressor_update_us_per_tick")
 
 
 def test_run_bench_short(tmp_path, capsys):
@@ -53,6 +54,11 @@ def test_run_bench_short(tmp_path, capsys):
     assert result["update_budget_us_per_tick"] == pytest.approx(
         1e6 * (1.2 * result["robot_only_wall_s"] - result["idle_update_wall_s"]) / result["outer_ticks"],
         rel=1e-12)
+    assert result["regressor_update_overhead_ratio"] == pytest.approx(
+        result["regressor_update_wall_s"] / result["robot_only_wall_s"], rel=1e-12)
+    assert result["regressor_update_us_per_tick"] == pytest.approx(
+        1e6 * (result["regressor_update_wall_s"] - result["idle_update_wall_s"]) / result["outer_ticks"],
+        rel=1e-12)
     # Outer updates at 0, T, ..., duration - T (T = 20 ms in joint_direct.yaml).
     assert result["outer_ticks"] == 50
     assert result["yd_eval_us_ur10"] < 5000.0          # sanity bound only
@@ -75,6 +81,45 @@ def test_idle_update_patches_only_its_own_run():
     built = build(scn)
     simulate(make_simulator(scn, built), built, 0.2)
     assert len({tuple(row) for row in built.recorder.log()["q_c"]}) > 1     # the real update moves q_c
+
+
+def test_regressor_update_evaluates_y_d_at_the_sampled_inputs_and_holds_the_state():
+    """The regressor-only run calls Y_d once per tick at the sampled q, q',
+    q_r', q_r'' (checked against the regressor itself), never moves the
+    controller state, and leaves DynamicLoop as it was."""
+    from unittest import mock
+
+    import numpy as np
+
+    from dynmod_drake import bench
+    from dynmod_drake.dynamic import DynamicLoop
+    from dynmod_drake.regressors import DynamicRegressor
+
+    original = DynamicLoop._update
+    calls = []
+    real_call = DynamicRegressor.__call__
+
+    def spy(self, q, v, zeta, zeta_dot):
+        calls.append((np.array(q), np.array(v), np.array(zeta), np.array(zeta_dot)))
+        return real_call(self, q, v, zeta, zeta_dot)
+
+    scn = bench.bench_scenario(0.2)
+    with mock.patch.object(DynamicRegressor, "__call__", spy):
+        wall, steps = bench.time_regressor_update(scn)
+    assert wall > 0 and steps > 0 and DynamicLoop._update is original
+    assert len(calls) == 10                                  # ticks at 0, 0.02, ..., 0.18
+    # The inputs are the ones sampled at the ticks t_k = k T: q_r' and q_r'' of eq. (60)
+    # from the q, q' passed along (hand-written law, the scenario's trajectory).
+    q_d_of = scn.desired.compiled()
+    alpha_bar = scn.gains.alpha_bar
+    for k, (q, v, zeta, zeta_dot) in enumerate(calls):
+        q_d, q_d_dot, q_d_ddot = q_d_of(k * scn.gains.period)
+        np.testing.assert_allclose(zeta, q_d_dot - alpha_bar * (q - q_d), atol=1e-12)
+        np.testing.assert_allclose(zeta_dot, q_d_ddot - alpha_bar * (v - q_d_dot), atol=1e-12)
+    # The command is held at q(0): by the last tick the robot has only sagged under
+    # gravity (no start_holding here), far less than q_d has moved (0.34 rad).
+    moved = np.max(np.abs(q_d_of(k * scn.gains.period)[0] - q_d_of(0.0)[0]))
+    assert np.max(np.abs(calls[-1][0] - scn.q0)) < 0.1 * moved
 
 
 def test_run_bench_rejects_bad_arguments(tmp_path):
