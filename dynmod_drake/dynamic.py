@@ -22,6 +22,7 @@ Euler over the outer period (shared/FACTS.md section 2).
 """
 import warnings
 
+import numba
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -58,11 +59,30 @@ def _spd_gain(value, size, name):
     return G
 
 
-def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
+# The per-tick numerics are compiled with numba (small products written out:
+# numba's @ needs SciPy's BLAS): Python-level work at every outer tick runs with
+# cold CPU caches after the integrator steps in between and costs several times
+# its nominal time (``dynmod bench``).
+@numba.njit(cache=True)
+def _matvec(A, x, transpose=False):
+    """A x, or A^T x."""
+    out = np.zeros(A.shape[1] if transpose else A.shape[0])
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if transpose:
+                out[j] += A[i, j] * x[i]
+            else:
+                out[i] += A[i, j] * x[j]
+    return out
+
+
+@numba.njit(cache=True)
+def adaptation_rates(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
                      sigma=None, Lambda_P=None, composite=None):
     """Right-hand sides of the adaptation laws, with tau_hat = Y_d a_d_hat
     (+ tau_extra) the compensation being scaled and s the sliding vector
-    (xi over a PID position vendor).
+    (xi over a PID position vendor). Gamma_d is a p x p matrix; the other
+    gains are vectors (diagonals).
 
     PI velocity vendor, eqs. (15)/(25), (16), (17):
         w_hat' = -Lambda diag(tau_hat) s,  a_d_hat' = -Gamma_d Y^T s,
@@ -77,19 +97,71 @@ def adaptation_rates(*, Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
         w_I_hat': -Lambda_I gamma0 diag(h_f) e_f.
 
     Returns (w_hat_dot, a_d_hat_dot, w_I_hat_dot, w_P_hat_dot); w_P_hat_dot is
-    zero for a PI vendor."""
+    zero for a PI vendor. Compiled (numba): call it with arrays of floats."""
     if composite is not None:
         gamma0, Yf_a, Y_f, h_f, e_f = composite
         return (-Lambda * (tau_hat * s + gamma0 * Yf_a * e_f),                    # eq. (65)
-                -Gamma_d @ (Y.T @ s + gamma0 * (Y_f.T @ e_f)),                      # eq. (66)
+                -_matvec(Gamma_d, _matvec(Y, s, True) + gamma0 * _matvec(Y_f, e_f, True)),   # eq. (66)
                 Lambda_I * (q_c_minus_q_r * s - gamma0 * h_f * e_f),                # eq. (67)
                 np.zeros_like(s))
     w_hat_dot = -Lambda * tau_hat * s                 # eq. (15) / (25) / (49)
-    a_d_hat_dot = -Gamma_d @ (Y.T @ s)                # eq. (16) / (50)
+    a_d_hat_dot = -_matvec(Gamma_d, _matvec(Y, s, True))   # eq. (16) / (50)
     if sigma is None:
-        return w_hat_dot, a_d_hat_dot, Lambda_I * q_c_minus_q_r * s, np.zeros_like(s)   # eq. (17)
+        return w_hat_dot, a_d_hat_dot, Lambda_I * q_c_minus_q_r * s, np.zeros_like(s)  # eq. (17)
     return (w_hat_dot, a_d_hat_dot, Lambda_I * sigma * s,                              # eq. (52)
             Lambda_P * q_c_minus_q_r * s)                                              # eq. (51)
+
+
+@numba.njit(cache=True)
+def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
+          floor, pid, composite):
+    """One outer tick from the state x = [q_r, q_c, sigma, w_hat, a_d_hat,
+    w_I_hat, w_P_hat, q_c', tau_hat]: the next state, and whether every entry
+    of it is finite. The adaptation laws are :func:`adaptation_rates` (bound
+    when this function is compiled).
+
+    s = q' - q_r' (eq. (9); xi = q' - q_r*' over a PID vendor),
+    tau_hat = Y_d a_d_hat + tau_extra,
+    q_c' = q_r' + K_I_hat (q_r - q_c) + diag(w_hat) tau_hat (eqs. (11)/(23)),
+    q_r' integrated (eq. (12)); PID: q_c' = q_r*' + K_P_hat (q_r - q_c)
+    - K_I_hat sigma + diag(w_hat) tau_hat (eq. (48)), q_r' = q_r*' + K_c (q - q_r)
+    (eq. (45)). Then forward Euler over the period T of [q_r, q_c, sigma,
+    w_hat, a_d_hat, w_I_hat, w_P_hat] with the adaptation laws, the
+    projection of w_I_hat (and w_P_hat) onto [floor, inf) (Remark 2), and
+    the held command q_c' and compensation tau_hat."""
+    p = Y.shape[1]
+    q_r, q_c, sigma, w_hat = x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n]
+    a_d_hat, w_I_hat, w_P_hat = x[4 * n:4 * n + p], x[4 * n + p:5 * n + p], x[5 * n + p:6 * n + p]
+    s = v - q_r_dot
+    tau_hat = _matvec(Y, a_d_hat) + tau_extra
+    q_c_minus_q_r = q_c - q_r
+    if pid:
+        q_c_dot = q_r_dot - w_P_hat * q_c_minus_q_r - w_I_hat * sigma + w_hat * tau_hat   # eq. (48)
+        q_r_rate = q_r_dot + K_c * (q - q_r)                                              # eq. (45)
+        w_dot, a_dot, wI_dot, wP_dot = adaptation_rates(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d,
+                                                        Lambda_I, sigma, Lambda_P, composite)
+    else:
+        q_c_dot = q_r_dot - w_I_hat * q_c_minus_q_r + w_hat * tau_hat      # eqs. (11)/(23)
+        q_r_rate = q_r_dot                                                 # eq. (12)
+        w_dot, a_dot, wI_dot, wP_dot = adaptation_rates(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d,
+                                                        Lambda_I, None, None, composite)
+    new = np.empty_like(x)
+    k = 0
+    for rate in (q_r_rate, q_c_dot, q_c_minus_q_r, w_dot):
+        for i in range(n):
+            new[k + i] = x[k + i] + T * rate[i]
+        k += n
+    for i in range(p):
+        new[k + i] = x[k + i] + T * a_dot[i]
+    k += p
+    for i in range(n):
+        new[k + i] = max(x[k + i] + T * wI_dot[i], floor)
+        w_P = x[k + n + i] + T * wP_dot[i]
+        new[k + n + i] = max(w_P, floor) if pid else w_P
+    k += 2 * n
+    new[k:k + n] = q_c_dot
+    new[k + n:k + 2 * n] = tau_hat
+    return new, np.all(np.isfinite(new))
 
 
 def k_c_bound(w_P, w_I):
@@ -187,6 +259,8 @@ class DynamicLoop(LeafSystem):
         if a_d0.shape != (p,):
             raise ValueError(f"a_d0 must have {p} entries, got shape {a_d0.shape}")
         self._pid = vendor == "pid_position"
+        self._zero_n = np.zeros(n)
+        self._K_c = self._Lambda_P = self._zero_n   # PID only (eqs. (45), (51))
         if self._pid:
             if K_c is None or Lambda_P is None:
                 raise ValueError("a pid_position dynamic loop needs K_c and Lambda_P")
@@ -259,6 +333,16 @@ class DynamicLoop(LeafSystem):
                 lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xd).value()[sl]),
                 prerequisites_of_calc={self.xd_ticket()})
         self.DeclareStateOutputPort("controller_state", self._xd)
+        self._warm_up()
+
+    def _warm_up(self):
+        """One update on a scratch context with zero inputs, so that the
+        compiled numerics are compiled (or loaded from numba's cache) here
+        and not at the first tick of a timed simulation."""
+        context = self.CreateDefaultContext()
+        for port, size in ((self._state, 2 * self.n), (self._q_r_dot, self.n), (self._q_r_ddot, self.n)):
+            port.FixValue(context, np.zeros(size))
+        self._update(context, self.AllocateDiscreteVariables())
 
     def unpack(self, x):
         """Split a discrete state vector (or a log of them, columns = time)
@@ -278,64 +362,43 @@ class DynamicLoop(LeafSystem):
             T = self._schedule.step_at(context.get_time())
             if T is None:
                 return                         # not a tick: the state is held
-        st = self.unpack(context.get_discrete_state(self._xd).value())
+        x = context.get_discrete_state(self._xd).value()
         qv = self._state.Eval(context)
         q, v = qv[:n], qv[n:]
         q_r_dot = self._q_r_dot.Eval(context)
         q_r_ddot = self._q_r_ddot.Eval(context)
-        tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else 0.0
-        if not np.all(np.isfinite(np.concatenate([qv, q_r_dot, q_r_ddot]) + np.sum(tau_extra))):
-            raise DivergedError(context.get_time(), "non-finite measurement or reference")
-        Y = self._Y(q, v, q_r_dot, q_r_ddot)
-        s = v - q_r_dot                                   # eq. (9); xi = q' - q_r*' (PID)
-        q_r, q_c, sigma = st["q_r"], st["q_c"], st["sigma"]
-        w_hat, a_d_hat, w_I_hat, w_P_hat = st["w_hat"], st["a_d_hat"], st["w_I_hat"], st["w_P_hat"]
+        tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else self._zero_n
         Lambda, Lambda_I, Gamma_d = self._Lambda, self._Lambda_I, self._Gamma_d
+        # Non-finite inputs propagate into the new state (checked once, at the end).
+        Y = self._Y(q, v, q_r_dot, q_r_ddot)
         composite_terms = None
         if self._composite is not None:
-            xc = context.get_discrete_state(self._xc).value()
-            cs = {name: xc[sl] for name, sl in self._cslices.items()}
-            Lambda, Lambda_I = cs["Lambda"], cs["Lambda_I"]
-            Gamma_d = cs["Gamma_d"].reshape(self.p, self.p)
-            lam_f, gamma0 = self._composite.lambda_f, self._composite.gamma0
-            Y_p, Y_r = momentum_split(self._Y, q, v)
-            Z_p, Z_r = cs["Z_p"].reshape(n, self.p), cs["Z_r"].reshape(n, self.p)
-            Y_f = lam_f * (Y_p - Z_p) + Z_r                                       # Y_f = F[Y_d(q, q', q', q'')]
-            Yf_a = Y_f @ a_d_hat
-            e_f = w_hat * Yf_a + cs["h_f"] * w_I_hat - cs["u_f"]                  # eq. (64)
-            composite_terms = (gamma0, Yf_a, Y_f, cs["h_f"], e_f)
-        with np.errstate(over="ignore", invalid="ignore"):   # checked below
-            tau_hat = Y @ a_d_hat + tau_extra
-            if self._pid:
-                q_c_dot = (q_r_dot + w_P_hat * (q_r - q_c) - w_I_hat * sigma
-                           + w_hat * tau_hat)                                    # eq. (48)
-                q_r_new = q_r + T * (q_r_dot + self._K_c * (q - q_r))            # eq. (45)
-            else:
-                q_c_dot = q_r_dot + w_I_hat * (q_r - q_c) + w_hat * tau_hat      # eqs. (11)/(23)
-                q_r_new = q_r + T * q_r_dot                                      # eq. (12)
-            w_dot, a_dot, wI_dot, wP_dot = adaptation_rates(
-                Y=Y, tau_hat=tau_hat, s=s, q_c_minus_q_r=q_c - q_r, Lambda=Lambda,
-                Gamma_d=Gamma_d, Lambda_I=Lambda_I, sigma=sigma if self._pid else None,
-                Lambda_P=self._Lambda_P if self._pid else None, composite=composite_terms)
-            floor = self._w_I_floor                                              # projection, Remark 2
-            new = np.concatenate([
-                q_r_new,
-                q_c + T * q_c_dot,
-                sigma + T * (q_c - q_r),
-                w_hat + T * w_dot,
-                a_d_hat + T * a_dot,
-                np.maximum(w_I_hat + T * wI_dot, floor),
-                np.maximum(w_P_hat + T * wP_dot, floor) if self._pid else w_P_hat,
-                q_c_dot,
-                tau_hat,
-            ])
-        if not np.all(np.isfinite(new)):
+            with np.errstate(over="ignore", invalid="ignore"):
+                xc = context.get_discrete_state(self._xc).value()
+                cs = {name: xc[sl] for name, sl in self._cslices.items()}
+                Lambda, Lambda_I = cs["Lambda"], cs["Lambda_I"]
+                Gamma_d = cs["Gamma_d"].reshape(self.p, self.p)
+                lam_f, gamma0 = self._composite.lambda_f, self._composite.gamma0
+                Y_p, Y_r = momentum_split(self._Y, q, v)
+                Z_p, Z_r = cs["Z_p"].reshape(n, self.p), cs["Z_r"].reshape(n, self.p)
+                Y_f = lam_f * (Y_p - Z_p) + Z_r                                   # Y_f = F[Y_d(q, q', q', q'')]
+                Yf_a = Y_f @ x[self._slices["a_d_hat"]]
+                e_f = (x[self._slices["w_hat"]] * Yf_a + cs["h_f"] * x[self._slices["w_I_hat"]]
+                       - cs["u_f"])                                               # eq. (64)
+                composite_terms = (float(gamma0), Yf_a, Y_f, cs["h_f"], e_f)
+        new, finite = _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, self._K_c, Lambda,
+                            Gamma_d, Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms)
+        if not finite:
+            inputs = (qv, q_r_dot, q_r_ddot, tau_extra)
+            if not all(np.all(np.isfinite(u)) for u in inputs):
+                raise DivergedError(context.get_time(), "non-finite measurement or reference")
             raise DivergedError(context.get_time(), "non-finite controller state")
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
         if composite_terms is not None:
             discrete_state.get_mutable_vector(self._xc).SetFromVector(self._composite_update(
-                cs, Y_p=Y_p, Y_r=Y_r, Y_f=Y_f, Yf_a=Yf_a, u=-(v - st["q_c_dot"]), h=q - q_c,
-                Lambda=Lambda, Lambda_I=Lambda_I, Gamma_d=Gamma_d, T=T, context=context))
+                cs, Y_p=Y_p, Y_r=Y_r, Y_f=Y_f, Yf_a=Yf_a, u=-(v - x[self._slices["q_c_dot"]]),
+                h=q - x[self._slices["q_c"]], Lambda=Lambda, Lambda_I=Lambda_I, Gamma_d=Gamma_d, T=T,
+                context=context))
 
     def _composite_update(self, cs, *, Y_p, Y_r, Y_f, Yf_a, u, h, Lambda, Lambda_I, Gamma_d, T, context):
         """Euler step of the filters (F = lambda_f / (p + lambda_f)) and, for CF,

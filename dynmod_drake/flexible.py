@@ -173,6 +173,9 @@ class FlexibleJointRobot(Diagram):
         vendor measures the rotor state [theta; theta'].
     rotor_inertia : D_r (link side), or None to take it from the plant.
     task_frame : name of the frame whose position is x, or None.
+    joint_sensors : export ``position_measured`` and ``velocity_measured``
+        (default True; ``state_measured`` is always there), as in
+        ClosedArchitectureRobot.
 
     Notes
     -----
@@ -188,7 +191,7 @@ class FlexibleJointRobot(Diagram):
     """
 
     def __init__(self, plant, *, motor_gain, stiffness, rotor_damping, vendor,
-                 rotor_inertia=None, task_frame=None):
+                 rotor_inertia=None, task_frame=None, joint_sensors=True):
         super().__init__()
         n = plant.num_velocities()
         if plant.num_positions() != n:
@@ -240,7 +243,7 @@ class FlexibleJointRobot(Diagram):
         builder.Connect(rotor_out.get_output_port(1), spring.get_input_port())
         builder.Connect(spring.get_output_port(), plant.get_actuation_input_port())
 
-        export_user_ports(builder, plant, self._vendor, task_frame)
+        export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors)
         builder.BuildInto(self)
 
     # -- parts -------------------------------------------------------------

@@ -94,13 +94,17 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
     """Add the closed-architecture robot of a scenario to ``builder``; with
     ``task_sensor`` it carries the task-space sensor (x_measured) of the
     scenario's task frame (left out otherwise: every system in the diagram
-    costs time at each integrator step)."""
+    costs time at each integrator step). For the same reason the split
+    joint sensors (position_measured, velocity_measured) are there only for
+    the recipe that reads them, the kinematic baseline over a PID position
+    vendor; the others read state_measured."""
     plant = load_plant(scn.robot.model, held_joints=scn.robot.held_joints or None)
     n = plant.num_velocities()
     task_frame = (scn.robot.task_frame or None) if task_sensor else None
     motor_gain = _per_joint(scn.robot.motor_gain, n, "robot.motor_gain")
     vendor = vendor_arguments(scn.robot.vendor, n, outer_period)
     flex = scn.robot.flexible
+    joint_sensors = scn.kinematic_baseline and vendor["type"] == "pid_position"
     if scn.robot.ideal_inner_loop:
         if vendor["type"] != "pid_position" or vendor.get("velocity_reference") != "interpolate":
             raise ValueError("robot.ideal_inner_loop follows the reference of a pid_position vendor "
@@ -121,12 +125,13 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False):
             plant, motor_gain=motor_gain, vendor=vendor, task_frame=task_frame,
             stiffness=_per_joint(flex.stiffness, n, "robot.flexible.stiffness"),
             rotor_damping=_per_joint(flex.rotor_damping or [0.0], n, "robot.flexible.rotor_damping"),
-            rotor_inertia=flex.rotor_inertia_scale * (plant.MakeActuationMatrix() @ reflected))
+            rotor_inertia=flex.rotor_inertia_scale * (plant.MakeActuationMatrix() @ reflected),
+            joint_sensors=joint_sensors)
     else:
         robot = ClosedArchitectureRobot(
             plant, motor_gain=motor_gain, vendor=vendor, task_frame=task_frame,
             coulomb=_per_joint(scn.robot.coulomb, n, "robot.coulomb") if scn.robot.coulomb else None,
-            coulomb_smoothing=scn.robot.coulomb_smoothing)
+            coulomb_smoothing=scn.robot.coulomb_smoothing, joint_sensors=joint_sensors)
     builder.AddNamedSystem("robot", robot)
     if len(scn.q0) != n:
         raise ValueError(f"q0 must have {n} entries for {scn.robot.model}, got {len(scn.q0)}")

@@ -29,17 +29,30 @@ How it is computed (no symbolic algebra, no hand-typed model):
 * The Christoffel C(q, q') zeta is the symmetric bilinear form of the bias
   term c(q, v) = C(q, v) v, obtained by polarization:
   C(q, q') zeta = (c(q, q' + zeta) - c(q, q' - zeta)) / 4, applied body by
-  body. Drake's spatial accelerations of all bodies (in the world frame),
-  A(q, v, v') = J_W(q) v' + A_bias(q, v), are affine in v', so two calls give
+  body. The accelerations of the bodies A(q, v, v') = J_W(q) v' + A_bias(q, v)
+  are affine in v', so two passes give
       [alpha; a] = (A(q, q' + zeta, 4 zeta') - A(q, q' - zeta, 0)) / 4
                  = J_W zeta' + (A_bias(q, q' + zeta) - A_bias(q, q' - zeta)) / 4,
-  which is rotated into the body frame; gravity enters as an upward
-  acceleration -g. The quadratic term is polarized alike:
+  rotated into the body frame; gravity enters as an upward acceleration -g.
+  The quadratic term is polarized alike:
   (w+ w+^T - w- w-^T) / 4 = (w_v w_z^T + w_z w_v^T) / 2 with w_v = J_B,w q'
   and w_z = J_B,w zeta (w+- = w_v +- w_z); G's w-rows are built on symmetrized
-  unit matrices, so vec(w_v w_z^T) is fed as is. Drake supplies the kinematics
-  (poses, Jacobians, spatial accelerations); the regressor is assembled in
-  numpy.
+  unit matrices, so vec(w_v w_z^T) is fed as is.
+* The kinematics (poses, Jacobians J_W, body accelerations) come from one
+  recursive pass over the plant's joint tree, from the root outwards:
+  X_WB = X_WP X_PF X_FM(q) X_MB for each joint (F on the parent P, M on the
+  child B, poses read from the plant), and the relative-motion formulas
+      w_B = w_P + s,  alpha_B = alpha_P + s' + w_P x s,
+      a_B = a_P + alpha_P x r + w_P x (w_P x r) + 2 w_P x v_rel + a_rel,
+  with r = p_B - p_P, s = h q'_k the joint's angular velocity about its
+  world axis h (revolute; v_rel = s x (p_B - p_M),
+  a_rel = s' x (p_B - p_M) + s x v_rel) or v_rel = h q'_k, a_rel = h q''_k
+  (prismatic); weld joints are fixed poses. Revolute, prismatic and weld
+  joints are supported (any other joint type is refused). The pass and the
+  assembly are one function compiled with numba, so that a regressor
+  evaluation (at every outer tick) costs a few microseconds instead of a
+  few dozen Python calls into Drake; the oracle tests check it against the
+  plant's own mass matrix, bias term, gravity, damping and Jacobians.
 * Columns for the reflected rotor inertia (zeta'_j on joint j) and viscous
   damping (zeta_j) are appended, then optionally Coulomb columns sgn(zeta_j).
 * The base (identifiable) set is found numerically once, from the regressor at
@@ -49,12 +62,10 @@ How it is computed (no symbolic algebra, no hand-typed model):
   normalized columns are scanned once (massive bodies' columns first) with
   incremental Gram-Schmidt: a column is kept iff its residual off the span of
   the columns kept so far is not negligible, i.e. iff it increases the rank.
-  The base regressor only evaluates the bodies that own a base column (a
-  massless hub or tool frame welded to a link, or a body welded to the world,
-  has none).
 """
+import numba
 import numpy as np
-from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable, JointActuatorIndex, JointIndex
+from pydrake.multibody.tree import BodyIndex, JointActuatorIndex, JointIndex
 
 _BODY_PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 
@@ -100,26 +111,285 @@ def _feature_map():
 
 
 class _Columns:
-    """What evaluating a subset ``columns`` (sorted) of full()'s columns needs:
-    the bodies owning one of them, and for every output entry its index in
-    src = [vec of the (bodies, n, 10) array of the J_B^T Y_B, zeta', zeta,
-    (sgn zeta,) 0]."""
+    """Where each entry of a subset ``columns`` (sorted) of full()'s columns
+    comes from: its index in src = [vec of the (bodies, n, 10) array of the
+    J_B^T Y_B, zeta', zeta, (sgn zeta,) 0] (the kernel's output vector)."""
 
     def __init__(self, reg, columns):
         n, nb = reg.n, 10 * len(reg._bodies)
         columns = np.asarray(columns, dtype=int)
         inertial, extra = columns[columns < nb], columns[columns >= nb] - nb
-        owners = np.unique(inertial // 10)
-        self.bodies = [reg._bodies[k] for k in owners]
-        self.frames = [b.body_frame() for b in self.bodies]
-        self.body_idx = [int(b.index()) for b in self.bodies]
-        n_inertial_src = 10 * n * len(owners)
+        n_inertial_src = n * nb
         zero = n_inertial_src + (3 if reg._coulomb else 2) * n
         self.source = np.full((n, len(columns)), zero)
-        body = np.searchsorted(owners, inertial // 10)
-        self.source[:, :len(inertial)] = 10 * n * body + 10 * np.arange(n)[:, None] + inertial % 10
+        self.source[:, :len(inertial)] = (10 * n * (inertial // 10) + 10 * np.arange(n)[:, None]
+                                          + inertial % 10)
         # Extra column: entry ``extra`` of [zeta', zeta, sgn zeta] on row extra % n.
         self.source[extra % n, len(inertial) + np.arange(len(extra))] = n_inertial_src + extra
+
+
+_WELD, _REVOLUTE, _PRISMATIC = 0, 1, 2
+
+
+class _JointTree:
+    """The plant's joint tree as arrays for the compiled kernel: bodies in
+    the order of the regressor's columns, ``order`` a topological order
+    (parents first), for each body its parent (-1: the world), its inboard
+    joint's kind, velocity/position index, axis (in F), X_PF, X_FM (welds)
+    and X_MB."""
+
+    def __init__(self, plant, bodies):
+        index = {int(b.index()): k for k, b in enumerate(bodies)}
+        nb = len(bodies)
+        self.parent = np.full(nb, -1)
+        self.kind = np.zeros(nb, dtype=np.int64)
+        self.vel, self.pos = np.zeros(nb, dtype=np.int64), np.zeros(nb, dtype=np.int64)
+        self.axis = np.zeros((nb, 3))
+        self.R_PF, self.p_PF = np.tile(np.eye(3), (nb, 1, 1)), np.zeros((nb, 3))
+        self.R_FM, self.p_FM = np.tile(np.eye(3), (nb, 1, 1)), np.zeros((nb, 3))
+        self.R_MB, self.p_MB = np.tile(np.eye(3), (nb, 1, 1)), np.zeros((nb, 3))
+        inboard = {}
+        for i in range(plant.num_joints()):
+            joint = plant.get_joint(JointIndex(i))
+            child = int(joint.child_body().index())
+            if child in index:
+                inboard[index[child]] = joint
+        for k, body in enumerate(bodies):
+            joint = inboard.get(k)
+            if joint is None:
+                raise ValueError(f"body {body.name()!r} has no inboard joint")
+            kind = joint.type_name()
+            if kind == "revolute":
+                self.kind[k], self.axis[k] = _REVOLUTE, joint.revolute_axis()
+            elif kind == "prismatic":
+                self.kind[k], self.axis[k] = _PRISMATIC, joint.translation_axis()
+            elif kind == "weld":
+                X_FM = joint.X_FM()
+                self.R_FM[k], self.p_FM[k] = X_FM.rotation().matrix(), X_FM.translation()
+            else:
+                raise ValueError(f"DynamicRegressor supports revolute, prismatic and weld joints; "
+                                 f"joint {joint.name()!r} is {kind!r}")
+            if joint.num_velocities():
+                self.vel[k], self.pos[k] = joint.velocity_start(), joint.position_start()
+            parent = int(joint.parent_body().index())
+            self.parent[k] = index.get(parent, -1)       # -1: the world
+            X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+            X_MB = joint.frame_on_child().GetFixedPoseInBodyFrame().inverse()
+            self.R_PF[k], self.p_PF[k] = X_PF.rotation().matrix(), X_PF.translation()
+            self.R_MB[k], self.p_MB[k] = X_MB.rotation().matrix(), X_MB.translation()
+        # Topological order: a body after its parent.
+        depth = np.zeros(nb, dtype=int)
+        for k in range(nb):
+            b, d = k, 0
+            while self.parent[b] >= 0:
+                b, d = self.parent[b], d + 1
+                if d > nb:
+                    raise ValueError("the joint tree has a loop")
+            depth[k] = d
+        self.order = np.argsort(depth, kind="stable")
+
+    def arrays(self):
+        return (self.order, self.parent, self.kind, self.vel, self.pos, self.axis, self.R_PF,
+                self.p_PF, self.R_FM, self.p_FM, self.R_MB, self.p_MB)
+
+
+# The kernel works in place on preallocated arrays (small temporaries would
+# cost a heap allocation each); numba's @ would also need SciPy's BLAS.
+@numba.njit(cache=True)
+def _cross_into(a, b, out):
+    """out = a x b (out may not alias a or b)."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@numba.njit(cache=True)
+def _mm_into(A, B, C):
+    """C = A B for 3 x 3 matrices (C may not alias A or B)."""
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@numba.njit(cache=True)
+def _mv_into(A, x, y, transpose):
+    """y = A x (or A^T x) for a 3 x 3 matrix (y may not alias x)."""
+    for i in range(3):
+        if transpose:
+            y[i] = A[0, i] * x[0] + A[1, i] * x[1] + A[2, i] * x[2]
+        else:
+            y[i] = A[i, 0] * x[0] + A[i, 1] * x[1] + A[i, 2] * x[2]
+
+
+@numba.njit(cache=True)
+def _axis_rotation_into(u, angle, out):
+    """out = rotation of ``angle`` about the unit axis u (Rodrigues)."""
+    c, s = np.cos(angle), np.sin(angle)
+    t = 1.0 - c
+    out[0, 0], out[0, 1], out[0, 2] = c + t * u[0] * u[0], t * u[0] * u[1] - s * u[2], t * u[0] * u[2] + s * u[1]
+    out[1, 0], out[1, 1], out[1, 2] = t * u[0] * u[1] + s * u[2], c + t * u[1] * u[1], t * u[1] * u[2] - s * u[0]
+    out[2, 0], out[2, 1], out[2, 2] = t * u[0] * u[2] - s * u[1], t * u[1] * u[2] + s * u[0], c + t * u[2] * u[2]
+
+
+@numba.njit(cache=True)
+def _accelerations(order, parent, kind, vel, p, p_M, h, qd, qdd, w, al, a):
+    """(w, alpha, a) of every body origin in the world frame, written into
+    w, al, a, for joint velocities qd and accelerations qdd (relative-motion
+    formulas, module docstring)."""
+    r, t1, t2 = np.empty(3), np.empty(3), np.empty(3)
+    s, sd, v_rel, a_rel = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for b in order:
+        P = parent[b]
+        if P >= 0:
+            for i in range(3):
+                r[i] = p[b, i] - p[P, i]
+            _cross_into(al[P], r, t1)                  # alpha_P x r
+            _cross_into(w[P], r, t2)
+            _cross_into(w[P], t2, r)                   # w_P x (w_P x r)
+            for i in range(3):
+                w[b, i], al[b, i] = w[P, i], al[P, i]
+                a[b, i] = a[P, i] + t1[i] + r[i]
+        else:
+            w[b], al[b], a[b] = 0.0, 0.0, 0.0
+        k = vel[b]
+        if kind[b] == _WELD:
+            continue
+        if kind[b] == _REVOLUTE:
+            for i in range(3):
+                s[i], sd[i], r[i] = h[b, i] * qd[k], h[b, i] * qdd[k], p[b, i] - p_M[b, i]
+            _cross_into(s, r, v_rel)                   # s x (p_B - p_M)
+            _cross_into(sd, r, a_rel)
+            _cross_into(s, v_rel, t1)
+            for i in range(3):
+                a_rel[i] += t1[i]
+            if P >= 0:
+                _cross_into(w[P], s, t1)
+                for i in range(3):
+                    al[b, i] += t1[i]
+            for i in range(3):
+                w[b, i] += s[i]
+                al[b, i] += sd[i]
+        else:                                          # prismatic
+            for i in range(3):
+                v_rel[i], a_rel[i] = h[b, i] * qd[k], h[b, i] * qdd[k]
+        if P >= 0:
+            _cross_into(w[P], v_rel, t1)
+            for i in range(3):
+                a_rel[i] += 2.0 * t1[i]
+        for i in range(3):
+            a[b, i] += a_rel[i]
+
+
+@numba.njit(cache=True)
+def _regressor_kernel(order, parent, kind, vel, pos, axis, R_PF, p_PF, R_FM0, p_FM0, R_MB, p_MB,
+                      g_W, G, source, coulomb, q, v, zeta, zeta_dot):
+    """The regressor's columns ``source`` at (q, v, zeta, zeta_dot): the
+    kinematic pass, the body blocks J_B^T Y_B and the extra columns."""
+    nb, n = parent.shape[0], v.shape[0]
+    R, p = np.empty((nb, 3, 3)), np.empty((nb, 3))
+    p_M, h = np.empty((nb, 3)), np.zeros((nb, 3))
+    J = np.zeros((nb, 6, n))                      # J_W: [w; v] of the body origin, world frame
+    R_WF, R_WM, rot = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    p_WF, t1, r = np.empty(3), np.empty(3), np.empty(3)
+    for b in order:
+        P = parent[b]
+        if P >= 0:
+            _mm_into(R[P], R_PF[b], R_WF)
+            _mv_into(R[P], p_PF[b], p_WF, False)
+            for i in range(3):
+                p_WF[i] += p[P, i]
+        else:
+            R_WF[:], p_WF[:] = R_PF[b], p_PF[b]
+        p_M[b] = p_WF                                  # revolute and prismatic at q = 0: M_o = F_o
+        if kind[b] == _REVOLUTE:
+            _axis_rotation_into(axis[b], q[pos[b]], rot)
+            _mm_into(R_WF, rot, R_WM)
+        elif kind[b] == _PRISMATIC:
+            R_WM[:] = R_WF
+            for i in range(3):
+                t1[i] = axis[b, i] * q[pos[b]]
+            _mv_into(R_WF, t1, r, False)
+            for i in range(3):
+                p_M[b, i] += r[i]
+        else:
+            _mm_into(R_WF, R_FM0[b], R_WM)
+            _mv_into(R_WF, p_FM0[b], r, False)
+            for i in range(3):
+                p_M[b, i] += r[i]
+        _mm_into(R_WM, R_MB[b], R[b])
+        _mv_into(R_WM, p_MB[b], r, False)
+        for i in range(3):
+            p[b, i] = p_M[b, i] + r[i]
+        if kind[b] != _WELD:
+            _mv_into(R_WF, axis[b], h[b], False)
+        if P >= 0:
+            for i in range(3):
+                r[i] = p[b, i] - p[P, i]
+            for j in range(n):
+                _cross_into(J[P, :3, j], r, t1)
+                for i in range(3):
+                    J[b, i, j] = J[P, i, j]
+                    J[b, 3 + i, j] = J[P, 3 + i, j] + t1[i]
+        k = vel[b]
+        if kind[b] == _REVOLUTE:
+            for i in range(3):
+                r[i] = p[b, i] - p_M[b, i]
+            _cross_into(h[b], r, t1)
+            for i in range(3):
+                J[b, i, k], J[b, 3 + i, k] = h[b, i], t1[i]
+        elif kind[b] == _PRISMATIC:
+            for i in range(3):
+                J[b, 3 + i, k] = h[b, i]
+    # Polarization: (A(q' + zeta, 4 zeta') - A(q' - zeta, 0)) / 4 = [alpha; a] in W.
+    w_p, al_p, a_p = np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 3))
+    w_m, al_m, a_m = np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 3))
+    _accelerations(order, parent, kind, vel, p, p_M, h, v + zeta, 4.0 * zeta_dot, w_p, al_p, a_p)
+    _accelerations(order, parent, kind, vel, p, p_M, h, v - zeta, np.zeros(n), w_m, al_m, a_m)
+    src = np.zeros(10 * n * nb + 3 * n + 1)
+    phi = np.empty(15)
+    J_B = np.empty((6, n))
+    Y_B = np.empty((6, 10))
+    w_v, w_z = np.empty(3), np.empty(3)
+    for b in range(nb):
+        for i in range(3):
+            t1[i] = 0.25 * (al_p[b, i] - al_m[b, i])
+            r[i] = 0.25 * (a_p[b, i] - a_m[b, i]) - g_W[i]   # gravity as an upward acceleration
+        _mv_into(R[b], t1, phi[:3], True)
+        _mv_into(R[b], r, phi[3:6], True)
+        for j in range(n):
+            _mv_into(R[b], J[b, :3, j], J_B[:3, j], True)
+            _mv_into(R[b], J[b, 3:, j], J_B[3:, j], True)
+        for i in range(3):
+            w_v[i], w_z[i] = 0.0, 0.0
+            for j in range(n):
+                w_v[i] += J_B[i, j] * v[j]
+                w_z[i] += J_B[i, j] * zeta[j]
+        for i in range(3):
+            for j in range(3):
+                phi[6 + 3 * i + j] = w_v[i] * w_z[j]
+        Y_B[:] = 0.0                                           # body-frame wrench [n; f]
+        for f in range(15):
+            if phi[f] != 0.0:
+                for rr in range(6):
+                    for c in range(10):
+                        Y_B[rr, c] += phi[f] * G[f, 10 * rr + c]
+        base = 10 * n * b
+        for j in range(n):                                     # J_B^T Y_B
+            for c in range(10):
+                acc = 0.0
+                for rr in range(6):
+                    acc += J_B[rr, j] * Y_B[rr, c]
+                src[base + 10 * j + c] = acc
+    k = 10 * n * nb
+    src[k:k + n] = zeta_dot
+    src[k + n:k + 2 * n] = zeta
+    if coulomb:
+        src[k + 2 * n:k + 3 * n] = np.sign(zeta)
+    out = np.empty(source.shape)
+    for i in range(source.shape[0]):
+        for c in range(source.shape[1]):
+            out[i, c] = src[source[i, c]]
+    return out
 
 
 class DynamicRegressor:
@@ -150,20 +420,17 @@ class DynamicRegressor:
                  n_samples=40, seed=0):
         if plant.num_positions() != plant.num_velocities():
             raise ValueError("DynamicRegressor needs a fixed-base plant with q and v of equal size")
-        self._plant = plant
-        self._context = plant.CreateDefaultContext()
+        context = plant.CreateDefaultContext()
         self.n = n = plant.num_velocities()
-        self._world = plant.world_frame()
-        self._zero1, self._zero3, self._zero_n = np.zeros(1), np.zeros(3), np.zeros(n)
         self._g_W = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)
         self._bodies = [plant.get_body(BodyIndex(i)) for i in range(1, plant.num_bodies())]
-        self._body_idx = [int(b.index()) for b in self._bodies]
+        self._tree = _JointTree(plant, self._bodies).arrays()
         self._coulomb = bool(coulomb)
 
         # The model's own parameters, in the column order of full().
         names, values = [], []
         for b in self._bodies:
-            M = b.CalcSpatialInertiaInBodyFrame(self._context)
+            M = b.CalcSpatialInertiaInBodyFrame(context)
             m = M.get_mass()
             mc = m * np.asarray(M.get_com())
             I = M.CalcRotationalInertia().CopyToFullMatrix3()
@@ -173,14 +440,14 @@ class DynamicRegressor:
         for i in range(plant.num_actuators()):
             act = plant.get_joint_actuator(JointActuatorIndex(i))
             j = act.joint().velocity_start()
-            rotor[j] += act.calc_reflected_inertia(self._context)
+            rotor[j] += act.calc_reflected_inertia(context)
         damping = np.zeros(n)
         self._dof_names = [f"v{i}" for i in range(n)]
         for i in range(plant.num_joints()):
             joint = plant.get_joint(JointIndex(i))
             k, nv = joint.velocity_start(), joint.num_velocities()
             if nv:
-                damping[k:k + nv] = joint.GetDampingVector(self._context)
+                damping[k:k + nv] = joint.GetDampingVector(context)
                 for r in range(nv):
                     self._dof_names[k + r] = joint.name() if nv == 1 else f"{joint.name()}[{r}]"
         names += [f"{d}.rotor_inertia" for d in self._dof_names]
@@ -268,36 +535,13 @@ class DynamicRegressor:
     # ------------------------------------------------------------------
     def _evaluate(self, cols, q, v, zeta, zeta_dot):
         """The columns ``cols`` (a _Columns) of full(q, v, zeta, zeta_dot)."""
-        plant, ctx = self._plant, self._context
-        q, v = np.asarray(q, float), np.asarray(v, float)
-        zeta, zeta_dot = np.asarray(zeta, float), np.asarray(zeta_dot, float)
-        N = len(cols.bodies)
-        JtY = np.zeros(0)
-        if N:
-            plant.SetPositions(ctx, q)
-            J = np.array([plant.CalcJacobianSpatialVelocity(
-                ctx, JacobianWrtVariable.kV, f, self._zero3, self._world, f)
-                for f in cols.frames])                               # (N, 6, n), [w; v] in B
-            R = np.array([plant.EvalBodyPoseInWorld(ctx, b).GetAsMatrix34()
-                          for b in cols.bodies])[:, :, :3]           # R_WB
-            # Polarization: (A(q' + zeta, 4 zeta') - A(q' - zeta, 0)) / 4 = [alpha; a] in W.
-            plant.SetVelocities(ctx, v + zeta)
-            A_plus = plant.CalcSpatialAccelerationsFromVdot(ctx, 4.0 * zeta_dot)
-            plant.SetVelocities(ctx, v - zeta)
-            A_minus = plant.CalcSpatialAccelerationsFromVdot(ctx, self._zero_n)
-            A = np.array([A_plus[i].get_coeffs() for i in cols.body_idx]
-                         + [A_minus[i].get_coeffs() for i in cols.body_idx])
-            acc_W = (A[:N] - A[N:]).reshape(N, 2, 3)
-            acc_W *= 0.25
-            acc_W[:, 1] -= self._g_W                                 # gravity as an upward acceleration
-            phi = np.empty((N, 15))                                  # [alpha, a, vec(w_v w_z^T)] in B
-            np.matmul(acc_W, R, out=phi[:, :6].reshape(N, 2, 3))     # rows x R = (R^T x)^T
-            np.multiply((J[:, :3] @ v)[:, :, None], (J[:, :3] @ zeta)[:, None, :],
-                        out=phi[:, 6:].reshape(N, 3, 3))
-            Yb = (phi @ self._G).reshape(N, 6, 10)                   # body-frame wrench [n; f]
-            JtY = (np.swapaxes(J, 1, 2) @ Yb).reshape(-1)            # (N, n, 10), flattened
-        extra = (zeta_dot, zeta, np.sign(zeta)) if self._coulomb else (zeta_dot, zeta)
-        return np.concatenate((JtY, *extra, self._zero1))[cols.source]
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        zeta, zeta_dot = np.asarray(zeta, dtype=float), np.asarray(zeta_dot, dtype=float)
+        if not q.shape == v.shape == zeta.shape == zeta_dot.shape == (self.n,):
+            raise ValueError(f"q, v, zeta, zeta_dot must have {self.n} entries each, got shapes "
+                             f"{q.shape}, {v.shape}, {zeta.shape}, {zeta_dot.shape}")
+        return _regressor_kernel(*self._tree, self._g_W, self._G, cols.source, self._coulomb,
+                                 q, v, zeta, zeta_dot)
 
     def full(self, q, v, zeta, zeta_dot):
         """Regressor over the full (non-reduced) parameter list, n x num_full."""

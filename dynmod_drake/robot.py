@@ -61,15 +61,18 @@ def make_vendor(vendor):
     return kind, VENDORS[kind](**args), args
 
 
-def export_user_ports(builder, plant, vendor, task_frame):
+def export_user_ports(builder, plant, vendor, task_frame, joint_sensors=True):
     """Export what a user of the robot gets: the vendor's command input, the
-    joint sensors and (with ``task_frame``) the task-space sensor."""
+    joint sensors (``state_measured`` = [q; q'], and with ``joint_sensors``
+    also ``position_measured`` and ``velocity_measured``, split by a
+    Demultiplexer) and (with ``task_frame``) the task-space sensor."""
     n = plant.num_velocities()
-    demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
-    builder.Connect(plant.get_state_output_port(), demux.get_input_port())
     builder.ExportInput(vendor.GetInputPort("command"), "command")
-    builder.ExportOutput(demux.get_output_port(0), "position_measured")
-    builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
+    if joint_sensors:
+        demux = builder.AddNamedSystem("joint_sensors", Demultiplexer([n, n]))
+        builder.Connect(plant.get_state_output_port(), demux.get_input_port())
+        builder.ExportOutput(demux.get_output_port(0), "position_measured")
+        builder.ExportOutput(demux.get_output_port(1), "velocity_measured")
     builder.ExportOutput(plant.get_state_output_port(), "state_measured")
     if task_frame is not None:
         sensor = builder.AddNamedSystem("task_space_sensor", TaskSpaceSensor(plant, task_frame))
@@ -106,10 +109,14 @@ class ClosedArchitectureRobot(Diagram):
     coulomb : Coulomb friction levels D (one per joint) or None. The plant gets
         the friction torque -D tanh(q' / coulomb_smoothing), a smoothed
         D sgn(q') (paper Sec. VI), evaluated in C++ (SymbolicVectorSystem).
+    joint_sensors : export ``position_measured`` and ``velocity_measured``
+        (default True). ``state_measured`` = [q; q'] is always there; without
+        the split the robot has one system less, which costs time at every
+        integrator step (``dynmod bench``).
     """
 
     def __init__(self, plant, *, motor_gain, vendor, task_frame=None, coulomb=None,
-                 coulomb_smoothing=0.01):
+                 coulomb_smoothing=0.01, joint_sensors=True):
         super().__init__()
         n = plant.num_velocities()
         K = np.asarray(motor_gain, float)
@@ -146,7 +153,7 @@ class ClosedArchitectureRobot(Diagram):
                 output=[-D[i] * tanh(x[n + i] / coulomb_smoothing) for i in range(n)]))
             builder.Connect(plant.get_state_output_port(), friction.get_input_port())
             builder.Connect(friction.get_output_port(), plant.get_applied_generalized_force_input_port())
-        export_user_ports(builder, plant, self._vendor, task_frame)
+        export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors)
         builder.BuildInto(self)
 
     def plant(self):

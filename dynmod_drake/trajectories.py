@@ -47,13 +47,22 @@ class Sinusoid:
 
     def compiled(self):
         """A fast callable t -> (y_d, y_d', y_d'') with the arrays built once
-        (the fields must not change afterwards)."""
+        (the fields must not change afterwards). The last sample is kept: the
+        blocks of an outer loop ask for the same time several times per tick.
+        The arrays returned are read-only."""
         b, a, ph = self._arrays()
         w = float(self.omega)
         a_w, a_ww = a * w, a * w * w
+        last = [None, None]
 
         def sample(t):
+            if t == last[0]:
+                return last[1]
             arg = w * t + ph
             sin = np.sin(arg)
-            return b + a * sin, a_w * np.cos(arg), -a_ww * sin
+            out = (b + a * sin, a_w * np.cos(arg), -a_ww * sin)
+            for y in out:
+                y.flags.writeable = False
+            last[0], last[1] = t, out
+            return out
         return sample

@@ -1,3 +1,4 @@
+import numba
 import numpy as np
 import pytest
 
@@ -32,12 +33,19 @@ def flip_law(monkeypatch, law):
     index = ("w_hat", "a_d_hat", "w_I_hat").index(law)
     original = dynamic.adaptation_rates
 
-    def flipped(**kw):
-        rates = list(original(**kw))
-        rates[index] = -rates[index]
-        return tuple(rates)
+    @numba.njit
+    def flipped(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I, sigma=None, Lambda_P=None,
+                composite=None):
+        r = original(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I, sigma, Lambda_P, composite)
+        if index == 0:
+            return -r[0], r[1], r[2], r[3]
+        if index == 1:
+            return r[0], -r[1], r[2], r[3]
+        return r[0], r[1], -r[2], r[3]
 
+    # The compiled tick binds the laws when it is compiled: compile it again with the flipped one.
     monkeypatch.setattr(dynamic, "adaptation_rates", flipped)
+    monkeypatch.setattr(dynamic, "_tick", numba.njit(dynamic._tick.py_func))
 
 
 def simulate(scn, duration):

@@ -107,7 +107,11 @@ def test_regressor_update_evaluates_y_d_at_the_sampled_inputs_and_holds_the_stat
     with mock.patch.object(DynamicRegressor, "__call__", spy):
         wall, steps = bench.time_regressor_update(scn)
     assert wall > 0 and steps > 0 and DynamicLoop._update is original
-    assert len(calls) == 10                                  # ticks at 0, 0.02, ..., 0.18
+    # The first call is DynamicLoop's warm-up at construction (zero inputs), then one per
+    # tick at 0, 0.02, ..., 0.18.
+    assert all(not np.any(u) for u in calls[0])
+    calls = calls[1:]
+    assert len(calls) == 10
     # The inputs are the ones sampled at the ticks t_k = k T: q_r' and q_r'' of eq. (60)
     # from the q, q' passed along (hand-written law, the scenario's trajectory).
     q_d_of = scn.desired.compiled()

@@ -174,3 +174,73 @@ def test_kinematic_regressor_against_plant_jacobian(arm3, rng):
         kin.Y_k(np.zeros(4), np.zeros(3))
     with pytest.raises(ValueError, match="no frame"):
         PlantKinematics(arm3, "nope")
+
+
+def _link(name, pose, mass, com, inertia):
+    ixx, iyy, izz, ixy, ixz, iyz = inertia
+    return f"""
+    <link name="{name}"><pose>{pose}</pose><inertial><mass>{mass}</mass><pose>{com} 0 0 0</pose>
+      <inertia><ixx>{ixx}</ixx><iyy>{iyy}</iyy><izz>{izz}</izz><ixy>{ixy}</ixy><ixz>{ixz}</ixz>
+      <iyz>{iyz}</iyz></inertia></inertial></link>"""
+
+
+def _joint(name, kind, parent, child, axis="", pose="0 0 0 0 0 0", damping=0.0):
+    axis_xml = (f"<axis><xyz>{axis}</xyz><dynamics><damping>{damping}</damping></dynamics>"
+                f"<limit><lower>-10</lower><upper>10</upper></limit></axis>") if axis else ""
+    return f"""<joint name="{name}" type="{kind}"><pose>{pose}</pose><parent>{parent}</parent>
+      <child>{child}</child>{axis_xml}</joint>"""
+
+
+def _tree_plant(joints):
+    """A plant from an SDF string with tilted joint frames, off-axis centres
+    of mass and full inertia matrices (bodies added in a non-topological
+    order)."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    links = (_link("l3", "0.2 0.9 0.4 0.3 -0.2 0.5", 1.5, "0.05 0.1 -0.02", (0.03, 0.04, 0.02, 0.002, -0.001, 0.003))
+             + _link("l1", "0.1 0.0 0.3 0 0 0.2", 2.0, "0.1 -0.05 0.2", (0.05, 0.06, 0.04, 0.001, 0.002, -0.003))
+             + _link("tool", "0.3 1.0 0.2 0.1 0.2 0.3", 0.4, "0.0 0.03 0.05", (0.002, 0.003, 0.001, 0.0, 0.0001, 0.0))
+             + _link("l2", "0.1 0.5 0.35 -0.1 0.4 0.0", 1.2, "-0.03 0.2 0.01", (0.02, 0.015, 0.03, -0.002, 0.0, 0.001)))
+    sdf = f'<?xml version="1.0"?><sdf version="1.7"><model name="tree">{links}{joints}</model></sdf>'
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(sdf, "sdf")
+    plant.Finalize()
+    return plant
+
+
+TREE_JOINTS = (_joint("j1", "revolute", "world", "l1", "0.2 -0.3 0.93", "0.01 0.02 -0.03 0.1 0.2 -0.1", 0.3)
+               + _joint("j2", "prismatic", "l1", "l2", "0.6 0.0 0.8", "0.0 -0.1 0.05 0.3 0 0.2", 0.5)
+               + _joint("j3", "revolute", "l2", "l3", "0 1 0", "0.05 0.0 0.1 0 0.4 0", 0.2)
+               + _joint("tool_weld", "fixed", "l3", "tool"))
+
+
+def test_Yd_on_a_tree_with_prismatic_joint_and_tilted_frames(rng):
+    """The recursive pass handles prismatic joints, joint frames that are not
+    the link frames, tilted axes and welds, against the plant's own dynamics;
+    and the regressor does not hold the plant (it is read once)."""
+    plant = _tree_plant(TREE_JOINTS)
+    assert [plant.get_joint(j).type_name() for j in plant.GetJointIndices()] == [
+        "revolute", "prismatic", "revolute", "weld"]
+    Y = DynamicRegressor(plant)
+    for _ in range(20):
+        q = rng.uniform(-2, 2, 3)
+        v, zeta, zeta_dot = rng.normal(size=(3, 3))
+        expected = plant_side(plant, q, v, zeta, zeta_dot)
+        np.testing.assert_allclose(Y(q, v, zeta, zeta_dot) @ Y.a_true, expected,
+                                   atol=1e-10 * max(1.0, np.abs(expected).max()))
+
+
+def test_unsupported_joint_types_are_refused():
+    joints = (_joint("j1", "ball", "world", "l1")
+              + _joint("j2", "revolute", "l1", "l2", "0 0 1")
+              + _joint("j3", "revolute", "l2", "l3", "0 1 0")
+              + _joint("tool_weld", "fixed", "l3", "tool"))
+    plant = _tree_plant(joints)
+    with pytest.raises(ValueError, match=r"revolute, prismatic and weld joints; joint 'j1' is 'ball_rpy'"):
+        DynamicRegressor(plant)
+
+
+def test_Yd_rejects_wrong_sizes(arm3):
+    Y = DynamicRegressor(arm3)
+    with pytest.raises(ValueError, match="3 entries each"):
+        Y(np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(3))

@@ -1,0 +1,40 @@
+"""ClosedArchitectureRobot's user ports and the recipes' choice of sensors."""
+import numpy as np
+
+from dynmod_drake.models import ARM3_SDF, load_plant
+from dynmod_drake.robot import ClosedArchitectureRobot
+from dynmod_drake.runner import build
+from dynmod_drake.scenarios import EXPERIMENTS_DIR, load_scenario, variants
+
+VENDOR = {"type": "pi_velocity", "K_P": [30.0] * 3, "K_I": [15.0] * 3, "period": 0.0005}
+
+
+def _ports(system):
+    return ({system.get_input_port(i).get_name() for i in range(system.num_input_ports())},
+            {system.get_output_port(i).get_name() for i in range(system.num_output_ports())})
+
+
+def test_joint_sensors_split_the_measured_state(rng):
+    full = ClosedArchitectureRobot(load_plant(ARM3_SDF), motor_gain=[60.0, 30.0, 10.0], vendor=VENDOR)
+    lean = ClosedArchitectureRobot(load_plant(ARM3_SDF), motor_gain=[60.0, 30.0, 10.0], vendor=VENDOR,
+                                   joint_sensors=False)
+    assert _ports(full) == ({"command"}, {"position_measured", "velocity_measured", "state_measured"})
+    assert _ports(lean) == ({"command"}, {"state_measured"})
+    assert len(lean.GetSystems()) == len(full.GetSystems()) - 1
+    ctx = full.CreateDefaultContext()
+    q, v = rng.normal(size=(2, 3))
+    full.set_initial_state(ctx, q, v)
+    state = full.GetOutputPort("state_measured").Eval(ctx)
+    np.testing.assert_array_equal(state, np.r_[q, v])
+    np.testing.assert_array_equal(full.GetOutputPort("position_measured").Eval(ctx), q)
+    np.testing.assert_array_equal(full.GetOutputPort("velocity_measured").Eval(ctx), v)
+
+
+def test_recipes_split_the_joint_sensors_only_where_they_are_read():
+    def has_split(file, run):
+        robot = build(variants(load_scenario(EXPERIMENTS_DIR / file))[run]).diagram.GetSubsystemByName("robot")
+        return robot.HasOutputPort("position_measured")
+    assert not has_split("joint_direct.yaml", "joint_direct")
+    assert not has_split("joint_direct.yaml", "joint_direct_kinematic")
+    assert not has_split("joint_pid.yaml", "joint_pid")
+    assert has_split("joint_pid.yaml", "joint_pid_kinematic")     # the position baseline reads q
