@@ -112,13 +112,18 @@ def adaptation_rates(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
             Lambda_P * q_c_minus_q_r * s)                                              # eq. (51)
 
 
+TICK_BAD_INPUT, TICK_BAD_STATE = 1, 2
+
+
 @numba.njit(cache=True)
-def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
+def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
           floor, pid, composite):
     """One outer tick from the state x = [q_r, q_c, sigma, w_hat, a_d_hat,
-    w_I_hat, w_P_hat, q_c', tau_hat]: the next state, and whether every entry
-    of it is finite. The adaptation laws are :func:`adaptation_rates` (bound
-    when this function is compiled).
+    w_I_hat, w_P_hat, q_c', tau_hat]: (the next state, status) with status
+    0, or TICK_BAD_INPUT if a measurement or reference (q, q', q_r', q_r'',
+    tau_extra) is not finite (the state is then returned as it is), or
+    TICK_BAD_STATE if the next state is not finite. The adaptation laws are
+    :func:`adaptation_rates` (bound when this function is compiled).
 
     s = q' - q_r' (eq. (9); xi = q' - q_r*' over a PID vendor),
     tau_hat = Y_d a_d_hat + tau_extra,
@@ -129,6 +134,9 @@ def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, K_c, Lambda, Gamma_d, Lambda_I, 
     w_hat, a_d_hat, w_I_hat, w_P_hat] with the adaptation laws, the
     projection of w_I_hat (and w_P_hat) onto [floor, inf) (Remark 2), and
     the held command q_c' and compensation tau_hat."""
+    for u in (q, v, q_r_dot, q_r_ddot, tau_extra):
+        if not np.all(np.isfinite(u)):
+            return x.copy(), TICK_BAD_INPUT
     p = Y.shape[1]
     q_r, q_c, sigma, w_hat = x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n]
     a_d_hat, w_I_hat, w_P_hat = x[4 * n:4 * n + p], x[4 * n + p:5 * n + p], x[5 * n + p:6 * n + p]
@@ -142,7 +150,7 @@ def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, K_c, Lambda, Gamma_d, Lambda_I, 
                                                         Lambda_I, sigma, Lambda_P, composite)
     else:
         q_c_dot = q_r_dot - w_I_hat * q_c_minus_q_r + w_hat * tau_hat      # eqs. (11)/(23)
-        q_r_rate = q_r_dot                                                 # eq. (12)
+        q_r_rate = q_r_dot.copy()                                          # eq. (12)
         w_dot, a_dot, wI_dot, wP_dot = adaptation_rates(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d,
                                                         Lambda_I, None, None, composite)
     new = np.empty_like(x)
@@ -161,7 +169,7 @@ def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, K_c, Lambda, Gamma_d, Lambda_I, 
     k += 2 * n
     new[k:k + n] = q_c_dot
     new[k + n:k + 2 * n] = tau_hat
-    return new, np.all(np.isfinite(new))
+    return new, (0 if np.all(np.isfinite(new)) else TICK_BAD_STATE)
 
 
 def k_c_bound(w_P, w_I):
@@ -369,7 +377,6 @@ class DynamicLoop(LeafSystem):
         q_r_ddot = self._q_r_ddot.Eval(context)
         tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else self._zero_n
         Lambda, Lambda_I, Gamma_d = self._Lambda, self._Lambda_I, self._Gamma_d
-        # Non-finite inputs propagate into the new state (checked once, at the end).
         Y = self._Y(q, v, q_r_dot, q_r_ddot)
         composite_terms = None
         if self._composite is not None:
@@ -386,12 +393,11 @@ class DynamicLoop(LeafSystem):
                 e_f = (x[self._slices["w_hat"]] * Yf_a + cs["h_f"] * x[self._slices["w_I_hat"]]
                        - cs["u_f"])                                               # eq. (64)
                 composite_terms = (float(gamma0), Yf_a, Y_f, cs["h_f"], e_f)
-        new, finite = _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, self._K_c, Lambda,
-                            Gamma_d, Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms)
-        if not finite:
-            inputs = (qv, q_r_dot, q_r_ddot, tau_extra)
-            if not all(np.all(np.isfinite(u)) for u in inputs):
-                raise DivergedError(context.get_time(), "non-finite measurement or reference")
+        new, status = _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, q_r_ddot, self._K_c, Lambda, Gamma_d,
+                            Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms)
+        if status == TICK_BAD_INPUT:
+            raise DivergedError(context.get_time(), "non-finite measurement or reference")
+        if status == TICK_BAD_STATE:
             raise DivergedError(context.get_time(), "non-finite controller state")
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)
         if composite_terms is not None:

@@ -1,8 +1,9 @@
 r"""The closed-architecture robot with flexible joints (paper Sec. IV-C, eq. (72)).
 
 Same user interface as :class:`~dynmod_drake.robot.ClosedArchitectureRobot`
-(``command`` in; ``position_measured``, ``velocity_measured``,
-``state_measured`` = link :math:`[q; \dot q]`, ``x_measured`` out; methods
+(``command`` in; ``state_measured`` = link :math:`[q; \dot q]`,
+``position_measured`` and ``velocity_measured`` (with ``joint_sensors``),
+``x_measured`` (with a task frame) out; methods
 ``plant()``, ``set_initial_state()``, ``hidden_truth()``; attributes ``n``,
 ``vendor_type``), so a recipe can swap it in. Inside, each joint is a spring
 between a rotor and its link, paper eq. (72):
@@ -151,10 +152,10 @@ class FlexibleJointRobot(Diagram):
         input_ports:
         - command
         output_ports:
-        - position_measured
-        - velocity_measured
+        - position_measured (with joint_sensors)
+        - velocity_measured (with joint_sensors)
         - state_measured
-        - x_measured
+        - x_measured (with task_frame)
 
     Parameters
     ----------

@@ -52,7 +52,7 @@ How it is computed (no symbolic algebra, no hand-typed model):
   assembly are one function compiled with numba, so that a regressor
   evaluation (at every outer tick) costs a few microseconds instead of a
   few dozen Python calls into Drake; the oracle tests check it against the
-  plant's own mass matrix, bias term, gravity, damping and Jacobians.
+  plant's own mass matrix, bias term, gravity, damping and inverse dynamics.
 * Columns for the reflected rotor inertia (zeta'_j on joint j) and viscous
   damping (zeta_j) are appended, then optionally Coulomb columns sgn(zeta_j).
 * The base (identifiable) set is found numerically once, from the regressor at
@@ -157,7 +157,9 @@ class _JointTree:
         for k, body in enumerate(bodies):
             joint = inboard.get(k)
             if joint is None:
-                raise ValueError(f"body {body.name()!r} has no inboard joint")
+                raise ValueError(f"body {body.name()!r} is not the child of any joint (a joint "
+                                 f"modelled from the tip towards the world?); DynamicRegressor "
+                                 f"needs every joint's parent body on the world side")
             kind = joint.type_name()
             if kind == "revolute":
                 self.kind[k], self.axis[k] = _REVOLUTE, joint.revolute_axis()
@@ -397,7 +399,9 @@ class DynamicRegressor:
 
     Parameters
     ----------
-    plant : MultibodyPlant (double), finalized, fixed base, q and v of equal size.
+    plant : MultibodyPlant (double), finalized, fixed base, q and v of equal size,
+        revolute, prismatic and weld joints (read once; the regressor does
+        not keep it).
     coulomb : bool
         Append Coulomb columns diag(sgn(zeta)) (paper Sec. VI, f_c = D sgn(q')).
     coulomb_true : array_like, optional

@@ -89,10 +89,10 @@ class ClosedArchitectureRobot(Diagram):
         input_ports:
         - command
         output_ports:
-        - position_measured
-        - velocity_measured
+        - position_measured (with joint_sensors)
+        - velocity_measured (with joint_sensors)
         - state_measured
-        - x_measured
+        - x_measured (with task_frame)
 
     ``command`` is the joint velocity command q_c' (vendor type
     ``pi_velocity``, eq. (6)) or the joint position command q_c (vendor type

@@ -75,6 +75,23 @@ def test_nan_measurement_stops_with_a_clear_error(arm3):
         step(loop, ctx, np.r_[np.nan, 0, 0, 0, 0, 0], np.zeros(3), np.zeros(3))
 
 
+@pytest.mark.parametrize("bad", ["q", "v", "q_r_dot", "q_r_ddot", "tau_extra"])
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_each_non_finite_input_is_named_as_such(arm3, bad, value):
+    """Every input is checked, whether or not it would reach the new state
+    (the rotor-inertia column of joint 1 is folded away, so q_r''_1 need not)."""
+    _, loop = make_loop(arm3, a_d0=np.zeros(DynamicRegressor(arm3).num_params), w0=0.0)
+    ctx = loop.CreateDefaultContext()
+    inputs = {"q": np.zeros(3), "v": np.zeros(3), "q_r_dot": np.zeros(3), "q_r_ddot": np.zeros(3),
+              "tau_extra": np.zeros(3)}
+    inputs[bad] = np.array([value, 0.0, 0.0])
+    before = ctx.get_discrete_state_vector().CopyToVector()
+    with pytest.raises(DivergedError, match="non-finite measurement or reference"):
+        step(loop, ctx, np.r_[inputs["q"], inputs["v"]], inputs["q_r_dot"], inputs["q_r_ddot"],
+             inputs["tau_extra"])
+    np.testing.assert_array_equal(ctx.get_discrete_state_vector().CopyToVector(), before)
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(Lambda=[1.0, 2.0]), "Lambda"),
     (dict(Lambda_I=-1.0), "Lambda_I"),
@@ -138,3 +155,23 @@ def test_k_c_condition_58(arm3):
         make_loop(arm3, vendor="pid_position", K_c=0.5, Lambda_P=1.0, w_P0=1.0, w_I0=1.0)
     with pytest.raises(ValueError, match="K_c and Lambda_P"):
         make_loop(arm3, vendor="pid_position")
+
+
+def test_a_non_finite_input_that_cannot_reach_the_state_is_still_caught():
+    """A slider on the world: Y_d does not depend on q, so q = inf would not
+    show in the new state; the block still stops on it."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    sdf = """<?xml version="1.0"?><sdf version="1.7"><model name="slider">
+      <link name="cart"><inertial><mass>2.0</mass></inertial></link>
+      <joint name="slide" type="prismatic"><parent>world</parent><child>cart</child>
+        <axis><xyz>1 0 0</xyz></axis></joint></model></sdf>"""
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(sdf, "sdf")
+    plant.Finalize()
+    Y = DynamicRegressor(plant)
+    np.testing.assert_array_equal(Y([np.inf], [0.0], [0.0], [0.0]), Y([0.0], [0.0], [0.0], [0.0]))
+    loop = DynamicLoop(regressor=Y, period=0.02, Lambda=0.5, Gamma_d=0.5, Lambda_I=100.0, q0=[0.0])
+    ctx = loop.CreateDefaultContext()
+    with pytest.raises(DivergedError, match="non-finite measurement or reference"):
+        step(loop, ctx, np.array([np.inf, 0.0]), np.zeros(1), np.zeros(1))
