@@ -143,6 +143,7 @@ def _tick(x, n, T, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Gamma_d, 
     s = v - q_r_dot
     tau_hat = _matvec(Y, a_d_hat) + tau_extra
     q_c_minus_q_r = q_c - q_r
+    # Two calls of the laws: numba types sigma / Lambda_P as arrays or as None per call site.
     if pid:
         q_c_dot = q_r_dot - w_P_hat * q_c_minus_q_r - w_I_hat * sigma + w_hat * tau_hat   # eq. (48)
         q_r_rate = q_r_dot + K_c * (q - q_r)                                              # eq. (45)
