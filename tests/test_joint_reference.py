@@ -5,7 +5,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from dynmod_drake.control.references import JointReference
-from dynmod_drake.control.trajectories import DesiredTrajectory, Sinusoid
+from dynmod_drake.control.trajectories import Sinusoid, desired_source
 
 
 def test_outputs_follow_eq_60_and_track_time_and_state(rng):
@@ -14,7 +14,7 @@ def test_outputs_follow_eq_60_and_track_time_and_state(rng):
     alpha_bar = 1.7
     b = DiagramBuilder()
     ref = b.AddSystem(JointReference(n=3, alpha_bar=alpha_bar))
-    source = b.AddSystem(DesiredTrajectory(trajectory))
+    source = b.AddSystem(desired_source(trajectory))
     b.Connect(source.get_output_port(), ref.GetInputPort("desired"))
     b.ExportInput(ref.GetInputPort("state"), "state")
     diagram = b.Build()
@@ -54,3 +54,15 @@ def test_a_desired_trajectory_of_the_wrong_size_is_refused():
     with pytest.raises(ValueError, match="desired trajectory has 2 coordinates"):
         OuterLoopController(controller="joint_direct", model="models/arm3.sdf", gains=Gains(),
                             desired=Sinusoid(bias=[0, 0], amplitude=[1, 1]))
+
+
+def test_desired_source_equals_the_sinusoid(rng):
+    """The C++ source gives the Sinusoid's own values, bit for bit, also with
+    degrees and a constant coordinate."""
+    trajectory = Sinusoid(bias=[36.0, 0.0, 5.0], amplitude=[36.0, 36.0, 0.0], omega=np.pi,
+                          phase=[-np.pi / 2, 0.0, 0.0], degrees=True)
+    source = desired_source(trajectory)
+    context = source.CreateDefaultContext()
+    for t in np.r_[0.0, rng.uniform(0, 100, size=20)]:
+        context.SetTime(t)
+        np.testing.assert_array_equal(source.get_output_port().Eval(context), np.concatenate(trajectory(t)))

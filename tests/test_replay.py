@@ -131,3 +131,28 @@ def test_the_models_geometry_is_visual_only(model, links):
     drawn = {plant.GetBodyFromFrameId(inspector.GetFrameId(g)).name()
              for g in inspector.GetAllGeometryIds(Role.kIllustration)}
     assert set(links) <= drawn
+
+
+def test_a_replay_on_a_worker_thread_leaves_the_process_to_exit_cleanly(tmp_path):
+    """A Dask worker runs its tasks on a worker thread; a Meshcat made there
+    and destroyed at interpreter exit (on the main thread) aborts the process
+    ("terminate called ... IsThread(main_thread_id_)")."""
+    import subprocess
+    import sys
+    code = f"""
+import threading
+import numpy as np
+from dynmod_drake.app import replay
+from dynmod_drake.harness.scenarios import experiment_files, load_scenario, variants
+scn = variants(load_scenario(experiment_files()["joint_direct"]))["joint_direct"]
+t = np.arange(11) * 0.02
+q = 0.1 * np.c_[t, -t, t]
+log = {{"t": t, "state": np.c_[q, 0 * q], "q_d": q}}
+worker = threading.Thread(target=replay.write_replay, args=(scn, log, {str(tmp_path)!r}))
+worker.start(); worker.join()
+print("written")
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "written" in done.stdout, done.stderr[-2000:]
+    assert "terminate called" not in done.stderr
+    assert (tmp_path / "replay.html").is_file()

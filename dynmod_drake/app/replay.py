@@ -9,9 +9,16 @@ or the task frame's position at the logged q_d and q where x_d or x is not
 logged (joint-space runs). The HTML
 holds Meshcat's viewer and the recording, so it plays offline in a browser.
 
-One Meshcat server per process (:func:`meshcat`), on localhost only; each
-replay clears it first.
+Meshcat listens on localhost only. On the main thread the replays use this
+process's one Meshcat (:func:`meshcat`, also the live view of
+``dynmod reproduce --meshcat``), cleared first; elsewhere (a Dask worker runs
+its tasks on a worker thread) each replay has its own, destroyed on that
+thread before it returns: Drake's Meshcat must be destroyed on the thread
+that made it, and a process-wide one made on a worker thread aborts the
+process when the interpreter destroys it at exit.
 """
+import gc
+import threading
 import time
 from pathlib import Path
 
@@ -72,6 +79,21 @@ def write_replay(scn, log, outdir):
     ``log`` and return what it holds: {"file", "frames", "fps", "bytes",
     "seconds"} (the wall time to build it). A diverged run is replayed up to
     its last finite state."""
+    if threading.current_thread() is threading.main_thread():
+        mc = meshcat()
+        mc.Delete()
+        mc.DeleteRecording()
+        return _write_replay(scn, log, outdir, mc)
+    from pydrake.geometry import Meshcat, MeshcatParams
+    mc = Meshcat(MeshcatParams(host="localhost"))
+    try:
+        return _write_replay(scn, log, outdir, mc)
+    finally:
+        del mc          # the last reference: this Meshcat is destroyed here, on its own thread
+        gc.collect()    # and so is anything a reference cycle kept
+
+
+def _write_replay(scn, log, outdir, mc):
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
@@ -84,10 +106,6 @@ def write_replay(scn, log, outdir):
     bad = ~np.all(np.isfinite(state), axis=1)
     t = np.asarray(log["t"])[:np.argmax(bad) if bad.any() else len(state)]   # up to the first non-finite state
     fps, times, rows = _sample(t, MAX_FRAMES)
-    mc = meshcat()
-    mc.Delete()
-    mc.DeleteRecording()
-
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     add_model(plant, scn.robot.model, held_joints=scn.robot.held_joints or None)

@@ -29,7 +29,7 @@ from ..models import PlantKinematics, load_plant
 from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_check, sampled_data_check
 from .regressors import DynamicRegressor
 from .schedule import SampledBlock, TickSchedule
-from .trajectories import DesiredTrajectory, Sinusoid
+from .trajectories import Sinusoid, desired_source
 from ..validation import per_joint
 
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
@@ -196,7 +196,7 @@ class OuterLoopController(Diagram):
             if desired.size != m:
                 raise ValueError(f"the desired trajectory has {desired.size} coordinates, the controller "
                                  f"needs {m}")
-            desired = DesiredTrajectory(desired)
+            desired = desired_source(desired)
         if not isinstance(desired, System) or desired.num_output_ports() != 1:
             raise ValueError("desired must be a Sinusoid, a Drake system with one output port "
                              "[y_d; y_d'; y_d''], or None")

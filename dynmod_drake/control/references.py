@@ -46,29 +46,24 @@ class JointReference(LeafSystem):
         self._alpha_bar = float(alpha_bar)
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._desired = self.DeclareVectorInputPort("desired", 3 * n)
-        self.DeclareVectorOutputPort("q_r_dot", n, self._calc_q_r_dot)
-        self.DeclareVectorOutputPort("q_r_ddot", n, self._calc_q_r_ddot)
-        self.DeclareVectorOutputPort("q_d", n, self._calc_q_d)
-        self.DeclareVectorOutputPort("error", n, self._calc_error)
+        # the four outputs are computed together, once per new time or state (a
+        # tick evaluates two of them and a recorded sample the other two)
+        self._all = self.DeclareCacheEntry(
+            "reference", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(4 * n)), calc=self._calc),
+            prerequisites_of_calc={self._state.ticket(), self._desired.ticket()})
+        for i, name in enumerate(("q_r_dot", "q_r_ddot", "q_d", "error")):
+            sl = slice(i * n, (i + 1) * n)
+            self.DeclareVectorOutputPort(name, n, lambda c, o, sl=sl: o.SetFromVector(self._all.Eval(c)[sl]),
+                                         prerequisites_of_calc={self._all.ticket()})
 
-    def _sample(self, context):
-        qv = self._state.Eval(context)
-        return qv[: self.n], qv[self.n:], split_desired(self._desired.Eval(context), self.n)
-
-    def _calc_q_r_dot(self, context, out):
-        q, _, (q_d, q_d_dot, _) = self._sample(context)
-        out.SetFromVector(q_d_dot - self._alpha_bar * (q - q_d))            # eq. (60)
-
-    def _calc_q_r_ddot(self, context, out):
-        _, v, (_, q_d_dot, q_d_ddot) = self._sample(context)
-        out.SetFromVector(q_d_ddot - self._alpha_bar * (v - q_d_dot))       # d/dt of eq. (60)
-
-    def _calc_q_d(self, context, out):
-        out.SetFromVector(self._desired.Eval(context)[: self.n])
-
-    def _calc_error(self, context, out):
-        q, _, (q_d, _, _) = self._sample(context)
-        out.SetFromVector(q - q_d)
+    def _calc(self, context, value):
+        n = self.n
+        qv, desired = self._state.Eval(context), self._desired.Eval(context)
+        q, v = qv[:n], qv[n:]
+        q_d, q_d_dot, q_d_ddot = split_desired(desired, n)
+        value.set_value(np.concatenate([q_d_dot - self._alpha_bar * (q - q_d),        # eq. (60)
+                                        q_d_ddot - self._alpha_bar * (v - q_d_dot),   # its derivative
+                                        q_d, q - q_d]))
 
 
 # ---------------------------------------------------------------------------

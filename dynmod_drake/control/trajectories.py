@@ -3,7 +3,8 @@ from dataclasses import dataclass, field
 from typing import List
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import Trajectory
 
 
 @dataclass
@@ -51,32 +52,79 @@ class Sinusoid:
         return b + a * sin, a * w * np.cos(arg), -(a * w * w) * sin
 
 
-class DesiredTrajectory(LeafSystem):
-    """A Sinusoid as a Drake source: output ``desired`` = [y_d; y_d'; y_d'']
-    (3 m entries, the layout of ``TrajectorySource(trajectory,
-    output_derivative_order=2)``, which can take its place).
+class SinusoidTrajectory(Trajectory):
+    """A Sinusoid as a Drake ``Trajectory`` (a column of m rows), with its
+    derivatives of every order (``MakeDerivative``): order 0 is
+    bias + amplitude sin(omega t + phase), order 1 amplitude omega cos(...),
+    order 2 -amplitude omega^2 sin(...), evaluated exactly as
+    ``Sinusoid.__call__`` (the same floating-point operations). Defined for
+    all t."""
+
+    def __init__(self, sinusoid, order=0):
+        Trajectory.__init__(self)
+        if isinstance(sinusoid, Sinusoid):
+            b, a, ph = sinusoid._arrays()
+            sinusoid = (b, a, ph, float(sinusoid.omega))
+        self._args = sinusoid
+        b, a, ph, w = sinusoid
+        if order > 2:      # the derivatives cycle with period 4: sin, cos, -sin, -cos
+            raise NotImplementedError("SinusoidTrajectory has derivatives up to order 2")
+        self._order = order
+        self._b, self._ph, self._w = b, ph, w
+        self._c = {0: a, 1: a * w, 2: -(a * w * w)}[order]
+
+    def do_rows(self):
+        return self._b.size
+
+    def do_cols(self):
+        return 1
+
+    def do_start_time(self):
+        return -np.inf
+
+    def do_end_time(self):
+        return np.inf
+
+    def DoHasDerivative(self):
+        return True
+
+    def DoMakeDerivative(self, derivative_order):
+        return SinusoidTrajectory(self._args, self._order + derivative_order)
+
+    def do_Clone(self):
+        return SinusoidTrajectory(self._args, self._order)
+
+    def __deepcopy__(self, memo):     # Clone() of a Python Trajectory goes through deepcopy
+        return self.do_Clone()
+
+    def do_value(self, t):
+        arg = self._w * t + self._ph
+        if self._order == 0:
+            value = self._b + self._c * np.sin(arg)
+        elif self._order == 1:
+            value = self._c * np.cos(arg)
+        else:
+            value = self._c * np.sin(arg)
+        return value.reshape(-1, 1)
+
+
+def desired_source(sinusoid):
+    """A Sinusoid as a Drake source: ``TrajectorySource(SinusoidTrajectory,
+    output_derivative_order=2)``, one output [y_d; y_d'; y_d''] (3 m
+    entries). A C++ leaf, because every leaf of a Diagram costs time at
+    each integrator step whether or not it is evaluated, a Python leaf
+    about twice a C++ one (``dynmod bench``: ``python_leaf_us_per_step``,
+    ``cpp_leaf_us_per_step``); the trajectory's Python values are computed
+    only when the output is evaluated (the controller's ticks and the
+    recorder's samples).
 
     .. pydrake_system::
 
-        name: DesiredTrajectory
+        name: TrajectorySource
         output_ports:
-        - desired
+        - y0
     """
-
-    def __init__(self, sinusoid):
-        super().__init__()
-        b, a, ph = sinusoid._arrays()
-        self.size = b.size
-        w = float(sinusoid.omega)
-        self._b, self._a, self._ph, self._w = b, a, ph, w
-        self._a_w, self._a_ww = a * w, a * w * w
-        self.DeclareVectorOutputPort("desired", 3 * b.size, self._calc,
-                                     prerequisites_of_calc={self.time_ticket()})
-
-    def _calc(self, context, out):
-        arg = self._w * context.get_time() + self._ph
-        sin = np.sin(arg)
-        out.SetFromVector(np.concatenate([self._b + self._a * sin, self._a_w * np.cos(arg), -self._a_ww * sin]))
+    return TrajectorySource(SinusoidTrajectory(sinusoid), output_derivative_order=2)
 
 
 def split_desired(value, m):
