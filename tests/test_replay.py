@@ -156,3 +156,32 @@ print("written")
     assert done.returncode == 0 and "written" in done.stdout, done.stderr[-2000:]
     assert "terminate called" not in done.stderr
     assert (tmp_path / "replay.html").is_file()
+
+
+def test_the_live_view_poses_the_robot_at_recorded_states_while_it_runs():
+    """``--meshcat``: the robot moves on the process's Meshcat during the run,
+    throttled to the view's rate in wall-clock time."""
+    import time as _time
+
+    from dynmod_drake.harness.runner import run
+    scn = variants(load_scenario(experiment_files()["joint_direct"]))["joint_direct_kinematic"]
+    scn.duration = 1.0
+    view = replay.LiveView(scn, rate=1000.0)
+    poses = []
+    shown = view.__call__
+
+    def spy(t, samples):
+        before = view.frames
+        shown(t, samples)
+        if view.frames > before:
+            poses.append(view._plant.GetPositions(view._plant_context).copy())
+    start = _time.perf_counter()
+    result = run(scn, on_sample=spy)
+    wall = _time.perf_counter() - start
+    states = np.asarray(result.log["state"])[:, :3]
+    assert 2 <= view.frames <= wall * 1000.0 + 1
+    assert all(np.min(np.abs(states - p).max(axis=1)) == 0.0 for p in poses)   # each a recorded q
+    assert replay.meshcat().HasPath("/drake/visualizer")
+    slow = replay.LiveView(scn, rate=1e-3)                     # at most one frame in 1000 s
+    run(scn, on_sample=slow)
+    assert slow.frames == 1

@@ -134,10 +134,11 @@ def _resolve(names):
     return list(plan.items())
 
 
-def _run_one(path, run_name, out, duration, expected_hash=None):
+def _run_one(path, run_name, out, duration, expected_hash=None, live=False):
     """Task: run one variant, write its plots, log and metrics
     (``out/NAME/metrics.json``, with its configuration hash), return its
-    metrics and log."""
+    metrics and log. ``live``: show the robot moving on this process's
+    Meshcat during the run (``--meshcat``)."""
     from .plotting import plot_run
     from ..harness.runner import run
     scn = variants(load_scenario(path))[run_name]
@@ -147,7 +148,11 @@ def _run_one(path, run_name, out, duration, expected_hash=None):
     if expected_hash is not None and digest != expected_hash:
         raise RuntimeError(f"{path} changed since the command started (its run {run_name} is another "
                            "configuration now)")
-    result = run(scn)
+    if live:
+        from .replay import LiveView
+        result = run(scn, on_sample=LiveView(scn))
+    else:
+        result = run(scn)
     outdir = Path(out) / run_name
     outdir.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(outdir / "log.npz", **result.log)
@@ -178,11 +183,11 @@ def _run_line(result):
     return line
 
 
-def _run_task(path, scn, run_name, out, duration):
+def _run_task(path, scn, run_name, out, duration, live=False):
     run = variants(scn)[run_name]
     if duration is not None:
         run.duration = duration
-    return Task(run_name, _run_one, (str(path), run_name, str(out), duration, config_hash(run)),
+    return Task(run_name, _run_one, (str(path), run_name, str(out), duration, config_hash(run), live),
                 cost=scenario_cost(run), line=_run_line)
 
 
@@ -254,7 +259,8 @@ def cmd_reproduce(args):
     tasks, experiments = [], []
     for path, runs in plan:
         scn = load_scenario(path)
-        tasks += [_run_task(path, scn, run_name, out, args.duration) for run_name in runs or default_runs(scn)]
+        tasks += [_run_task(path, scn, run_name, out, args.duration, live=args.meshcat)
+                  for run_name in runs or default_runs(scn)]
         experiments.append((path, scn))
     check_reuse(out, tasks, args.force)
     # the whole job: the UR10 robustness pairs belong to the report too, on the same workers
@@ -262,8 +268,8 @@ def cmd_reproduce(args):
     workers = args.jobs
     if args.meshcat:
         from .replay import meshcat
-        print(f"Meshcat: {meshcat().web_url()} (shows each run's replay when it is written; "
-              "the runs go one at a time in this process)", flush=True)
+        print(f"Meshcat: {meshcat().web_url()} (shows each run's robot moving while it is simulated, "
+              "then its replay; the runs go one at a time in this process)", flush=True)
         workers = 1
     try:
         done = run_tasks(tasks + pairs, workers=workers, scheduler=None if args.meshcat else args.scheduler,
@@ -505,7 +511,9 @@ def main(argv=None):
     rep.add_argument("--no-robustness", action="store_true",
                      help="skip the UR10 robustness pairs (run by default with all experiments)")
     rep.add_argument("--meshcat", action="store_true",
-                     help="serve a live Meshcat on localhost during the runs (one at a time) and print its URL")
+                     help="serve a live Meshcat on localhost and print its URL: each run's robot moves there while "
+                          "it is simulated (as fast as it is computed), then its replay is loaded; the runs "
+                          "go one at a time in this process")
     rep.set_defaults(func=cmd_reproduce)
     rob = sub.add_parser("robustness", help="UR10: proposed vs kinematic over hidden vendor gains and jitter")
     rob.add_argument("--out", default="results", help="output folder (default: results/)")

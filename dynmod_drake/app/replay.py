@@ -93,28 +93,65 @@ def write_replay(scn, log, outdir):
         gc.collect()    # and so is anything a reference cycle kept
 
 
-def _write_replay(scn, log, outdir, mc):
+def _viewer(scn, mc, publish_period):
+    """The scenario's robot (its model file's visual geometry) on Meshcat
+    ``mc``: (diagram, plant, root context, plant context, visualizer)."""
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from ..models import PlantKinematics
     from ..models import add_model
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_model(plant, scn.robot.model, held_joints=scn.robot.held_joints or None)
+    plant.Finalize()
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, mc,
+                                                MeshcatVisualizerParams(publish_period=publish_period))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    return diagram, plant, context, plant.GetMyMutableContextFromRoot(context), visualizer
+
+
+class LiveView:
+    """The robot of a run moving on this process's Meshcat while it is
+    simulated (``dynmod reproduce --meshcat``): an ``on_sample`` callback of
+    :func:`dynmod_drake.harness.runner.run` that poses the robot at the
+    recorded q, at most ``rate`` times per wall-clock second (the simulation
+    is not slowed to real time: the motion is shown as fast as it is
+    computed; the replay written after the run plays it at its own pace)."""
+
+    def __init__(self, scn, rate=30.0):
+        mc = meshcat()
+        mc.Delete()
+        mc.DeleteRecording()
+        self._diagram, self._plant, self._context, self._plant_context, _ = _viewer(scn, mc, 1.0 / rate)
+        self._nq = self._plant.num_positions()
+        self._interval, self._last = 1.0 / rate, -np.inf
+        self.frames = 0
+
+    def __call__(self, t, samples):
+        now = time.perf_counter()
+        if now - self._last < self._interval:
+            return
+        q = np.asarray(samples["state"])[:self._nq]
+        if not np.all(np.isfinite(q)):
+            return
+        self._last = now
+        self._context.SetTime(t)
+        self._plant.SetPositions(self._plant_context, q)
+        self._diagram.ForcedPublish(self._context)
+        self.frames += 1
+
+
+def _write_replay(scn, log, outdir, mc):
+    from ..models import PlantKinematics
 
     start = time.perf_counter()
     state = np.asarray(log["state"])
     bad = ~np.all(np.isfinite(state), axis=1)
     t = np.asarray(log["t"])[:np.argmax(bad) if bad.any() else len(state)]   # up to the first non-finite state
     fps, times, rows = _sample(t, MAX_FRAMES)
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    add_model(plant, scn.robot.model, held_joints=scn.robot.held_joints or None)
-    plant.Finalize()
-    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, mc,
-                                                MeshcatVisualizerParams(publish_period=1 / fps))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
+    diagram, plant, context, plant_context, visualizer = _viewer(scn, mc, 1 / fps)
     nq = plant.num_positions()
 
     visualizer.StartRecording(set_transforms_while_recording=True)

@@ -94,6 +94,12 @@ class Recorder:
         if norm > self._limit:
             raise DivergedError(t, f"|error| = {norm:.3g} > limit {self._limit:g}")
 
+    def latest(self, root_context):
+        """{name: the last sample} of ``root_context`` (the values of the
+        last :meth:`sample`)."""
+        record = self._record(root_context)
+        return {name: rows[-1] for name, rows in record.samples.items()}
+
     def log(self, root_context):
         """The signals recorded in ``root_context`` as arrays (one row per
         sample) and "t"."""
@@ -110,12 +116,14 @@ class Recorder:
         return out
 
 
-def advance(simulator, recorder, t_final):
+def advance(simulator, recorder, t_final, on_sample=None):
     """Advance ``simulator`` to ``t_final``, sampling ``recorder`` at every
     t_k = k * period in [current time, t_final] (the first sample at the
-    current time if it is a sample time and not yet recorded). Raises the
-    DivergedError of a block or of the recorder (the samples up to it are
-    kept), and ValueError for a t_final before the current time."""
+    current time if it is a sample time and not yet recorded); after each
+    sample ``on_sample(t_k, recorder.latest(context))`` if given (e.g. a live
+    view). Raises the DivergedError of a block or of the recorder (the
+    samples up to it are kept), and ValueError for a t_final before the
+    current time."""
     context = simulator.get_context()
     if t_final < context.get_time():
         raise ValueError(f"cannot advance backwards: t_final = {t_final} < current time "
@@ -130,6 +138,8 @@ def advance(simulator, recorder, t_final):
         if k * T > context.get_time():
             simulator.AdvanceTo(k * T)
         recorder.sample(context)
+        if on_sample is not None:
+            on_sample(context.get_time(), recorder.latest(context))
         k += 1
     if context.get_time() < t_final:
         simulator.AdvanceTo(t_final)

@@ -43,16 +43,17 @@ def make_simulator(scn, built):
     return sim
 
 
-def simulate(sim, built, duration, scn=None):
+def simulate(sim, built, duration, scn=None, on_sample=None):
     """Advance a built scenario's simulator to ``duration`` while its
     recorder samples the logged signals (raises DivergedError on divergence;
-    the samples up to it are kept). With ``scn`` and a payload fault, the
-    payload is added at ``faults.payload_time``."""
+    the samples up to it are kept), calling ``on_sample(t, samples)`` after
+    each sample if given (``recording.advance``). With ``scn`` and a payload
+    fault, the payload is added at ``faults.payload_time``."""
     f = scn.faults if scn is not None else None
     if f is not None and f.payload_mass and f.payload_time < duration:
-        advance(sim, built.recorder, max(f.payload_time, sim.get_context().get_time()))
+        advance(sim, built.recorder, max(f.payload_time, sim.get_context().get_time()), on_sample)
         apply_payload(scn, built, sim.get_mutable_context())
-    advance(sim, built.recorder, duration)
+    advance(sim, built.recorder, duration, on_sample)
 
 
 def true_error(scn, log):
@@ -70,13 +71,14 @@ def collect_logs(built, sim):
     return built.recorder.log(sim.get_context())
 
 
-def run(scn):
-    """Simulate a scenario for ``scn.duration`` seconds and return a RunResult.
+def run(scn, on_sample=None):
+    """Simulate a scenario for ``scn.duration`` seconds and return a RunResult
+    (``on_sample``: see :func:`simulate`).
     Warnings raised while building or simulating (e.g. a violated sampled-data
     condition) are recorded in the metrics, not raised."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = _run(scn)
+        result = _run(scn, on_sample)
     result.metrics["warnings"] = sorted({str(w.message) for w in caught})
     return result
 
@@ -133,13 +135,13 @@ def _flag_physics(scn, plant, period, log, metrics, units):
                           "controller, limit the tracking")
 
 
-def _run(scn):
+def _run(scn, on_sample=None):
     built = build(scn)
     sim = make_simulator(scn, built)
     diverged, diverged_at, reason = False, None, ""
     start = time.perf_counter()
     try:
-        simulate(sim, built, scn.duration, scn)
+        simulate(sim, built, scn.duration, scn, on_sample)
     except DivergedError as e:
         diverged, diverged_at, reason = True, e.time, e.reason
     except RuntimeError as e:           # e.g. a Drake integrator failure
