@@ -71,3 +71,40 @@ def test_a_stiff_flexible_run_and_the_450_s_ur10_runs_cost_the_most():
     assert set(top[:2]) == {"ur10_tracking_long_periodic", "ur10_tracking_kinematic_long_periodic"}
     assert {r for r in top[2:]} == {f"flexible_stiff{s}" for s in ("", "_kinematic", "_paper_gains",
                                                                      "_fast", "_robust")}
+
+
+CALLS = []
+
+
+def _counted(x):
+    CALLS.append(x)
+    if x == "stop":
+        raise KeyboardInterrupt
+    return {"x": x, "twice": 2 * x}
+
+
+def test_the_store_keeps_each_finished_task_and_a_resumed_run_takes_only_those_of_the_same_task(tmp_path):
+    tasks = [Task("a", _counted, (1,), cost=3.0), Task("b", _counted, (2,), cost=2.0)]
+    CALLS.clear()
+    done = engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)
+    assert [d.value for d in done] == [{"x": 1, "twice": 2}, {"x": 2, "twice": 4}] and CALLS == [1, 2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "b.json"]
+    # resumed: a is taken from the store; b's arguments changed (another digest), so it runs again
+    tasks[1] = Task("b", _counted, (5,), cost=2.0)
+    CALLS.clear()
+    again = engine.run_stored(tasks, tmp_path, resume=True, workers=1, lines=False, progress=False)
+    assert CALLS == [5] and [d.value["x"] for d in again] == [1, 5]
+    # without resume everything runs
+    CALLS.clear()
+    engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)
+    assert CALLS == [1, 5]
+
+
+def test_ctrl_c_in_a_stored_run_raises_interrupted_with_the_finished_tasks(tmp_path):
+    tasks = [Task("first", _counted, (1,), cost=3.0), Task("stop", _counted, ("stop",), cost=2.0),
+             Task("never", _counted, (3,), cost=1.0)]
+    CALLS.clear()
+    with pytest.raises(engine.Interrupted) as stop:
+        engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)
+    assert stop.value.total == 3 and [d.task.key for d in stop.value.done] == ["first"]
+    assert stop.value.done[0].value == {"x": 1, "twice": 2} and CALLS == [1, "stop"]

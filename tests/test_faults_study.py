@@ -86,3 +86,32 @@ def test_the_cli_runs_the_study_and_writes_the_report(tmp_path, monkeypatch, cap
     assert seen["jobs"] == 1 and seen["durations"] == {e: 2.0 for e in faults.EXPERIMENTS}
     assert "x, paper: highest level survived: f 1" in capsys.readouterr().out
     assert (tmp_path / "report.md").is_file()
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_resume_runs_only_the_rest(tmp_path, monkeypatch, capsys):
+    from dynmod_drake.app import cli
+    monkeypatch.setattr(faults, "fault_levels", lambda scn: {"drop_probability": [dict(drop_probability=0.5)]})
+    calls = []
+
+    def fake(experiment, controller, fields, duration):
+        calls.append((controller, bool(fields)))
+        if len(calls) == 3 and not calls_resumed:
+            raise KeyboardInterrupt
+        return {"diverged": False, "diverged_at": None, "late_rms": 1.0 + len(calls), "units": "deg",
+                "t": [0.0, 1.0], "e": [1.0, 0.5]}
+    calls_resumed = False
+    monkeypatch.setattr(faults, "_run", fake)
+    assert cli.main(["faults", "--out", str(tmp_path), "--jobs", "1", "--quick"]) == 130
+    err = capsys.readouterr().err
+    runs = tmp_path / "faults" / "runs"
+    assert (f"dynmod: interrupted; 2 of 18 runs finished and kept in {runs} "
+            f"({tmp_path / 'faults' / 'faults.csv'} written from them; run again with --resume to go on)") in err
+    table = faults._read(tmp_path)
+    assert len(table) == 18 and sum(r["error"] == faults.NOT_FINISHED for r in table) == 16
+    assert len(list(runs.glob("*.json"))) == 2
+    calls.clear()
+    calls_resumed = True
+    assert cli.main(["faults", "--out", str(tmp_path), "--jobs", "1", "--quick", "--resume"]) == 0
+    assert len(calls) == 16                       # the 2 kept runs were not run again
+    table = faults._read(tmp_path)
+    assert len(table) == 18 and not any(r["error"] for r in table)

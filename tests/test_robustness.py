@@ -85,3 +85,29 @@ def test_the_runs_of_the_pairs_are_tasks_and_a_failed_run_is_a_row_with_its_mess
     assert bad["rms_kinematic"] is None and bad["ratio"] is None and bad["ratio_eq45"] == 0.25
     assert bad["error"] == "kinematic: RuntimeError: boom"
     assert set(ok) <= set(FIELDS)
+
+
+def test_ctrl_c_writes_the_csv_from_the_finished_runs_and_resume_goes_on(tmp_path, monkeypatch, capsys):
+    from dynmod_drake.app import cli
+    from dynmod_drake.studies import robustness
+    calls = []
+
+    def fake(name, gains, jitter, seed, duration):
+        calls.append(name)
+        if len(calls) == 4 and not resumed:
+            raise KeyboardInterrupt
+        return {"rms": 0.01, "late": 0.01, "diverged": False}
+    resumed = False
+    monkeypatch.setattr(robustness, "_role", fake)
+    assert cli.main(["robustness", "--out", str(tmp_path), "--jobs", "1", "--robust-duration", "0"]) == 130
+    assert "dynmod: interrupted; 3 of 45 runs finished and kept in" in capsys.readouterr().err
+    with open(tmp_path / "ur10_robustness.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 15 and sum(robustness.NOT_FINISHED in r["error"] for r in rows) >= 14
+    calls.clear()
+    resumed = True
+    assert cli.main(["robustness", "--out", str(tmp_path), "--jobs", "1", "--robust-duration", "0",
+                     "--resume"]) == 0
+    assert len(calls) == 42
+    with open(tmp_path / "ur10_robustness.csv") as f:
+        assert not any(r["error"] for r in csv.DictReader(f))

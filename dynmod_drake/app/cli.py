@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..harness.engine import Task, default_workers, run_tasks, scenario_cost
+from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.scenarios import config_hash, default_runs, experiment_files, load_scenario, variants
 from ..validation import InputError
 
@@ -271,10 +271,18 @@ def cmd_reproduce(args):
         print(f"Meshcat: {meshcat().web_url()} (shows each run's robot moving while it is simulated, "
               "then its replay; the runs go one at a time in this process)", flush=True)
         workers = 1
+    keep_failure, pair_store = _keep_failure(out), TaskStore(out / robustness.RUNS_FOLDER)
+
+    def handle(d):          # each finished run is on disk as soon as it finishes
+        keep_failure(d)
+        if d.task.fn is not _run_one:
+            pair_store(d)
     try:
         done = run_tasks(tasks + pairs, workers=workers, scheduler=None if args.meshcat else args.scheduler,
-                         desc="reproduce", handle=_keep_failure(out))
+                         desc="reproduce", handle=handle)
     except KeyboardInterrupt:
+        if pairs:           # the CSV from the pairs' runs that finished (the others: not finished)
+            robustness.write_csv(out, robustness.rows([d for d in map(pair_store.load, pairs) if d]))
         metrics = rebuild_metrics(out)
         write_report(out, metrics, [scn for _, scn in experiments])
         kept = sum(stored_hash(out / t.key) == t.args[4] and (out / t.key / RUN_METRICS).is_file()
@@ -325,6 +333,14 @@ def _finish(failed, start_time):
     return 1 if failed else 0
 
 
+def _interrupted(stop, table, runs):
+    """Ctrl-C in a study: one line (how many runs were kept, where), exit code 130."""
+    kept = f"{len(stop.done)} of {stop.total} runs" if hasattr(stop, "done") else "the finished runs"
+    print(f"dynmod: interrupted; {kept} finished and kept in {runs} ({table} written from them; "
+          "run again with --resume to go on)", file=sys.stderr)
+    return 130
+
+
 def _print_robustness(rows):
     from ..studies.robustness import summary
     print("UR10 robustness, proposed against q_r = q(0) + int q_r*':", summary(rows))
@@ -339,8 +355,12 @@ def cmd_robustness(args):
     from ..studies.robustness import run_robustness
     start_time = time.perf_counter()
     out = writable_dir(args.out)
-    rows = run_robustness(out, jobs=args.jobs, scheduler=args.scheduler,
-                          robust_duration=args.robust_duration or None)
+    from ..studies.robustness import RUNS_FOLDER
+    try:
+        rows = run_robustness(out, jobs=args.jobs, scheduler=args.scheduler,
+                              robust_duration=args.robust_duration or None, resume=args.resume)
+    except KeyboardInterrupt as stop:
+        return _interrupted(stop, out / "ur10_robustness.csv", out / RUNS_FOLDER)
     _print_robustness(rows)
     metrics_file = out / "metrics.json"
     metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
@@ -353,9 +373,13 @@ def cmd_faults(args):
     from .report import write_report
     from ..studies import faults
     start_time = time.perf_counter()
-    out = Path(args.out)
+    out = writable_dir(args.out)
     durations = {name: 2.0 for name in faults.EXPERIMENTS} if args.quick else None
-    table = faults.run_faults(out, jobs=args.jobs, scheduler=args.scheduler, durations=durations)
+    try:
+        table = faults.run_faults(out, jobs=args.jobs, scheduler=args.scheduler, durations=durations,
+                                  resume=args.resume)
+    except KeyboardInterrupt as stop:
+        return _interrupted(stop, out / faults.FOLDER / faults.CSV, out / faults.FOLDER / faults.RUNS_FOLDER)
     for (experiment, controller), levels in sorted(faults.survived(table).items()):
         print(f"{experiment}, {controller}: highest level survived: "
               + ", ".join(f"{f} {lv}" for f, lv in levels.items()))
@@ -521,11 +545,15 @@ def main(argv=None):
     rob.add_argument("--robust-duration", type=lambda t: _seconds(t, zero=True), default=120.0,
                      help="seconds of the robust-law pairs (RMS over the second half; 0: skip them; "
                           "default 120: the UR10's adaptation needs about a minute to act)")
+    rob.add_argument("--resume", action="store_true",
+                     help="take the runs already finished in DIR/ur10_robustness_runs (same configuration)")
     rob.set_defaults(func=cmd_robustness)
     flt = sub.add_parser("faults", help="every fault at three levels: proposed (paper, robust law) vs kinematic")
     flt.add_argument("--out", default="results", help="output folder (default: results/; writes DIR/faults/)")
     _add_engine_options(flt, "--jobs")
     flt.add_argument("--quick", action="store_true", help="2 s runs (a check that it works, not a result)")
+    flt.add_argument("--resume", action="store_true",
+                     help="take the runs already finished in DIR/faults/runs (same configuration)")
     flt.set_defaults(func=cmd_faults)
     bench = sub.add_parser("bench", help="performance benchmark (ratios measured in one run)")
     bench.add_argument("--out", default="bench.json", help="JSON output file (default bench.json)")

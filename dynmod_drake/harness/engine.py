@@ -20,6 +20,8 @@ task that raises (or whose worker is lost) is a :class:`Done` with ``error``
 set to its message, never an exception of the command.
 """
 import contextlib
+import hashlib
+import json
 import math
 import os
 import sys
@@ -184,6 +186,78 @@ def start(workers=None, scheduler=None, *, in_process=None):
                       scheduler_kwargs={"dashboard": False, "dashboard_address": LOOPBACK_ANY_PORT},
                       silence_logs=40) as cluster, Client(cluster) as client:
         yield Engine(client)
+
+
+class TaskStore:
+    """Each finished task on disk, ``folder/KEY.json`` = its value (JSON),
+    error, wall time and a digest of the task (its function and arguments),
+    written as it finishes: a study that is interrupted or fails late keeps
+    every finished task, and a rerun may take them instead of running them
+    again (:func:`run_stored`). A stored task whose digest differs (another
+    configuration under the same key) is not taken."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+
+    @staticmethod
+    def digest(task):
+        text = json.dumps([task.fn.__module__, task.fn.__qualname__, task.args], default=repr, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def _path(self, task):
+        return self.folder / f"{task.key}.json"
+
+    def __call__(self, done):
+        """Store one Done (the engine's ``handle``)."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self._path(done.task)
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps({"digest": self.digest(done.task), "value": done.value,
+                                   "error": done.error, "wall_seconds": done.wall_seconds}))
+        tmp.replace(path)            # a file is whole or absent, also if the command is killed
+
+    def load(self, task):
+        """The stored Done of ``task`` (None if absent, unreadable or of another digest)."""
+        try:
+            stored = json.loads(self._path(task).read_text())
+        except (OSError, ValueError):
+            return None
+        if stored.get("digest") != self.digest(task):
+            return None
+        return Done(task, stored["value"], stored["error"], stored["wall_seconds"])
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_stored`: ``done`` holds the tasks that had
+    finished (from the store), ``total`` the number of tasks."""
+
+    def __init__(self, done, total):
+        super().__init__(f"{len(done)} of {total} tasks finished")
+        self.done, self.total = done, total
+
+
+def run_stored(tasks, folder, *, resume=False, **kwargs):
+    """:func:`run_tasks` with every finished task stored in a
+    :class:`TaskStore` at ``folder``; with ``resume``, the tasks stored there
+    with the same digest and no error are taken instead of run. Returns the
+    Done in the order of ``tasks``; Ctrl-C raises :class:`Interrupted` with
+    the finished ones."""
+    tasks = list(tasks)
+    store = TaskStore(folder)
+    kept = {}
+    if resume:
+        for t in tasks:
+            d = store.load(t)
+            if d is not None and not d.error:
+                kept[t.key] = d
+    todo = [t for t in tasks if t.key not in kept]
+    try:
+        done = run_tasks(todo, handle=store, **kwargs) if todo else []
+    except KeyboardInterrupt:
+        finished = [d for d in (store.load(t) for t in tasks) if d is not None]
+        raise Interrupted(finished, len(tasks)) from None
+    by_key = {**kept, **{d.task.key: d for d in done}}
+    return [by_key[t.key] for t in tasks]
 
 
 def run_tasks(tasks, *, workers=None, scheduler=None, **kwargs):

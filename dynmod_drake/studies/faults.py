@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..harness.engine import Task, run_tasks, scenario_cost
+from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.metrics import fmt_number
 from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, load_scenario, variants
 
@@ -38,6 +38,8 @@ CONTROLLERS = {"paper": "", "robust": "_robust", "kinematic": "_kinematic"}   # 
 SEED = 1
 FOLDER = "faults"
 CSV = "faults.csv"
+RUNS_FOLDER = "runs"      # each finished run (harness.engine.TaskStore), in FOLDER
+NOT_FINISHED = "not finished (interrupted)"
 FIELDS = ("experiment", "fault", "level", "setting", "controller", "diverged", "diverged_at", "late_rms",
           "units", "ratio_to_kinematic", "error")
 TASK_ONLY = ("task_noise", "task_delay")
@@ -147,22 +149,23 @@ def tasks(experiments=EXPERIMENTS, durations=None):
 
 def rows(done, experiments=EXPERIMENTS, durations=None):
     """The table's rows (one per experiment, fault, level and controller)
-    from the engine's Done of :func:`tasks`, and the traces by key."""
+    from the engine's Done of :func:`tasks`, and the traces by key (a run
+    not in ``done``, e.g. after Ctrl-C: no numbers, error NOT_FINISHED)."""
     durations = {**DURATIONS, **(durations or {})}
     by_key = {d.task.key: d for d in done}
     out, traces = [], {}
     for experiment, fault, level, fields in _cases(experiments, durations):
-        values = {c: by_key[_key(experiment, fault, level, c)] for c in CONTROLLERS}
-        kin = values["kinematic"].value
+        values = {c: by_key.get(_key(experiment, fault, level, c)) for c in CONTROLLERS}
+        kin = values["kinematic"].value if values["kinematic"] is not None else None
         for controller, d in values.items():
-            v = d.value or {}
+            v = (d.value if d is not None else None) or {}
             late = v.get("late_rms")
             ratio = (late / kin["late_rms"] if late is not None and kin and kin.get("late_rms") else None)
             out.append({"experiment": experiment, "fault": fault, "level": level, "setting": setting(fields),
                         "controller": controller, "diverged": v.get("diverged"),
                         "diverged_at": v.get("diverged_at"), "late_rms": late, "units": v.get("units"),
                         "ratio_to_kinematic": ratio if controller != "kinematic" else None,
-                        "error": d.error})
+                        "error": d.error if d is not None else NOT_FINISHED})
             if v:
                 traces[(experiment, fault, level, controller)] = (v["t"], v["e"])
     return out, traces
@@ -199,11 +202,12 @@ def plot_fault(path, fault, table, traces):
         finite = [r["late_rms"] for r in mine if r["late_rms"]]
         top = 2.0 * max(finite) if finite else 1.0
         for controller, color in COLORS.items():
-            pts = sorted((r["level"], r["late_rms"]) for r in mine if r["controller"] == controller)
-            ok = [(lv, v) for lv, v in pts if v is not None]
+            pts = sorted((r["level"], r["late_rms"], bool(r["diverged"])) for r in mine
+                         if r["controller"] == controller)
+            ok = [(lv, v) for lv, v, _ in pts if v is not None]
             if ok:
                 ax.plot(*zip(*ok), "o-", color=color, label=controller)
-            bad = [lv for lv, v in pts if v is None]
+            bad = [lv for lv, v, diverged in pts if v is None and diverged]   # not finished: nothing drawn
             if bad:     # side by side, so that one controller's cross does not hide another's
                 shift = 0.08 * (list(COLORS).index(controller) - 1)
                 ax.plot([lv + shift for lv in bad], [top] * len(bad), "x", color=color, markersize=10)
@@ -217,7 +221,8 @@ def plot_fault(path, fault, table, traces):
         ax.set_title(experiment, fontsize=9)
         ax.set_xlabel("level (0: no fault)\n" + "\n".join(f"{i + 1}: {s}" for i, s in enumerate(settings)),
                       fontsize=7)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
         peaks = [max(tr[1]) for c in COLORS for tr in [traces.get((experiment, fault, 3, c))] if tr and tr[1]]
         if peaks and np.isfinite(max(peaks)) and max(peaks) > 0:
             ax_t.set_ylim(bottom=1e-4 * max(peaks))
@@ -229,10 +234,20 @@ def plot_fault(path, fault, table, traces):
     plt.close(fig)
 
 
-def run_faults(out, *, jobs=None, scheduler=None, experiments=EXPERIMENTS, durations=None, progress=True):
-    """Run the study on the engine, write the table and the figures, return the rows."""
-    done = run_tasks(tasks(experiments, durations), workers=jobs, scheduler=scheduler, progress=progress,
-                     desc="faults")
+def run_faults(out, *, jobs=None, scheduler=None, experiments=EXPERIMENTS, durations=None, progress=True,
+               resume=False):
+    """Run the study on the engine, write the table and the figures, return
+    the rows. Every finished run is stored as it finishes in
+    ``out/FOLDER/RUNS_FOLDER`` (``resume``: take the stored runs of the same
+    configuration instead of running them again); on Ctrl-C the table and
+    figures are written from the finished runs and the engine's
+    ``Interrupted`` raised again."""
+    try:
+        done = run_stored(tasks(experiments, durations), Path(out) / FOLDER / RUNS_FOLDER, resume=resume,
+                          workers=jobs, scheduler=scheduler, progress=progress, desc="faults")
+    except Interrupted as stop:
+        write(out, *rows(stop.done, experiments, durations))
+        raise
     table, traces = rows(done, experiments, durations)
     write(out, table, traces)
     return table

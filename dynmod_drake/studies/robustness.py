@@ -18,12 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..harness.engine import Task, run_tasks, scenario_cost
+from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.metrics import fmt_number
 from ..harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
 JITTERS = (0.0, 0.1, 0.2)
+RUNS_FOLDER = "ur10_robustness_runs"     # each finished run (harness.engine.TaskStore)
+NOT_FINISHED = "not finished (interrupted)"
 FIELDS = ("gain_set", "K_D_scale", "K_P_scale", "K_I_scale", "jitter", "rms_proposed", "rms_kinematic",
           "ratio", "diverged_proposed", "diverged_kinematic", "rms_kinematic_eq45", "ratio_eq45",
           "diverged_kinematic_eq45", "robust_duration", "rms_robust_late", "rms_kinematic_late",
@@ -116,7 +118,8 @@ def _ratio(p, k):
 
 def rows(done, *, count=5, jitters=JITTERS, robust_duration=None):
     """The CSV rows (one a pair) from the :class:`~dynmod_drake.harness.engine.Done`
-    of :func:`tasks` (a failed run: its numbers None, its message in ``error``)."""
+    of :func:`tasks` (a failed run: its numbers None, its message in
+    ``error``; a run not in ``done``, e.g. after Ctrl-C: NOT_FINISHED)."""
     by_key = {d.task.key: d for d in done}
     out = []
     for index, (kd, kp, ki) in enumerate(gain_sets(count)):
@@ -124,11 +127,13 @@ def rows(done, *, count=5, jitters=JITTERS, robust_duration=None):
             row = {"gain_set": index, "K_D_scale": kd, "K_P_scale": kp, "K_I_scale": ki, "jitter": jitter}
             errors = []
             for role, _, _, value in _roles(robust_duration):
-                d = by_key[_key(index, jitter, role)]
-                v = d.value or {value: None, "diverged": None}
+                d = by_key.get(_key(index, jitter, role))
+                v = (d.value if d is not None else None) or {value: None, "diverged": None}
                 row["rms_robust_late" if role == "robust" else f"rms_{role}"] = v[value]
                 row[f"diverged_{role}"] = v["diverged"]
-                if d.error:
+                if d is None:
+                    errors.append(f"{role}: {NOT_FINISHED}")
+                elif d.error:
                     errors.append(f"{role}: {d.error}")
             row["error"] = "; ".join(errors)
             row["ratio"] = _ratio(row["rms_proposed"], row["rms_kinematic"])
@@ -150,13 +155,22 @@ def write_csv(out, rows):
 
 
 def run_robustness(out, *, jobs=None, scheduler=None, count=5, jitters=JITTERS, robust_duration=None,
-                   progress=True):
+                   progress=True, resume=False):
     """Run the pairs on the engine (``jobs`` workers, default one per core, or
     the Dask scheduler at ``scheduler``; with ``robust_duration``: also the
     robust law against the kinematic controller over that many seconds),
-    write ``out/ur10_robustness.csv`` and return the rows."""
+    write ``out/ur10_robustness.csv`` and return the rows. Every finished run
+    is stored as it finishes in ``out/RUNS_FOLDER`` (``resume``: take the
+    stored runs of the same configuration instead of running them again); on
+    Ctrl-C the CSV is written from the finished runs and the engine's
+    ``Interrupted`` raised again."""
     kw = dict(count=count, jitters=jitters, robust_duration=robust_duration)
-    done = run_tasks(tasks(**kw), workers=jobs, scheduler=scheduler, progress=progress, desc="robustness")
+    try:
+        done = run_stored(tasks(**kw), Path(out) / RUNS_FOLDER, resume=resume, workers=jobs,
+                          scheduler=scheduler, progress=progress, desc="robustness")
+    except Interrupted as stop:
+        write_csv(out, rows(stop.done, **kw))
+        raise
     result = rows(done, **kw)
     write_csv(out, result)
     return result
