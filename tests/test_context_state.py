@@ -108,6 +108,20 @@ def test_jitter_seed_per_context():
     _assert_same(logs[1], _run(other, built2, runner.make_simulator(other, built2)))
 
 
+def test_missed_tick_seed_per_context():
+    scn = _scenario("joint_direct.yaml", "joint_direct", 1.0)
+    scn.faults.missed_tick_probability, scn.faults.seed = 0.3, 4
+    built = runner.build(scn)
+    sims = [runner.make_simulator(scn, built) for _ in range(2)]
+    built.controller.set_missed_seed(sims[1].get_mutable_context(), 5)
+    logs = [_run(scn, built, sim) for sim in sims]
+    assert not np.array_equal(logs[0]["q_c"], logs[1]["q_c"])
+    other = _scenario("joint_direct.yaml", "joint_direct", 1.0)
+    other.faults.missed_tick_probability, other.faults.seed = 0.3, 5
+    built2 = runner.build(other)
+    _assert_same(logs[1], _run(other, built2, runner.make_simulator(other, built2)))
+
+
 def _monte_carlo_diagram():
     """joint_direct with a jittered outer loop; the jitter seed from a
     RandomSource and q0 from the plant's random joint distributions: both

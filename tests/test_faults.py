@@ -161,6 +161,29 @@ def test_missed_ticks_skip_exactly_the_drawn_ticks(jitter):
     assert hand < ticks
 
 
+@pytest.mark.parametrize("jitter", [0.0, 0.1])
+def test_the_missed_tick_seed_is_in_the_context_so_one_block_serves_several_seeds(jitter):
+    schedule = TickSchedule(period=0.01, jitter=jitter, seed=2, missed_probability=0.3, missed_seed=5)
+    block = _Counter(schedule)
+    until = 0.995
+    ticks = len(schedule.times(until - 1e-6))
+    counts = []
+    for seed in (5, 11):
+        sim = Simulator(block)
+        if seed != 5:
+            block.set_missed_seed(sim.get_mutable_context(), seed)
+        sim.Initialize()
+        sim.AdvanceTo(until)
+        hand = sum(1 for j in range(ticks) if not (j > 0 and uniform(seed, 7, j) < 0.3))
+        assert sim.get_context().get_discrete_state(block.count).GetAtIndex(0) == hand
+        counts.append(hand)
+    assert counts[0] != counts[1]            # the two seeds miss different ticks
+    with pytest.raises(ValueError, match="non-negative integer"):
+        block.set_missed_seed(block.CreateDefaultContext(), -1)
+    with pytest.raises(ValueError, match="misses no ticks"):
+        _Counter(TickSchedule(period=0.01)).set_missed_seed(block.CreateDefaultContext(), 3)
+
+
 def test_point_mass_payload_by_the_parallel_axis_theorem():
     plant = load_plant("models/arm3.sdf")
     ctx = plant.CreateDefaultContext()

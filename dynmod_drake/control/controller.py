@@ -337,6 +337,17 @@ class OuterLoopController(Diagram):
         return [self.get_output_port(i).get_name() for i in range(self.num_output_ports())
                 if self.get_output_port(i).get_name() != "command"]
 
+    def set_missed_seed(self, context, seed):
+        """Use missed-tick seed ``seed`` in the root context ``context`` for
+        every block that follows the tick schedule (built with
+        ``missed_tick_probability`` > 0)."""
+        if not self.schedule.missed_probability:
+            raise ValueError("this controller misses no ticks (missed_tick_probability 0)")
+        own = self.GetMyMutableContextFromRoot(context)
+        for system in self.GetSystems():
+            if isinstance(system, SampledBlock):
+                system.set_missed_seed(self.GetMutableSubsystemContext(system, own), seed)
+
     def set_jitter_seed(self, context, seed):
         """Use jitter seed ``seed`` in the root context ``context`` for every
         block that follows the (jittered) tick schedule."""

@@ -60,15 +60,17 @@ class TickSchedule:
         step = self.period * (1.0 + np.random.Generator(bits).uniform(-self.jitter, self.jitter))
         return max(1, int(round(step / self.grid)))
 
-    def missed(self, j):
+    def missed(self, j, seed=None):
         """Whether tick j is missed (an outer-loop overrun: the blocks skip
         it, their state and the held command stay as they were; the next tick
         steps with its own T as if nothing happened). Tick 0 is never missed;
-        tick j is missed if ``default_rng([missed_seed, 7, j]).random()`` is
-        below ``missed_probability``: a pure function of (seed, j)."""
+        tick j is missed if ``default_rng([seed, 7, j]).random()`` is below
+        ``missed_probability``: a pure function of (seed, j) (``seed``
+        overrides the schedule's ``missed_seed``, e.g. from a Context)."""
         if not self.missed_probability or j <= 0:
             return False
-        return bool(np.random.default_rng([self.missed_seed, 7, int(j)]).random() < self.missed_probability)
+        seed = self.missed_seed if seed is None else int(seed)
+        return bool(np.random.default_rng([seed, 7, int(j)]).random() < self.missed_probability)
 
     def times(self, until, seed=None):
         """The tick times up to ``until`` (for plots and tests)."""
@@ -102,7 +104,9 @@ class SampledBlock(LeafSystem):
     initialization on, e.g. from a RandomSource in a Monte Carlo study).
     Events that are not ticks leave every state as it was, and so do the
     ticks the schedule misses (``missed_probability``, overruns; the tick
-    index of a periodic schedule is round(t / period)). ``substeps`` > 1
+    index of a periodic schedule is round(t / period)); their seed is a
+    numeric parameter ``missed_seed`` of the Context (from the schedule;
+    :meth:`set_missed_seed` changes it in one context). ``substeps`` > 1
     (periodic schedules only) calls ``_tick`` that many times per period,
     each with T = period (the block counts).
     """
@@ -115,7 +119,9 @@ class SampledBlock(LeafSystem):
             raise ValueError("substeps > 1 does not go with missed ticks")
         self.schedule = schedule
         self.period = schedule.period
-        self._tick_state = self._seed_input = None
+        self._tick_state = self._seed_input = self._missed_seed = None
+        if schedule.missed_probability:
+            self._missed_seed = self.DeclareNumericParameter(BasicVector([float(schedule.missed_seed)]))
         if not schedule.periodic:
             self._tick_state = self.DeclareDiscreteState(BasicVector([0.0, 0.0, float(schedule.seed)]))
             self._seed_input = self.DeclareVectorInputPort("jitter_seed", 1)
@@ -128,6 +134,19 @@ class SampledBlock(LeafSystem):
         if self._tick_state is None:
             raise ValueError("a periodic schedule has no jitter seed")
         context.get_mutable_discrete_state(self._tick_state).SetAtIndex(2, float(int(seed)))
+
+    def set_missed_seed(self, context, seed):
+        """Use missed-tick seed ``seed`` in ``context`` (this block's context)."""
+        if self._missed_seed is None:
+            raise ValueError("this schedule misses no ticks (missed_probability 0)")
+        if int(seed) != seed or seed < 0:
+            raise ValueError(f"the missed-tick seed must be a non-negative integer, got {seed!r}")
+        context.get_mutable_numeric_parameter(self._missed_seed).SetAtIndex(0, float(seed))
+
+    def _missed(self, context, j):
+        if self._missed_seed is None:
+            return False
+        return self.schedule.missed(j, context.get_numeric_parameter(self._missed_seed).GetAtIndex(0))
 
     def _on_initialize(self, context, discrete_state):
         if self._seed_input is not None and self._seed_input.HasValue(context):
@@ -142,7 +161,7 @@ class SampledBlock(LeafSystem):
 
     def _on_event(self, context, discrete_state):
         if self._tick_state is None:
-            if self.schedule.missed(int(round(context.get_time() / self.period))):
+            if self._missed(context, int(round(context.get_time() / self.period))):
                 return
             self._tick(context, discrete_state, self.period)
             return
@@ -152,7 +171,7 @@ class SampledBlock(LeafSystem):
             return                              # not a tick: every state is held
         steps = self.schedule.interval_counts(int(j), seed)
         discrete_state.get_mutable_vector(self._tick_state).SetFromVector([j + 1, k_next + steps, seed])
-        if self.schedule.missed(int(j)):
+        if self._missed(context, int(j)):
             return
         self._tick(context, discrete_state, steps * self.schedule.grid)
 
