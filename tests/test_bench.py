@@ -37,7 +37,7 @@ def test_run_bench_short(tmp_path, capsys):
         assert math.isfinite(value) and (value > 0 or key in DIFFERENCES), (key, value)
         assert written[key] == pytest.approx(value, rel=1e-12), key
     assert result["bench_sim_seconds"] == 1.0
-    assert result["repeats"] == 3
+    assert result["repeats"] == 3 and result["processes"] == 3
     runs, ticks = result["runs"], result["outer_ticks"]
     assert all(len(v) == 3 for v in runs.values())
     median = lambda v: float(np.median(v))                                   # noqa: E731

@@ -30,10 +30,13 @@ scenario's simulator config and from the scenario's q(0):
 
 Only the simulation is timed (not the build, nor ``Initialize``).
 The runs are repeated ``repeats`` times, interleaved (every other repeat in
-reverse order), and every ratio is the median over the repeats of the ratio
-of the two runs of the same repeat, taken back to back (paired: the machine's
-load, which varies from minute to minute on a shared machine, is nearly the
-same for both); its spread over the repeats is printed and written as
+reverse order), split over ``processes`` fresh Python processes run one
+after another (a process's memory layout shifts its costs as a whole, an
+offset that repeats within one process share), and every ratio is the
+median over the repeats of the ratio of the two runs of the same repeat,
+taken back to back (paired: the machine's load, which varies from minute
+to minute on a shared machine, is nearly the same for both); its spread
+over the repeats is printed and written as
 ``NAME_spread`` = [min, 25th percentile, 75th percentile, max]. The wall times
 are medians; the per-tick and per-step costs are medians of paired differences:
 
@@ -71,6 +74,8 @@ Also measured: the mean cost of one base-regressor evaluation
 import copy
 import json
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -87,7 +92,8 @@ from ..harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
 BENCH_DURATION = 4.0      # simulated seconds per run
-BENCH_REPEATS = 11        # interleaved repeats; each ratio is the median of the repeats' paired ratios
+BENCH_REPEATS = 12        # interleaved repeats; each ratio is the median of the repeats' paired ratios
+BENCH_PROCESSES = 4       # the repeats split over this many fresh processes, run one after another
 RUN_NAME = "joint_direct"
 
 #: name -> (comparison, bound); "<=" / "<" checked against the measured value.
@@ -247,7 +253,7 @@ def _passes(name, value):
 def format_table(result):
     """The benchmark as a readable text table."""
     rows = [
-        ("bench_sim_seconds", "s"), ("repeats", ""),
+        ("bench_sim_seconds", "s"), ("repeats", ""), ("processes", ""),
         ("scenario_wall_s", "s"), ("robot_only_wall_s", "s"), ("plant_only_wall_s", "s"),
         ("outer_ticks", ""), ("outer_us_per_tick", "us"),
         ("outer_overhead_ratio", ""), ("vendor_overhead_ratio", ""),
@@ -293,29 +299,69 @@ def _spread(values):
             float(np.max(values))]
 
 
-def run_bench(out, *, duration=BENCH_DURATION, repeats=BENCH_REPEATS):
-    """Run the benchmark, print its table, write its JSON to ``out`` and
-    return it as a dict (see the module docstring for the keys)."""
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ValueError(f"duration must be positive, got {duration!r}")
-    if int(repeats) < 1:
-        raise ValueError(f"repeats must be at least 1, got {repeats!r}")
-    repeats = int(repeats)
+TIMERS = (("scenario", None), ("robot_only", time_robot_only), ("plant_only", time_plant_only),
+          ("kinematic", time_kinematic),
+          ("robot_python_leaves", lambda s: time_robot_only(s, _IdleLeaf)),
+          ("robot_cpp_leaves", lambda s: time_robot_only(s, lambda: ConstantVectorSource(np.zeros(1)))),
+          ("idle_update", time_idle_update), ("regressor_update", time_regressor_update))
+
+
+def measure(duration, repeats, first=0):
+    """The timed runs of ``repeats`` repeats in this process, repeat ``first``
+    first (every other repeat in reverse order): {"runs": name -> walls,
+    "steps": name -> integrator steps, "ticks": outer ticks}."""
     scn = bench_scenario(duration)
-    timers = (("scenario", None), ("robot_only", time_robot_only), ("plant_only", time_plant_only),
-              ("kinematic", time_kinematic),
-              ("robot_python_leaves", lambda s: time_robot_only(s, _IdleLeaf)),
-              ("robot_cpp_leaves", lambda s: time_robot_only(s, lambda: ConstantVectorSource(np.zeros(1)))),
-              ("idle_update", time_idle_update), ("regressor_update", time_regressor_update))
-    runs = {name: [] for name, _ in timers}
-    steps = {}
-    for i in range(repeats):                           # interleaved, every other repeat in reverse order
-        for name, timer in (timers if i % 2 == 0 else timers[::-1]):
+    runs = {name: [] for name, _ in TIMERS}
+    steps, ticks = {}, 0
+    for i in range(first, first + repeats):
+        for name, timer in (TIMERS if i % 2 == 0 else TIMERS[::-1]):
             if timer is None:
                 wall, steps[name], ticks = time_scenario(scn)
             else:
                 wall, steps[name] = timer(scn)
             runs[name].append(wall)
+    return {"runs": runs, "steps": steps, "ticks": ticks}
+
+
+def _measure_in_processes(duration, repeats, processes):
+    """:func:`measure` split over ``processes`` fresh Python processes, one
+    after another (never two at once): a process's memory layout shifts its
+    Python-to-C++ costs as a whole, so repeats in one process share that
+    offset and only repeats over several processes average it out."""
+    counts = [repeats // processes + (p < repeats % processes) for p in range(processes)]
+    merged, first = None, 0
+    for count in counts:
+        if not count:
+            continue
+        code = ("import json, sys; from dynmod_drake.studies.bench import measure; "
+                f"json.dump(measure({float(duration)!r}, {count}, {first}), sys.stdout)")
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+        if done.returncode:
+            raise RuntimeError(f"a bench process failed: {done.stderr.strip().splitlines()[-1:]}")
+        part = json.loads(done.stdout)
+        if merged is None:
+            merged = part
+        else:
+            for name, walls in part["runs"].items():
+                merged["runs"][name] += walls
+        first += count
+    return merged
+
+
+def run_bench(out, *, duration=BENCH_DURATION, repeats=BENCH_REPEATS, processes=BENCH_PROCESSES):
+    """Run the benchmark, print its table, write its JSON to ``out`` and
+    return it as a dict (see the module docstring for the keys). The repeats
+    run in ``processes`` fresh processes one after another (1: in this one)."""
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    if int(repeats) < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats!r}")
+    if int(processes) < 1:
+        raise ValueError(f"processes must be at least 1, got {processes!r}")
+    repeats, processes = int(repeats), min(int(processes), int(repeats))
+    measured = (measure(duration, repeats) if processes == 1
+                else _measure_in_processes(duration, repeats, processes))
+    runs, steps, ticks = measured["runs"], measured["steps"], measured["ticks"]
     median = lambda values: float(np.median(values))                      # noqa: E731
     per_tick = lambda a, b: median(_paired(runs, a, b, lambda x, y: 1e6 * (x - y) / ticks))   # noqa: E731
     leaf_steps = IDLE_LEAVES * steps["robot_only"]
@@ -327,6 +373,7 @@ def run_bench(out, *, duration=BENCH_DURATION, repeats=BENCH_REPEATS):
     result = {
         "bench_sim_seconds": float(duration),
         "repeats": repeats,
+        "processes": processes,
         "scenario": RUN_NAME,
         "scenario_wall_s": median(runs["scenario"]),
         "robot_only_wall_s": median(runs["robot_only"]),
