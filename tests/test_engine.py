@@ -108,3 +108,29 @@ def test_ctrl_c_in_a_stored_run_raises_interrupted_with_the_finished_tasks(tmp_p
         engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)
     assert stop.value.total == 3 and [d.task.key for d in stop.value.done] == ["first"]
     assert stop.value.done[0].value == {"x": 1, "twice": 2} and CALLS == [1, "stop"]
+
+
+def test_without_resume_nothing_of_an_earlier_command_is_mixed_in(tmp_path):
+    tasks = [Task("first", _counted, (1,), cost=3.0), Task("stop", _counted, ("stop",), cost=2.0),
+             Task("old", _counted, (3,), cost=1.0)]
+    store = engine.TaskStore(tmp_path)
+    for t in tasks:                       # an earlier command finished all three, same digests
+        store(engine.Done(t, {"x": "earlier"}))
+    CALLS.clear()
+    with pytest.raises(engine.Interrupted) as stop:
+        engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)
+    assert [d.task.key for d in stop.value.done] == ["first"] and stop.value.done[0].value["x"] == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["first.json"]
+
+
+def test_the_digest_covers_the_config_and_refuses_arguments_it_cannot_hash_exactly():
+    import numpy as np
+    a = Task("a", _counted, (1,), config="scenario hash 1")
+    assert engine.TaskStore.digest(a) != engine.TaskStore.digest(Task("a", _counted, (1,), config="2"))
+    assert engine.TaskStore.digest(a) == engine.TaskStore.digest(Task("a", _counted, (1,), config="scenario hash 1"))
+    x, y = np.zeros(3), np.zeros(3)
+    y[1] = 1e-12                           # a repr of 8 digits would not tell them apart
+    assert (engine.TaskStore.digest(Task("a", _counted, (x,)))
+            != engine.TaskStore.digest(Task("a", _counted, (y,))))
+    with pytest.raises(TypeError, match="JSON data"):
+        engine.TaskStore.digest(Task("a", _counted, (object(),)))

@@ -5,7 +5,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from dynmod_drake.control.references import JointReference
-from dynmod_drake.control.trajectories import Sinusoid, desired_source
+from dynmod_drake.control.trajectories import Sinusoid, SinusoidTrajectory, desired_source
 
 
 def test_outputs_follow_eq_60_and_track_time_and_state(rng):
@@ -66,3 +66,14 @@ def test_desired_source_equals_the_sinusoid(rng):
     for t in np.r_[0.0, rng.uniform(0, 100, size=20)]:
         context.SetTime(t)
         np.testing.assert_array_equal(source.get_output_port().Eval(context), np.concatenate(trajectory(t)))
+
+
+def test_sinusoid_trajectory_derivatives_of_every_order_against_finite_differences():
+    trajectory = SinusoidTrajectory(Sinusoid(bias=[0.3, -1.0], amplitude=[0.7, 2.0], omega=1.3,
+                                             phase=[0.2, -0.5]))
+    t, h = 0.81, 1e-5
+    for k in range(6):
+        d_k, d_next = trajectory.MakeDerivative(k), trajectory.MakeDerivative(k + 1)
+        np.testing.assert_array_equal(trajectory.EvalDerivative(t, k), d_k.value(t))
+        fd = (d_k.value(t + h) - d_k.value(t - h)) / (2 * h)
+        np.testing.assert_allclose(d_next.value(t), fd, rtol=1e-7, atol=1e-8)

@@ -185,3 +185,25 @@ def test_the_live_view_poses_the_robot_at_recorded_states_while_it_runs():
     slow = replay.LiveView(scn, rate=1e-3)                     # at most one frame in 1000 s
     run(scn, on_sample=slow)
     assert slow.frames == 1
+
+
+def test_a_failing_sample_hook_is_not_read_as_a_divergence_and_a_failing_view_only_warns():
+    from dynmod_drake.harness.recording import SampleHookError
+    from dynmod_drake.harness.runner import run
+    scn = variants(load_scenario(experiment_files()["joint_direct"]))["joint_direct_kinematic"]
+    scn.duration = 0.3
+
+    def hook(t, samples):
+        if t > 0.1:
+            raise RuntimeError("boom")
+    with pytest.raises(SampleHookError, match="boom"):
+        run(scn, on_sample=hook)
+    view = replay.LiveView(scn, rate=1000.0)
+
+    class Broken:
+        def ForcedPublish(self, context):
+            raise RuntimeError("no meshcat")
+    view._diagram = Broken()
+    result = run(scn, on_sample=view)
+    assert not result.metrics["diverged"] and view.frames == 0
+    assert any("live Meshcat view stopped" in w for w in result.metrics["warnings"])

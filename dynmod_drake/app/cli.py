@@ -271,18 +271,21 @@ def cmd_reproduce(args):
         print(f"Meshcat: {meshcat().web_url()} (shows each run's robot moving while it is simulated, "
               "then its replay; the runs go one at a time in this process)", flush=True)
         workers = 1
-    keep_failure, pair_store = _keep_failure(out), TaskStore(out / robustness.RUNS_FOLDER)
+    keep_failure, pair_store, pairs_finished = _keep_failure(out), TaskStore(out / robustness.RUNS_FOLDER), []
+    for t in pairs:
+        pair_store.remove(t)
 
     def handle(d):          # each finished run is on disk as soon as it finishes
         keep_failure(d)
         if d.task.fn is not _run_one:
             pair_store(d)
+            pairs_finished.append(d)
     try:
         done = run_tasks(tasks + pairs, workers=workers, scheduler=None if args.meshcat else args.scheduler,
                          desc="reproduce", handle=handle)
     except KeyboardInterrupt:
         if pairs:           # the CSV from the pairs' runs that finished (the others: not finished)
-            robustness.write_csv(out, robustness.rows([d for d in map(pair_store.load, pairs) if d]))
+            robustness.write_csv(out, robustness.rows(pairs_finished))
         metrics = rebuild_metrics(out)
         write_report(out, metrics, [scn for _, scn in experiments])
         kept = sum(stored_hash(out / t.key) == t.args[4] and (out / t.key / RUN_METRICS).is_file()
@@ -335,9 +338,12 @@ def _finish(failed, start_time):
 
 def _interrupted(stop, table, runs):
     """Ctrl-C in a study: one line (how many runs were kept, where), exit code 130."""
-    kept = f"{len(stop.done)} of {stop.total} runs" if hasattr(stop, "done") else "the finished runs"
-    print(f"dynmod: interrupted; {kept} finished and kept in {runs} ({table} written from them; "
-          "run again with --resume to go on)", file=sys.stderr)
+    from ..harness.engine import Interrupted
+    if not isinstance(stop, Interrupted):     # before the runs started, or while writing the table
+        print(f"dynmod: interrupted (the finished runs are in {runs})", file=sys.stderr)
+        return 130
+    print(f"dynmod: interrupted; {len(stop.done)} of {stop.total} runs finished and kept in {runs} "
+          f"({table} written from them; run again with --resume to go on)", file=sys.stderr)
     return 130
 
 
@@ -555,7 +561,7 @@ def main(argv=None):
     flt.add_argument("--resume", action="store_true",
                      help="take the runs already finished in DIR/faults/runs (same configuration)")
     flt.set_defaults(func=cmd_faults)
-    bench = sub.add_parser("bench", help="performance benchmark (ratios measured in one run)")
+    bench = sub.add_parser("bench", help="performance benchmark (every ratio measured in this one command)")
     bench.add_argument("--out", default="bench.json", help="JSON output file (default bench.json)")
     bench.set_defaults(func=cmd_bench)
     mp = sub.add_parser("map", help="stability and accuracy maps swept on Dask (writes DIR/maps/)")

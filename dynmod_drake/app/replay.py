@@ -20,6 +20,8 @@ process when the interpreter destroys it at exit.
 import gc
 import threading
 import time
+import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +90,9 @@ def write_replay(scn, log, outdir):
     mc = Meshcat(MeshcatParams(host="localhost"))
     try:
         return _write_replay(scn, log, outdir, mc)
+    except BaseException as e:
+        traceback.clear_frames(e.__traceback__)     # the frames must not keep mc beyond this thread
+        raise
     finally:
         del mc          # the last reference: this Meshcat is destroyed here, on its own thread
         gc.collect()    # and so is anything a reference cycle kept
@@ -131,15 +136,21 @@ class LiveView:
 
     def __call__(self, t, samples):
         now = time.perf_counter()
-        if now - self._last < self._interval:
+        if self._interval is None or now - self._last < self._interval:
             return
         q = np.asarray(samples["state"])[:self._nq]
         if not np.all(np.isfinite(q)):
             return
         self._last = now
-        self._context.SetTime(t)
-        self._plant.SetPositions(self._plant_context, q)
-        self._diagram.ForcedPublish(self._context)
+        try:
+            self._context.SetTime(t)
+            self._plant.SetPositions(self._plant_context, q)
+            self._diagram.ForcedPublish(self._context)
+        except Exception as e:       # the view, not the run: warn once and stop showing
+            self._interval = None
+            warnings.warn(f"the live Meshcat view stopped at t = {t:g} s: {type(e).__name__}: {e}",
+                          RuntimeWarning, stacklevel=2)
+            return
         self.frames += 1
 
 

@@ -33,7 +33,7 @@ class JointReference(LeafSystem):
         - q_d
         - error
 
-    ``desired`` is [q_d; q_d'; q_d''] (a DesiredTrajectory, or a
+    ``desired`` is [q_d; q_d'; q_d''] (a ``desired_source``, or a
     TrajectorySource with output_derivative_order=2). ``error`` is q - q_d
     (the joint tracking error that the paper plots).
     """

@@ -54,24 +54,28 @@ class Sinusoid:
 
 class SinusoidTrajectory(Trajectory):
     """A Sinusoid as a Drake ``Trajectory`` (a column of m rows), with its
-    derivatives of every order (``MakeDerivative``): order 0 is
-    bias + amplitude sin(omega t + phase), order 1 amplitude omega cos(...),
-    order 2 -amplitude omega^2 sin(...), evaluated exactly as
-    ``Sinusoid.__call__`` (the same floating-point operations). Defined for
-    all t."""
+    derivatives of every order (``MakeDerivative``, ``EvalDerivative``):
+    order k is c_k sin(omega t + phase) or c_k cos(...) (the cycle sin, cos,
+    -sin, -cos), c_k = amplitude omega^k, plus the bias at order 0; orders
+    0-2 are evaluated exactly as ``Sinusoid.__call__`` (the same
+    floating-point operations). Defined for all t."""
 
     def __init__(self, sinusoid, order=0):
         Trajectory.__init__(self)
         if isinstance(sinusoid, Sinusoid):
             b, a, ph = sinusoid._arrays()
             sinusoid = (b, a, ph, float(sinusoid.omega))
+        if int(order) != order or order < 0:
+            raise ValueError(f"the derivative order must be a non-negative integer, got {order!r}")
         self._args = sinusoid
         b, a, ph, w = sinusoid
-        if order > 2:      # the derivatives cycle with period 4: sin, cos, -sin, -cos
-            raise NotImplementedError("SinusoidTrajectory has derivatives up to order 2")
-        self._order = order
+        self._order = int(order)
         self._b, self._ph, self._w = b, ph, w
-        self._c = {0: a, 1: a * w, 2: -(a * w * w)}[order]
+        c = a
+        for _ in range(self._order):
+            c = c * w                      # a w, a w w, ...: Sinusoid's own products
+        self._c = -c if self._order % 4 in (2, 3) else c
+        self._cos = self._order % 2 == 1
 
     def do_rows(self):
         return self._b.size
@@ -91,6 +95,9 @@ class SinusoidTrajectory(Trajectory):
     def DoMakeDerivative(self, derivative_order):
         return SinusoidTrajectory(self._args, self._order + derivative_order)
 
+    def DoEvalDerivative(self, t, derivative_order):
+        return SinusoidTrajectory(self._args, self._order + derivative_order).do_value(t)
+
     def do_Clone(self):
         return SinusoidTrajectory(self._args, self._order)
 
@@ -99,12 +106,9 @@ class SinusoidTrajectory(Trajectory):
 
     def do_value(self, t):
         arg = self._w * t + self._ph
+        value = self._c * (np.cos(arg) if self._cos else np.sin(arg))
         if self._order == 0:
-            value = self._b + self._c * np.sin(arg)
-        elif self._order == 1:
-            value = self._c * np.cos(arg)
-        else:
-            value = self._c * np.sin(arg)
+            value = self._b + value
         return value.reshape(-1, 1)
 
 

@@ -1,5 +1,5 @@
 """The one parallel engine of every command (``dynmod reproduce``,
-``robustness``, ``map``) and of :func:`dynmod_drake.harness.runner.run_many`.
+``robustness``, ``faults``, ``map``) and of :func:`dynmod_drake.harness.runner.run_many`.
 
 A :class:`Task` is a module-level function with picklable arguments, a key
 (its name in the output) and a relative cost. :func:`start` gives an
@@ -65,6 +65,7 @@ class Task:
     args: tuple = ()
     cost: float = 1.0        # relative; the most expensive tasks start first
     line: Callable = str     # value -> the status and numbers printed for it
+    config: str = ""         # what the arguments do not say (e.g. a hash of the resolved scenario); in the digest
 
 
 @dataclass
@@ -190,18 +191,22 @@ def start(workers=None, scheduler=None, *, in_process=None):
 
 class TaskStore:
     """Each finished task on disk, ``folder/KEY.json`` = its value (JSON),
-    error, wall time and a digest of the task (its function and arguments),
+    error, wall time and a digest of the task (its function, its arguments
+    and its ``config``: the studies put the hash of the run's whole resolved
+    scenario there, so an edited scenario file is another configuration),
     written as it finishes: a study that is interrupted or fails late keeps
     every finished task, and a rerun may take them instead of running them
     again (:func:`run_stored`). A stored task whose digest differs (another
-    configuration under the same key) is not taken."""
+    configuration under the same key) is not taken. The digest does not
+    cover the code: after a change of the code, run without ``--resume``."""
 
     def __init__(self, folder):
         self.folder = Path(folder)
 
     @staticmethod
     def digest(task):
-        text = json.dumps([task.fn.__module__, task.fn.__qualname__, task.args], default=repr, sort_keys=True)
+        text = json.dumps(_canonical([task.fn.__module__, task.fn.__qualname__, task.args, task.config]),
+                          sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def _path(self, task):
@@ -216,6 +221,10 @@ class TaskStore:
                                    "error": done.error, "wall_seconds": done.wall_seconds}))
         tmp.replace(path)            # a file is whole or absent, also if the command is killed
 
+    def remove(self, task):
+        """Forget ``task``'s stored result, if any."""
+        self._path(task).unlink(missing_ok=True)
+
     def load(self, task):
         """The stored Done of ``task`` (None if absent, unreadable or of another digest)."""
         try:
@@ -225,6 +234,29 @@ class TaskStore:
         if stored.get("digest") != self.digest(task):
             return None
         return Done(task, stored["value"], stored["error"], stored["wall_seconds"])
+
+
+def _canonical(value):
+    """``value`` as JSON-native data, exactly (numbers as they are, arrays as
+    lists, dataclasses as dicts); anything else is a TypeError, never a
+    repr that could lose digits or hold a memory address."""
+    import dataclasses
+    import numpy as np
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return _canonical(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, dict):
+        if not all(isinstance(k, str) for k in value):
+            raise TypeError(f"a task argument's dict keys must be strings, got {list(value)!r}")
+        return {k: _canonical(v) for k, v in value.items()}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {"__dataclass__": type(value).__qualname__, **_canonical(dataclasses.asdict(value))}
+    raise TypeError(f"a stored task's arguments must be JSON data, arrays or dataclasses; got {type(value)!r}")
 
 
 class Interrupted(KeyboardInterrupt):
@@ -239,25 +271,30 @@ class Interrupted(KeyboardInterrupt):
 def run_stored(tasks, folder, *, resume=False, **kwargs):
     """:func:`run_tasks` with every finished task stored in a
     :class:`TaskStore` at ``folder``; with ``resume``, the tasks stored there
-    with the same digest and no error are taken instead of run. Returns the
-    Done in the order of ``tasks``; Ctrl-C raises :class:`Interrupted` with
-    the finished ones."""
+    with the same digest and no error are taken instead of run (without it,
+    their stored files are removed first: nothing of an earlier command is
+    mixed in). Returns the Done in the order of ``tasks``; Ctrl-C raises
+    :class:`Interrupted` with the ones this command took or finished."""
     tasks = list(tasks)
     store = TaskStore(folder)
-    kept = {}
-    if resume:
-        for t in tasks:
-            d = store.load(t)
-            if d is not None and not d.error:
-                kept[t.key] = d
-    todo = [t for t in tasks if t.key not in kept]
+    finished = {}
+    for t in tasks:
+        d = store.load(t) if resume else None
+        if d is not None and not d.error:
+            finished[t.key] = d
+        else:
+            store.remove(t)
+    todo = [t for t in tasks if t.key not in finished]
+
+    def handle(d):
+        store(d)
+        finished[d.task.key] = d
     try:
-        done = run_tasks(todo, handle=store, **kwargs) if todo else []
+        if todo:
+            run_tasks(todo, handle=handle, **kwargs)
     except KeyboardInterrupt:
-        finished = [d for d in (store.load(t) for t in tasks) if d is not None]
-        raise Interrupted(finished, len(tasks)) from None
-    by_key = {**kept, **{d.task.key: d for d in done}}
-    return [by_key[t.key] for t in tasks]
+        raise Interrupted([finished[t.key] for t in tasks if t.key in finished], len(tasks)) from None
+    return [finished[t.key] for t in tasks]
 
 
 def run_tasks(tasks, *, workers=None, scheduler=None, **kwargs):

@@ -18,6 +18,11 @@ import numpy as np
 from ..validation import DivergedError
 
 
+class SampleHookError(Exception):
+    """An ``on_sample`` hook of :func:`advance` raised (not a RuntimeError, so
+    that a run does not report it as a divergence of the simulation)."""
+
+
 class _Record:
     """The samples of one root context."""
 
@@ -95,10 +100,10 @@ class Recorder:
             raise DivergedError(t, f"|error| = {norm:.3g} > limit {self._limit:g}")
 
     def latest(self, root_context):
-        """{name: the last sample} of ``root_context`` (the values of the
-        last :meth:`sample`)."""
+        """{name: a copy of the last sample} of ``root_context`` (the values
+        of the last :meth:`sample`)."""
         record = self._record(root_context)
-        return {name: rows[-1] for name, rows in record.samples.items()}
+        return {name: rows[-1].copy() for name, rows in record.samples.items()}
 
     def log(self, root_context):
         """The signals recorded in ``root_context`` as arrays (one row per
@@ -139,7 +144,11 @@ def advance(simulator, recorder, t_final, on_sample=None):
             simulator.AdvanceTo(k * T)
         recorder.sample(context)
         if on_sample is not None:
-            on_sample(context.get_time(), recorder.latest(context))
+            try:
+                on_sample(context.get_time(), recorder.latest(context))
+            except Exception as e:      # not the simulation's failure: never read as a divergence
+                raise SampleHookError(f"the on_sample hook failed at t = {context.get_time():g} s: "
+                                      f"{type(e).__name__}: {e}") from e
         k += 1
     if context.get_time() < t_final:
         simulator.AdvanceTo(t_final)

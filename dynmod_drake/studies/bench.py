@@ -328,17 +328,27 @@ def _measure_in_processes(duration, repeats, processes):
     after another (never two at once): a process's memory layout shifts its
     Python-to-C++ costs as a whole, so repeats in one process share that
     offset and only repeats over several processes average it out."""
+    import dynmod_drake
+    package = str(Path(dynmod_drake.__file__).resolve().parent)
+    root = str(Path(package).parent)
     counts = [repeats // processes + (p < repeats % processes) for p in range(processes)]
     merged, first = None, 0
     for count in counts:
         if not count:
             continue
-        code = ("import json, sys; from dynmod_drake.studies.bench import measure; "
-                f"json.dump(measure({float(duration)!r}, {count}, {first}), sys.stdout)")
+        # this process's dynmod_drake first on the path (python -c puts the working folder first)
+        code = (f"import json, sys; sys.path.insert(0, {root!r}); import dynmod_drake; "
+                "from dynmod_drake.studies.bench import measure; "
+                f"r = measure({float(duration)!r}, {count}, {first}); "
+                "r['package'] = dynmod_drake.__path__[0]; print('BENCH_RESULT ' + json.dumps(r))")
         done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
-        if done.returncode:
-            raise RuntimeError(f"a bench process failed: {done.stderr.strip().splitlines()[-1:]}")
-        part = json.loads(done.stdout)
+        lines = [line for line in done.stdout.splitlines() if line.startswith("BENCH_RESULT ")]
+        if done.returncode or not lines:
+            tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
+            raise RuntimeError(f"a bench process failed (exit code {done.returncode}): {tail}")
+        part = json.loads(lines[-1][len("BENCH_RESULT "):])
+        if str(Path(part.pop("package")).resolve()) != package:
+            raise RuntimeError(f"a bench process imported another dynmod_drake than {package}")
         if merged is None:
             merged = part
         else:

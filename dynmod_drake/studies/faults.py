@@ -30,7 +30,7 @@ import numpy as np
 
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, load_scenario, variants
+from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, config_hash, load_scenario, variants
 
 EXPERIMENTS = ("joint_direct", "observer_tracking", "ur10_tracking")
 DURATIONS = {"joint_direct": 8.0, "observer_tracking": 6.0, "ur10_tracking": 12.0}
@@ -142,8 +142,9 @@ def tasks(experiments=EXPERIMENTS, durations=None):
     for experiment, fault, level, fields in _cases(experiments, durations):
         for controller in CONTROLLERS:
             args = (experiment, controller, fields, durations[experiment])
+            scn = scenario(*args)
             out.append(Task(_key(experiment, fault, level, controller), _run, args,
-                            cost=scenario_cost(scenario(*args)), line=line))
+                            cost=scenario_cost(scn), line=line, config=config_hash(scn)))
     return out
 
 
@@ -207,10 +208,15 @@ def plot_fault(path, fault, table, traces):
             ok = [(lv, v) for lv, v, _ in pts if v is not None]
             if ok:
                 ax.plot(*zip(*ok), "o-", color=color, label=controller)
-            bad = [lv for lv, v, diverged in pts if v is None and diverged]   # not finished: nothing drawn
-            if bad:     # side by side, so that one controller's cross does not hide another's
-                shift = 0.08 * (list(COLORS).index(controller) - 1)
+            shift = 0.08 * (list(COLORS).index(controller) - 1)   # side by side: no marker hides another
+            bad = [lv for lv, v, diverged in pts if v is None and diverged]
+            if bad:
                 ax.plot([lv + shift for lv in bad], [top] * len(bad), "x", color=color, markersize=10)
+            failed = sorted(r["level"] for r in mine if r["controller"] == controller and r["error"]
+                            and r["error"] != NOT_FINISHED)      # raised; not finished: nothing drawn
+            if failed:
+                ax.plot([lv + shift for lv in failed], [top] * len(failed), "s", color=color, markersize=7,
+                        fillstyle="none")
             tr = traces.get((experiment, fault, 3, controller))
             if tr and tr[0]:
                 ax_t.semilogy(tr[0], np.maximum(tr[1], 1e-12), color=color, label=controller)
@@ -228,7 +234,7 @@ def plot_fault(path, fault, table, traces):
             ax_t.set_ylim(bottom=1e-4 * max(peaks))
         ax_t.set_xlabel("t (s)")
         ax_t.set_ylabel(f"error norm at level 3 ({units})")
-    fig.suptitle(f"fault: {fault} (x: diverged)")
+    fig.suptitle(f"fault: {fault} (x: diverged, square: the run failed)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

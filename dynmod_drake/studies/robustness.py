@@ -20,7 +20,7 @@ import numpy as np
 
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
+from ..harness.scenarios import EXPERIMENTS_DIR, config_hash, load_scenario, variants
 
 SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
 JITTERS = (0.0, 0.1, 0.2)
@@ -99,8 +99,9 @@ def tasks(*, count=5, jitters=JITTERS, robust_duration=None):
         for jitter in jitters:
             for role, name, duration, _ in _roles(robust_duration):
                 args = (name, gains, jitter, index, duration)
-                out.append(Task(_key(index, jitter, role), _role, args,
-                                cost=scenario_cost(_scenario_of(*args)), line=line))
+                scn = _scenario_of(*args)
+                out.append(Task(_key(index, jitter, role), _role, args, cost=scenario_cost(scn), line=line,
+                                config=config_hash(scn)))
     return out
 
 
