@@ -30,21 +30,22 @@ from pydrake.systems.framework import BasicVector
 from .composite import momentum_split
 from ..validation import DivergedError, diagonal, spd_matrix
 from .laws import (_matvec, adaptation_rates, cf_gain_step, composite_filter_step, index_matrix,
-                   largest_eigenvalue, project_ball, robust_signal)
+                   largest_eigenvalue, leakage_coefficient, project_ball, robust_signal, running_average_step)
 from .schedule import SampledBlock, TickSchedule
 
 
 TICK_BAD_INPUT, TICK_BAD_STATE = 1, 2
 
 #: the dynamic loop's discrete state, in order (sizes from :func:`state_sizes`)
-STATE_PARTS = ("q_r", "q_c", "sigma", "w_hat", "a_d_hat", "w_I_hat", "w_P_hat", "q_c_dot", "tau_hat", "index")
+STATE_PARTS = ("q_r", "q_c", "sigma", "w_hat", "a_d_hat", "w_I_hat", "w_P_hat", "q_c_dot", "tau_hat", "index",
+               "theta_bar", "T_prev")
 
 
 @numba.njit(cache=True)
 def state_sizes(n, p):
     """Sizes of STATE_PARTS for n joints and p parameters (the one statement
     of the layout, read by DynamicLoop and by the compiled tick)."""
-    return (n, n, n, n, p, n, n, n, n, 2)
+    return (n, n, n, n, p, n, n, n, n, 2, n + p, 1)
 
 
 @numba.njit(cache=True)
@@ -93,7 +94,9 @@ def _robust_signal_and_index(x, n, T, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda
 
 @numba.njit(cache=True)
 def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
-          floor, pid, composite, robust, s_law, index, w_floor, a_radius, e_mod, exact):
+          floor, pid, composite, robust, s_law, index, w_floor, a_radius, e_mod, exact,
+          e_mod_groups=3, leak_tau=0.0, leak_normalized=False, leak_to_average=False,
+          command_average=False, law_weight=1.0):
     """One outer tick from the state x = [q_r, q_c, sigma, w_hat, a_d_hat,
     w_I_hat, w_P_hat, q_c', tau_hat, index]: (the next state, status) with
     status 0, or TICK_BAD_INPUT if a measurement or reference (q, q', q_r',
@@ -116,7 +119,11 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     :func:`_robust_signal_and_index` (s_+ = (I + kappa T P)^-1 s with a dead
     zone dz_scale (T/2) |q_r''|; the paper's law: s_law = s), then w_hat is
     kept >= w_floor, a_d_hat in the ball |a_d_hat| <= a_radius (0: none) and
-    the e-modification -e_mod T |s_+| (w_hat, a_d_hat) is added; ``index``
+    the e-modification -e_mod T |s_+| (theta - theta_bar) is added for the
+    groups of ``e_mod_groups`` (bit 1: w_hat, bit 2: a_d_hat), with theta_bar = 0
+    or (``leak_tau`` > 0) the running average of (w_hat, a_d_hat) with that time
+    constant (state ``theta_bar``), and divided by 1 + T lambda_max(P) if
+    ``leak_normalized``; ``index``
     (stored) = [T lambda_max(P), T lambda_max(P) / (1 + kappa T lambda_max(P))],
     the index of the Euler laws and that of the step applied (zeros for the
     paper's law).
@@ -131,6 +138,13 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     iw, ia, iI, iP, k = state_offsets(n, p)       # w_hat, a_d_hat, w_I_hat, w_P_hat, q_c_dot
     a_d_hat = x[ia:ia + p]
     Ya = _matvec(Y, a_d_hat)
+    ib = k + 2 * n + 2                              # theta_bar = [w_bar, a_bar]
+    w_cmd = x[iw:iw + n].copy()
+    Ya_cmd = Ya.copy()
+    if command_average:          # the command uses the running average of the estimates
+        Ya_cmd = _matvec(Y, x[ib + n:ib + n + p])
+        for i in range(n):
+            w_cmd[i] = x[ib + i]
     s, tau_hat, h, sigma = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     q_c_dot, q_r_rate = np.empty(n), np.empty(n)
     for i in range(n):
@@ -140,10 +154,10 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         sigma[i] = x[2 * n + i]
         if pid:
             q_c_dot[i] = (q_r_dot[i] - x[iP + i] * h[i] - x[iI + i] * sigma[i]
-                          + x[iw + i] * tau_hat[i])                          # eq. (48)
+                          + w_cmd[i] * (Ya_cmd[i] + tau_extra[i]))           # eq. (48)
             q_r_rate[i] = q_r_dot[i] + K_c[i] * (q[i] - x[i])                # eq. (45)
         else:
-            q_c_dot[i] = q_r_dot[i] - x[iI + i] * h[i] + x[iw + i] * tau_hat[i]   # eqs. (11)/(23)
+            q_c_dot[i] = q_r_dot[i] - x[iI + i] * h[i] + w_cmd[i] * (Ya_cmd[i] + tau_extra[i])  # (11)/(23)
             q_r_rate[i] = q_r_dot[i]                                          # eq. (12)
     # Two calls of the laws: numba types sigma / Lambda_P as arrays or as None per call site.
     if pid:
@@ -162,22 +176,27 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
             else:
                 wI_dot[i] += 0.5 * T_law * Lambda_I[i] * s[i] * (q_c_dot[i] - q_r_rate[i])
     leak = 0.0
-    if robust and e_mod > 0.0:
-        for i in range(n):
-            leak += s_law[i] ** 2
-        leak = e_mod * T * math.sqrt(leak)     # sized with the period: -> 0 as T -> 0
+    if robust and e_mod > 0.0:     # sized with the period: -> 0 as T -> 0
+        leak = leakage_coefficient(e_mod, T, s_law, index[0], leak_normalized)
+    leak_w = leak if e_mod_groups & 1 else 0.0
+    leak_a = leak if e_mod_groups & 2 else 0.0
+    bar = np.zeros(n + p)
+    if leak_to_average:
+        for i in range(n + p):
+            bar[i] = x[ib + i]
+    T_law = T_law * law_weight
     new = np.empty_like(x)
     for i in range(n):
         new[i] = x[i] + T * q_r_rate[i]
         new[n + i] = x[n + i] + T * q_c_dot[i]
         new[2 * n + i] = x[2 * n + i] + T * h[i]
-        new[iw + i] = max(x[iw + i] + T_law * (w_dot[i] - leak * x[iw + i]), w_floor)
+        new[iw + i] = max(x[iw + i] + T_law * (w_dot[i] - leak_w * (x[iw + i] - bar[i])), w_floor)
         new[iI + i] = max(x[iI + i] + T_law * wI_dot[i], floor)
         w_P = x[iP + i] + T_law * wP_dot[i]
         new[iP + i] = max(w_P, floor) if pid else w_P
     a_new = np.empty(p)
     for i in range(p):
-        a_new[i] = x[ia + i] + T_law * (a_dot[i] - leak * x[ia + i])
+        a_new[i] = x[ia + i] + T_law * (a_dot[i] - leak_a * (x[ia + i] - bar[n + i]))
     if robust:
         a_new = project_ball(a_new, a_radius)
     for i in range(p):
@@ -186,6 +205,15 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         new[k + i] = q_c_dot[i]
         new[k + n + i] = tau_hat[i]
     new[k + 2 * n], new[k + 2 * n + 1] = index[0], index[1]
+    theta = np.empty(n + p)
+    for i in range(n):
+        theta[i] = x[iw + i]
+    for i in range(p):
+        theta[n + i] = x[ia + i]
+    bar_new = running_average_step(x[ib:ib + n + p], theta, T, leak_tau)
+    for i in range(n + p):
+        new[ib + i] = bar_new[i]
+    new[ib + n + p] = T
     return new, (0 if _all_finite(new) else TICK_BAD_STATE)
 
 
@@ -262,7 +290,8 @@ class DynamicLoop(SampledBlock):
                  w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
                  K_c=None, Lambda_P=None, w_P0=1.0, composite=None, schedule=None,
                  law="paper", dead_zone=0.0, w_floor=0.0, a_d_radius=0.0, e_mod=1.5,
-                 integration="euler", law_substeps=1, kappa=1.0):
+                 integration="euler", law_substeps=1, kappa=1.0, e_mod_on="both", leak_tau=0.0,
+                 leak_normalized=False, leak_to="zero", command_average=False, skip_late=False):
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive, got {period!r}")
         if int(law_substeps) != law_substeps or law_substeps < 1:
@@ -276,9 +305,12 @@ class DynamicLoop(SampledBlock):
             raise ValueError(f"law must be 'paper' or 'robust', got {law!r}")
         if integration not in ("euler", "exact"):
             raise ValueError(f"integration must be 'euler' or 'exact', got {integration!r}")
-        if not (np.isfinite(kappa) and kappa >= 1.0):
+        if not (np.isfinite(kappa) and kappa > 0.0):
             raise ValueError(f"kappa must be a finite number >= 1, got {kappa!r}")
-        for name, value in (("dead_zone", dead_zone), ("a_d_radius", a_d_radius), ("e_mod", e_mod)):
+        if e_mod_on not in ("both", "w", "a"):
+            raise ValueError(f"e_mod_on must be 'both', 'w' or 'a', got {e_mod_on!r}")
+        for name, value in (("dead_zone", dead_zone), ("a_d_radius", a_d_radius), ("e_mod", e_mod),
+                            ("leak_tau", leak_tau)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if not (np.isfinite(w_floor) or w_floor == -np.inf):
@@ -287,7 +319,9 @@ class DynamicLoop(SampledBlock):
         self._robust = law == "robust"
         self._dead_zone, self._kappa = float(dead_zone), float(kappa)
         self._law_args = (float(w_floor) if self._robust else -np.inf, float(a_d_radius), float(e_mod),
-                          integration == "exact")
+                          integration == "exact", {"both": 3, "w": 1, "a": 2}[e_mod_on], float(leak_tau),
+                          bool(leak_normalized), leak_to == "average", bool(command_average))
+        self._skip_late = bool(skip_late)
         self._substeps = int(law_substeps)
         n, p = regressor.n, regressor.num_params
         if vendor not in ("pi_velocity", "pid_position"):
@@ -327,7 +361,8 @@ class DynamicLoop(SampledBlock):
             self._slices[name] = slice(k, k + size)
             k += size
         x0 = np.zeros(k)
-        for name, value in (("w_hat", w0), ("a_d_hat", a_d0), ("w_I_hat", w_I0), ("w_P_hat", w_P0)):
+        for name, value in (("w_hat", w0), ("a_d_hat", a_d0), ("w_I_hat", w_I0), ("w_P_hat", w_P0),
+                            ("theta_bar", np.concatenate([w0, a_d0])), ("T_prev", [period])):
             x0[self._slices[name]] = value
         if self._substeps > 1:
             # the sub-tick counter of law_substeps (the command and q_r, q_c change every N-th)
@@ -454,11 +489,14 @@ class DynamicLoop(SampledBlock):
                                                     self._dead_zone, self._kappa)
         else:
             s_law, index = v - q_r_dot, np.zeros(2)
+        law_weight = 1.0
+        if self._skip_late and x[self._slices["T_prev"]][0] > self.period * (1.0 + 1e-9):
+            law_weight = 0.0      # the measurement ends an interval longer than the vendor's interpolation
         new, status = _tick(x, n, T_outer, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, self._K_c, Lambda,
                             Gamma_d, Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms,
-                            self._robust, s_law, index, *self._law_args)
+                            self._robust, s_law, index, *self._law_args, law_weight)
         if not command_tick:      # the held command and the compensation it used stay as they were
-            for name in ("q_c_dot", "tau_hat", "index"):
+            for name in ("q_c_dot", "tau_hat", "index", "theta_bar", "T_prev"):
                 new[self._slices[name]] = x[self._slices[name]]
         if status == TICK_BAD_INPUT:
             raise DivergedError(context.get_time(), "non-finite measurement or reference")
