@@ -162,5 +162,41 @@ extra_runs:
     on_demand: true
     description: >-
       The kinematic controller for 1800 s without jitter, the pair of ur10_tracking_1800s_periodic.
+  # The UR10 target over 1800 s (docs/robust_law.md, section 5), by name only
+  oracle_600s:
+    duration: 600.0
+    gains: {law: robust, w0: [0.01801824609321161, 0.013542246482177693, 0.017718193586277124], a_d0: [0.06698877752582227, 0.3290073862777087, -0.5847503176663995, 0.8739320735392273, -0.05252089909703998, 0.06309793140729976, -0.021898277870702414, 0.016628524202441826, 0.36670402138701835, -0.1072590871870718, 0.1345136530418105, -0.05424876013194441, 0.004112389176505724, 0.030786315532215232, -0.020989389689614116, 0.13058815666360454, 0.20034514722279537, 0.1206593481688487, 0.22508602512313688, 1.328458217411426, 0.983975926170824, 1.3365988731642715], w_I0: [1.202119527962416, 1.2052916699637672, 1.2201073437748031], w_P0: [1.7907580760246038, 1.7929681639531123, 1.7859153758228197], Lambda: [1.0e-30], Gamma_d: [1.0e-30], Lambda_I: [1.0e-30], Lambda_P: [1.0e-30], e_mod: 0.0}
+    on_demand: true
+    description: >-
+      Where the limit lies: the controller with its estimates frozen (every adaptation gain 1e-30,
+      no e-modification) at those of ur10_tracking_1800s at the end of its best circle (258,
+      1627 s), +-10 % jitter, 600 s; its pair is the first 600 s of ur10_tracking_kinematic_1800s.
+  oracle_600s_periodic:
+    duration: 600.0
+    gains: {law: robust, period_jitter: 0.0, w0: [0.01801824609321161, 0.013542246482177693, 0.017718193586277124], a_d0: [0.06698877752582227, 0.3290073862777087, -0.5847503176663995, 0.8739320735392273, -0.05252089909703998, 0.06309793140729976, -0.021898277870702414, 0.016628524202441826, 0.36670402138701835, -0.1072590871870718, 0.1345136530418105, -0.05424876013194441, 0.004112389176505724, 0.030786315532215232, -0.020989389689614116, 0.13058815666360454, 0.20034514722279537, 0.1206593481688487, 0.22508602512313688, 1.328458217411426, 0.983975926170824, 1.3365988731642715], w_I0: [1.202119527962416, 1.2052916699637672, 1.2201073437748031], w_P0: [1.7907580760246038, 1.7929681639531123, 1.7859153758228197], Lambda: [1.0e-30], Gamma_d: [1.0e-30], Lambda_I: [1.0e-30], Lambda_P: [1.0e-30], e_mod: 0.0}
+    on_demand: true
+    description: >-
+      The frozen estimates of ur10_tracking_oracle_600s without jitter (pair: the first 600 s of
+      ur10_tracking_kinematic_1800s_periodic).
+  1800s_average:
+    duration: 1800.0
+    gains: {law: robust, average_tau: 80.0, command_average: true}
+    on_demand: true
+    description: >-
+      The robust law whose command uses the 80 s running average of the estimates (a diagnostic:
+      it fails the arm's targets), +-10 % jitter, 1800 s; pair ur10_tracking_kinematic_1800s.
+  1800s_average_periodic:
+    duration: 1800.0
+    gains: {law: robust, average_tau: 80.0, command_average: true, period_jitter: 0.0}
+    on_demand: true
+    description: >-
+      ur10_tracking_1800s_average without jitter; pair ur10_tracking_kinematic_1800s_periodic.
+  600s_skip_late:
+    duration: 600.0
+    gains: {law: robust, e_mod: 0.0, skip_late: true}
+    on_demand: true
+    description: >-
+      The robust law without e-modification that does not adapt on the ticks ending an interval
+      longer than the nominal 0.2 s (the vendor has finished interpolating and holds), +-10 % jitter.
 aliases:   # the paper's Fig 25 run
   ur10_kinematic: ur10_tracking_kinematic

@@ -133,10 +133,75 @@ def test_dead_zone_and_the_projections(arm3):
     assert np.all(loop.GetOutputPort("w_hat").Eval(ctx) >= 0.005)
 
 
+def test_the_command_average_diagnostic_against_the_hand_written_step(arm3, rng):
+    """command_average (docs/robust_law.md, section 5): the command uses the
+    running average theta_bar of (w_hat, a_d_hat), theta_bar moving by the
+    fraction (T/tau) / (1 + T/tau) toward the estimates at each tick, while
+    the laws still adapt the estimates themselves; a sign error in either
+    step moves theta_bar away from them."""
+    tau, T = 0.1, 0.02
+    Y, loop = _loop(arm3, command_average=True, average_tau=tau, e_mod=0.0)
+    ctx = started_context(loop, [0.1, 0.2, 0.3])
+    q_r = q_c = np.array([0.1, 0.2, 0.3])
+    w, wI, a = np.array([0.01, -0.02, 0.03]), np.array([1.0, 0.9, 0.8]), np.linspace(-1, 1, Y.num_params)
+    w_bar, a_bar = w.copy(), a.copy()
+    f = (T / tau) / (1.0 + T / tau)
+    gaps = []
+    for _ in range(3):
+        q, v, qrd, qrdd = rng.normal(size=(4, 3))
+        step(loop, ctx, np.r_[q, v], qrd, qrdd)
+        Yd = Y(q, v, qrd, qrdd)
+        s, tau_hat, h = v - qrd, Yd @ a, q_c - q_r
+        P = np.diag(LAM * tau_hat ** 2 + LAM_I * h ** 2) + np.diag(np.maximum(w, 0)) @ (GAMMA * Yd @ Yd.T)
+        s_plus = np.linalg.solve(np.eye(3) + T * P, s)
+        q_c_dot = qrd + wI * (q_r - q_c) + w_bar * (Yd @ a_bar)          # the averaged estimates
+        w_bar, a_bar = w_bar + f * (w - w_bar), a_bar + f * (a - a_bar)
+        q_r, q_c, w, a, wI = (q_r + T * qrd, q_c + T * q_c_dot,
+                              np.maximum(w - T * LAM * tau_hat * s_plus, 0.0), a - T * GAMMA * Yd.T @ s_plus,
+                              np.maximum(wI + T * LAM_I * h * s_plus, 1e-3))
+        np.testing.assert_allclose(loop.GetOutputPort("command").Eval(ctx), q_c_dot, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(loop.GetOutputPort("w_hat").Eval(ctx), w, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(loop.GetOutputPort("a_d_hat").Eval(ctx), a, rtol=1e-10, atol=1e-13)
+        bar = loop.unpack(ctx.get_discrete_state(0).value())["theta_bar"]
+        np.testing.assert_allclose(bar, np.r_[w_bar, a_bar], rtol=1e-12, atol=1e-14)
+        gaps.append(np.abs(bar - np.r_[w, a]).max())
+    # held estimates: theta_bar converges to them (contracts by 1 - f per tick)
+    x = np.array(ctx.get_discrete_state(0).value())
+    theta = np.r_[loop.unpack(x)["w_hat"], loop.unpack(x)["a_d_hat"]]
+    from dynmod_drake.control.laws import running_average_step
+    b = loop.unpack(x)["theta_bar"].copy()
+    for _ in range(50):
+        b_next = running_average_step(b, theta, T, tau)
+        assert np.abs(b_next - theta).max() <= (1 - f) * np.abs(b - theta).max() + 1e-15
+        b = b_next
+
+
+def test_skip_late_holds_the_estimates_on_a_late_tick(arm3, rng):
+    """skip_late (docs/robust_law.md, section 5): on a tick that ends an
+    interval longer than the nominal period the laws do not move the
+    estimates (the command, q_r and q_c still step); on time, they do."""
+    Y, loop = _loop(arm3, skip_late=True, w0=[0.01, 0.02, 0.03])     # w_hat >= 0: no projection
+    ctx = started_context(loop, [0.1, 0.2, 0.3])
+    sl = loop.unpack(np.arange(ctx.get_discrete_state(0).size()))["T_prev"]
+    for late in (True, False):
+        x = np.array(ctx.get_discrete_state(0).value())
+        x[int(sl[0])] = 0.02 * (1.1 if late else 1.0)
+        ctx.SetDiscreteState(x)
+        before = loop.unpack(x)
+        q, v, qrd, qrdd = rng.normal(size=(4, 3))
+        step(loop, ctx, np.r_[q, v], qrd, qrdd)
+        after = loop.unpack(np.array(ctx.get_discrete_state(0).value()))
+        for name in ("w_hat", "a_d_hat", "w_I_hat"):
+            assert np.array_equal(after[name], before[name]) == late, name
+        assert not np.array_equal(after["q_c"], before["q_c"])
+        assert after["T_prev"][0] == pytest.approx(0.02)
+
+
 @pytest.mark.parametrize("kw, match", [(dict(law="fast"), "law"), (dict(dead_zone=-1.0), "dead_zone"),
                                        (dict(a_d_radius=np.nan), "a_d_radius"),
                                        (dict(law_substeps=0), "law_substeps"),
-                                       (dict(integration="rk4"), "integration")])
+                                       (dict(integration="rk4"), "integration"),
+                                       (dict(average_tau=-1.0), "average_tau")])
 def test_bad_law_options_are_refused(arm3, kw, match):
     with pytest.raises(ValueError, match=match):
         _loop(arm3, **kw)

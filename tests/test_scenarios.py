@@ -106,6 +106,7 @@ extra_runs:
     assert "demo_long" in variants(scn) and variants(scn)["demo_long"].duration == 100.0
     assert "demo_long" not in default_runs(scn) and "demo_short" in default_runs(scn)
     ur10 = load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml")
-    long_runs = [r for r in variants(ur10) if "1800s" in r]
-    assert len(long_runs) == 4 and not set(long_runs) & set(default_runs(ur10))
+    long_runs = [r for r in variants(ur10) if "1800s" in r or "600s" in r]   # and the section-5 diagnostics
+    pairs = {f"ur10_tracking_{k}" for k in ("1800s", "kinematic_1800s", "1800s_periodic", "kinematic_1800s_periodic")}
+    assert pairs <= set(long_runs) and not set(long_runs) & set(default_runs(ur10))
     assert variants(ur10)["ur10_tracking_1800s"].gains.law == "robust"

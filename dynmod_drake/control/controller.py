@@ -64,8 +64,7 @@ def law_arguments(g, regressor):
     radius = g.a_d_bound * float(np.linalg.norm(regressor.a_true)) if g.a_d_bound else 0.0
     return dict(law=g.law, dead_zone=g.dead_zone, w_floor=g.w_floor, a_d_radius=radius, e_mod=g.e_mod,
                 integration=g.law_integration, law_substeps=g.law_substeps, kappa=g.kappa,
-                e_mod_on=g.e_mod_on, leak_tau=g.leak_tau, leak_normalized=g.leak_normalized, leak_to=g.leak_to,
-                command_average=g.command_average, skip_late=g.skip_late)
+                average_tau=g.average_tau, command_average=g.command_average, skip_late=g.skip_late)
 
 
 class OuterLoopController(Diagram):

@@ -30,7 +30,7 @@ from pydrake.systems.framework import BasicVector
 from .composite import momentum_split
 from ..validation import DivergedError, diagonal, spd_matrix
 from .laws import (_matvec, adaptation_rates, cf_gain_step, composite_filter_step, index_matrix,
-                   largest_eigenvalue, leakage_coefficient, project_ball, robust_signal, running_average_step)
+                   largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .schedule import SampledBlock, TickSchedule
 
 
@@ -95,10 +95,9 @@ def _robust_signal_and_index(x, n, T, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda
 @numba.njit(cache=True)
 def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
           floor, pid, composite, robust, s_law, index, w_floor, a_radius, e_mod, exact,
-          e_mod_groups=3, leak_tau=0.0, leak_normalized=False, leak_to_average=False,
-          command_average=False, law_weight=1.0):
+          average_tau=0.0, command_average=False, law_weight=1.0):
     """One outer tick from the state x = [q_r, q_c, sigma, w_hat, a_d_hat,
-    w_I_hat, w_P_hat, q_c', tau_hat, index]: (the next state, status) with
+    w_I_hat, w_P_hat, q_c', tau_hat, index, theta_bar, T_prev]: (the next state, status) with
     status 0, or TICK_BAD_INPUT if a measurement or reference (q, q', q_r',
     q_r'', tau_extra) is not finite (the state is then returned as it is), or
     TICK_BAD_STATE if the next state is not finite. The adaptation laws are
@@ -119,14 +118,15 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     :func:`_robust_signal_and_index` (s_+ = (I + kappa T P)^-1 s with a dead
     zone dz_scale (T/2) |q_r''|; the paper's law: s_law = s), then w_hat is
     kept >= w_floor, a_d_hat in the ball |a_d_hat| <= a_radius (0: none) and
-    the e-modification -e_mod T |s_+| (theta - theta_bar) is added for the
-    groups of ``e_mod_groups`` (bit 1: w_hat, bit 2: a_d_hat), with theta_bar = 0
-    or (``leak_tau`` > 0) the running average of (w_hat, a_d_hat) with that time
-    constant (state ``theta_bar``), and divided by 1 + T lambda_max(P) if
-    ``leak_normalized``; ``index``
+    the e-modification -e_mod T |s_+| (w_hat, a_d_hat) is added; ``index``
     (stored) = [T lambda_max(P), T lambda_max(P) / (1 + kappa T lambda_max(P))],
     the index of the Euler laws and that of the step applied (zeros for the
     paper's law).
+    ``theta_bar``: the running average of (w_hat, a_d_hat) with time constant
+    ``average_tau`` (0: it stays at the initial estimates), which the command
+    uses in place of the estimates if ``command_average`` (a diagnostic of
+    docs/robust_law.md, section 5); ``T_prev``: the interval that ended at this
+    tick; ``law_weight`` multiplies the laws' step (0: the estimates hold).
     ``exact``: the paper's laws integrated exactly over the period with the
     sampled s held (a diagnostic: the T^2 / 2 terms of w_hat and w_I_hat).
     Element-wise work is written as loops: every array expression is a
@@ -176,27 +176,23 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
             else:
                 wI_dot[i] += 0.5 * T_law * Lambda_I[i] * s[i] * (q_c_dot[i] - q_r_rate[i])
     leak = 0.0
-    if robust and e_mod > 0.0:     # sized with the period: -> 0 as T -> 0
-        leak = leakage_coefficient(e_mod, T, s_law, index[0], leak_normalized)
-    leak_w = leak if e_mod_groups & 1 else 0.0
-    leak_a = leak if e_mod_groups & 2 else 0.0
-    bar = np.zeros(n + p)
-    if leak_to_average:
-        for i in range(n + p):
-            bar[i] = x[ib + i]
+    if robust and e_mod > 0.0:
+        for i in range(n):
+            leak += s_law[i] ** 2
+        leak = e_mod * T * math.sqrt(leak)     # sized with the period: -> 0 as T -> 0
     T_law = T_law * law_weight
     new = np.empty_like(x)
     for i in range(n):
         new[i] = x[i] + T * q_r_rate[i]
         new[n + i] = x[n + i] + T * q_c_dot[i]
         new[2 * n + i] = x[2 * n + i] + T * h[i]
-        new[iw + i] = max(x[iw + i] + T_law * (w_dot[i] - leak_w * (x[iw + i] - bar[i])), w_floor)
+        new[iw + i] = max(x[iw + i] + T_law * (w_dot[i] - leak * x[iw + i]), w_floor)
         new[iI + i] = max(x[iI + i] + T_law * wI_dot[i], floor)
         w_P = x[iP + i] + T_law * wP_dot[i]
         new[iP + i] = max(w_P, floor) if pid else w_P
     a_new = np.empty(p)
     for i in range(p):
-        a_new[i] = x[ia + i] + T_law * (a_dot[i] - leak_a * (x[ia + i] - bar[n + i]))
+        a_new[i] = x[ia + i] + T_law * (a_dot[i] - leak * x[ia + i])
     if robust:
         a_new = project_ball(a_new, a_radius)
     for i in range(p):
@@ -210,7 +206,7 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         theta[i] = x[iw + i]
     for i in range(p):
         theta[n + i] = x[ia + i]
-    bar_new = running_average_step(x[ib:ib + n + p], theta, T, leak_tau)
+    bar_new = running_average_step(x[ib:ib + n + p], theta, T, average_tau)
     for i in range(n + p):
         new[ib + i] = bar_new[i]
     new[ib + n + p] = T
@@ -290,8 +286,8 @@ class DynamicLoop(SampledBlock):
                  w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
                  K_c=None, Lambda_P=None, w_P0=1.0, composite=None, schedule=None,
                  law="paper", dead_zone=0.0, w_floor=0.0, a_d_radius=0.0, e_mod=1.5,
-                 integration="euler", law_substeps=1, kappa=1.0, e_mod_on="both", leak_tau=0.0,
-                 leak_normalized=False, leak_to="zero", command_average=False, skip_late=False):
+                 integration="euler", law_substeps=1, kappa=1.0, average_tau=0.0, command_average=False,
+                 skip_late=False):
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive, got {period!r}")
         if int(law_substeps) != law_substeps or law_substeps < 1:
@@ -305,12 +301,10 @@ class DynamicLoop(SampledBlock):
             raise ValueError(f"law must be 'paper' or 'robust', got {law!r}")
         if integration not in ("euler", "exact"):
             raise ValueError(f"integration must be 'euler' or 'exact', got {integration!r}")
-        if not (np.isfinite(kappa) and kappa > 0.0):
+        if not (np.isfinite(kappa) and kappa >= 1.0):
             raise ValueError(f"kappa must be a finite number >= 1, got {kappa!r}")
-        if e_mod_on not in ("both", "w", "a"):
-            raise ValueError(f"e_mod_on must be 'both', 'w' or 'a', got {e_mod_on!r}")
         for name, value in (("dead_zone", dead_zone), ("a_d_radius", a_d_radius), ("e_mod", e_mod),
-                            ("leak_tau", leak_tau)):
+                            ("average_tau", average_tau)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if not (np.isfinite(w_floor) or w_floor == -np.inf):
@@ -319,9 +313,8 @@ class DynamicLoop(SampledBlock):
         self._robust = law == "robust"
         self._dead_zone, self._kappa = float(dead_zone), float(kappa)
         self._law_args = (float(w_floor) if self._robust else -np.inf, float(a_d_radius), float(e_mod),
-                          integration == "exact", {"both": 3, "w": 1, "a": 2}[e_mod_on], float(leak_tau),
-                          bool(leak_normalized), leak_to == "average", bool(command_average))
-        self._skip_late = bool(skip_late)
+                          integration == "exact", float(average_tau), bool(command_average) and self._robust)
+        self._skip_late = bool(skip_late) and self._robust
         self._substeps = int(law_substeps)
         n, p = regressor.n, regressor.num_params
         if vendor not in ("pi_velocity", "pid_position"):

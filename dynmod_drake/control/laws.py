@@ -30,8 +30,6 @@ default; [0, 1/kappa) otherwise). As T -> 0 the law is the paper's. Options on t
 residual the sampling itself leaves, (T/2) |q_r''| per joint, w_hat kept
 non-negative, a_d_hat kept in a ball, and an e-modification.
 """
-import math
-
 import numba
 import numpy as np
 
@@ -184,26 +182,12 @@ def robust_signal(s, T, P, dead_zone):
 
 
 @numba.njit(cache=True)
-def leakage_coefficient(e_mod, T, s_plus, index_euler, normalized):
-    """The e-modification's coefficient per unit of time, e_mod T |s_+|
-    (docs/robust_law.md, section 3), divided by 1 + T lambda_max(P)
-    (``index_euler``) when ``normalized``: the leakage then shrinks where the
-    implicit step slows the adaptation, by the same factor. Zero as T -> 0."""
-    acc = 0.0
-    for i in range(s_plus.shape[0]):
-        acc += s_plus[i] ** 2
-    c = e_mod * T * math.sqrt(acc)
-    if normalized:
-        c /= 1.0 + index_euler
-    return c
-
-
-@numba.njit(cache=True)
 def running_average_step(bar, theta, T, tau):
     """One step of the running average bar' = (theta - bar) / tau over T
     (linearly implicit: bar moves by the fraction (T/tau) / (1 + T/tau) of
     theta - bar, inside [bar, theta] for every T; tau <= 0: bar unchanged).
-    The anchor the leakage pulls the estimates toward (``leak_tau``)."""
+    The averaged estimates of the ``command_average`` diagnostic
+    (docs/robust_law.md, section 5)."""
     if tau <= 0.0:
         return bar.copy()
     f = (T / tau) / (1.0 + T / tau)

@@ -107,12 +107,10 @@ class Gains:
     a_d_bound: float = 0.0             # robust: |a_d_hat| <= this x |a_d of the model file| (0: no bound)
     e_mod: float = 1.5                 # robust: e-modification -e_mod T |s_+| (w_hat, a_d_hat) (0: off)
     kappa: float = 1.0                 # robust: (I + kappa T P) s_+ = s; the applied index stays below 1 / kappa
-    e_mod_on: str = "both"             # robust: the e-modification on "both" groups, only "w" (w_hat) or "a" (a_d_hat)
-    leak_tau: float = 0.0              # robust: time constant (s) of a running average of (w_hat, a_d_hat) (0: none)
-    leak_to: str = "zero"              # robust: the e-mod pulls toward "zero" or the running "average"
-    command_average: bool = False      # robust: the command uses the running average of the estimates
-    skip_late: bool = False            # robust: no adaptation on a tick that ends an interval longer than the period
-    leak_normalized: bool = False      # robust: the e-mod divided by 1 + T lambda_max(P)
+    # robust, diagnostics of docs/robust_law.md section 5 (off by default):
+    average_tau: float = 0.0           # time constant (s) of a running average of (w_hat, a_d_hat)
+    command_average: bool = False      # the command uses that running average in place of the estimates
+    skip_late: bool = False            # no adaptation on a tick that ends an interval longer than the period
     law_integration: str = "euler"     # diagnostic: "exact" integrates the laws over the period, s held
     law_substeps: int = 1              # diagnostic: the laws integrated N times per period, fresh samples
     regressor_columns: str = "all"     # diagnostic: "rigid_body" drops the rotor and damping columns
@@ -386,7 +384,7 @@ GAIN_RANGES = {
     "a_d0": FINITE, "w_I_floor": POSITIVE, "period_jitter": dict(low=0.0, high=1.0, high_open=True),
     "jitter_seed": NON_NEGATIVE, "tick_grid": NON_NEGATIVE, "dead_zone": NON_NEGATIVE,
     "w_floor": NON_NEGATIVE, "a_d_bound": NON_NEGATIVE, "e_mod": NON_NEGATIVE, "kappa": NON_NEGATIVE,
-    "leak_tau": NON_NEGATIVE,
+    "average_tau": NON_NEGATIVE,
     "law_substeps": dict(low=1.0), "alpha_bar": POSITIVE, "gamma0": NON_NEGATIVE,
     "lambda_f": POSITIVE, "lambda1": NON_NEGATIVE, "lambda2": NON_NEGATIVE, "lambda3": NON_NEGATIVE,
     "Lambda_bar": POSITIVE, "Gamma_bar": POSITIVE, "Lambda_I_bar": POSITIVE,
@@ -395,8 +393,7 @@ GAIN_RANGES = {
 }
 #: the per-joint lists of Gains (1 entry or one per joint)
 PER_JOINT_GAINS = ("Lambda", "Gamma_d", "Lambda_I", "Lambda_P", "K_c", "w0", "w_I0", "w_P0")
-GAIN_CHOICES = {"law": ("paper", "robust"), "law_integration": ("euler", "exact"), "e_mod_on": ("both", "w", "a"),
-                "leak_to": ("zero", "average"),
+GAIN_CHOICES = {"law": ("paper", "robust"), "law_integration": ("euler", "exact"),
                 "regressor_columns": ("all", "rigid_body")}
 
 
