@@ -30,21 +30,22 @@ from pydrake.systems.framework import BasicVector
 from .composite import momentum_split
 from ..validation import DivergedError, diagonal, spd_matrix
 from .laws import (_matvec, adaptation_rates, cf_gain_step, composite_filter_step, index_matrix,
-                   largest_eigenvalue, project_ball, robust_signal)
+                   largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .schedule import SampledBlock, TickSchedule
 
 
 TICK_BAD_INPUT, TICK_BAD_STATE = 1, 2
 
 #: the dynamic loop's discrete state, in order (sizes from :func:`state_sizes`)
-STATE_PARTS = ("q_r", "q_c", "sigma", "w_hat", "a_d_hat", "w_I_hat", "w_P_hat", "q_c_dot", "tau_hat", "index")
+STATE_PARTS = ("q_r", "q_c", "sigma", "w_hat", "a_d_hat", "w_I_hat", "w_P_hat", "q_c_dot", "tau_hat", "index",
+               "theta_bar", "T_prev")
 
 
 @numba.njit(cache=True)
 def state_sizes(n, p):
     """Sizes of STATE_PARTS for n joints and p parameters (the one statement
     of the layout, read by DynamicLoop and by the compiled tick)."""
-    return (n, n, n, n, p, n, n, n, n, 2)
+    return (n, n, n, n, p, n, n, n, n, 2, n + p, 1)
 
 
 @numba.njit(cache=True)
@@ -93,9 +94,10 @@ def _robust_signal_and_index(x, n, T, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda
 
 @numba.njit(cache=True)
 def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
-          floor, pid, composite, robust, s_law, index, w_floor, a_radius, e_mod, exact):
+          floor, pid, composite, robust, s_law, index, w_floor, a_radius, e_mod, exact,
+          average_tau=0.0, command_average=False, law_weight=1.0):
     """One outer tick from the state x = [q_r, q_c, sigma, w_hat, a_d_hat,
-    w_I_hat, w_P_hat, q_c', tau_hat, index]: (the next state, status) with
+    w_I_hat, w_P_hat, q_c', tau_hat, index, theta_bar, T_prev]: (the next state, status) with
     status 0, or TICK_BAD_INPUT if a measurement or reference (q, q', q_r',
     q_r'', tau_extra) is not finite (the state is then returned as it is), or
     TICK_BAD_STATE if the next state is not finite. The adaptation laws are
@@ -120,6 +122,11 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     (stored) = [T lambda_max(P), T lambda_max(P) / (1 + kappa T lambda_max(P))],
     the index of the Euler laws and that of the step applied (zeros for the
     paper's law).
+    ``theta_bar``: the running average of (w_hat, a_d_hat) with time constant
+    ``average_tau`` (0: it stays at the initial estimates), which the command
+    uses in place of the estimates if ``command_average`` (a diagnostic of
+    docs/robust_law.md, section 5); ``T_prev``: the interval that ended at this
+    tick; ``law_weight`` multiplies the laws' step (0: the estimates hold).
     ``exact``: the paper's laws integrated exactly over the period with the
     sampled s held (a diagnostic: the T^2 / 2 terms of w_hat and w_I_hat).
     Element-wise work is written as loops: every array expression is a
@@ -131,6 +138,13 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     iw, ia, iI, iP, k = state_offsets(n, p)       # w_hat, a_d_hat, w_I_hat, w_P_hat, q_c_dot
     a_d_hat = x[ia:ia + p]
     Ya = _matvec(Y, a_d_hat)
+    ib = k + 2 * n + 2                              # theta_bar = [w_bar, a_bar]
+    w_cmd = x[iw:iw + n].copy()
+    Ya_cmd = Ya.copy()
+    if command_average:          # the command uses the running average of the estimates
+        Ya_cmd = _matvec(Y, x[ib + n:ib + n + p])
+        for i in range(n):
+            w_cmd[i] = x[ib + i]
     s, tau_hat, h, sigma = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     q_c_dot, q_r_rate = np.empty(n), np.empty(n)
     for i in range(n):
@@ -140,10 +154,10 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         sigma[i] = x[2 * n + i]
         if pid:
             q_c_dot[i] = (q_r_dot[i] - x[iP + i] * h[i] - x[iI + i] * sigma[i]
-                          + x[iw + i] * tau_hat[i])                          # eq. (48)
+                          + w_cmd[i] * (Ya_cmd[i] + tau_extra[i]))           # eq. (48)
             q_r_rate[i] = q_r_dot[i] + K_c[i] * (q[i] - x[i])                # eq. (45)
         else:
-            q_c_dot[i] = q_r_dot[i] - x[iI + i] * h[i] + x[iw + i] * tau_hat[i]   # eqs. (11)/(23)
+            q_c_dot[i] = q_r_dot[i] - x[iI + i] * h[i] + w_cmd[i] * (Ya_cmd[i] + tau_extra[i])  # (11)/(23)
             q_r_rate[i] = q_r_dot[i]                                          # eq. (12)
     # Two calls of the laws: numba types sigma / Lambda_P as arrays or as None per call site.
     if pid:
@@ -166,6 +180,7 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         for i in range(n):
             leak += s_law[i] ** 2
         leak = e_mod * T * math.sqrt(leak)     # sized with the period: -> 0 as T -> 0
+    T_law = T_law * law_weight
     new = np.empty_like(x)
     for i in range(n):
         new[i] = x[i] + T * q_r_rate[i]
@@ -186,6 +201,15 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         new[k + i] = q_c_dot[i]
         new[k + n + i] = tau_hat[i]
     new[k + 2 * n], new[k + 2 * n + 1] = index[0], index[1]
+    theta = np.empty(n + p)
+    for i in range(n):
+        theta[i] = x[iw + i]
+    for i in range(p):
+        theta[n + i] = x[ia + i]
+    bar_new = running_average_step(x[ib:ib + n + p], theta, T, average_tau)
+    for i in range(n + p):
+        new[ib + i] = bar_new[i]
+    new[ib + n + p] = T
     return new, (0 if _all_finite(new) else TICK_BAD_STATE)
 
 
@@ -262,7 +286,8 @@ class DynamicLoop(SampledBlock):
                  w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
                  K_c=None, Lambda_P=None, w_P0=1.0, composite=None, schedule=None,
                  law="paper", dead_zone=0.0, w_floor=0.0, a_d_radius=0.0, e_mod=1.5,
-                 integration="euler", law_substeps=1, kappa=1.0):
+                 integration="euler", law_substeps=1, kappa=1.0, average_tau=0.0, command_average=False,
+                 skip_late=False):
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive, got {period!r}")
         if int(law_substeps) != law_substeps or law_substeps < 1:
@@ -278,7 +303,8 @@ class DynamicLoop(SampledBlock):
             raise ValueError(f"integration must be 'euler' or 'exact', got {integration!r}")
         if not (np.isfinite(kappa) and kappa >= 1.0):
             raise ValueError(f"kappa must be a finite number >= 1, got {kappa!r}")
-        for name, value in (("dead_zone", dead_zone), ("a_d_radius", a_d_radius), ("e_mod", e_mod)):
+        for name, value in (("dead_zone", dead_zone), ("a_d_radius", a_d_radius), ("e_mod", e_mod),
+                            ("average_tau", average_tau)):
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if not (np.isfinite(w_floor) or w_floor == -np.inf):
@@ -287,7 +313,8 @@ class DynamicLoop(SampledBlock):
         self._robust = law == "robust"
         self._dead_zone, self._kappa = float(dead_zone), float(kappa)
         self._law_args = (float(w_floor) if self._robust else -np.inf, float(a_d_radius), float(e_mod),
-                          integration == "exact")
+                          integration == "exact", float(average_tau), bool(command_average) and self._robust)
+        self._skip_late = bool(skip_late) and self._robust
         self._substeps = int(law_substeps)
         n, p = regressor.n, regressor.num_params
         if vendor not in ("pi_velocity", "pid_position"):
@@ -327,7 +354,8 @@ class DynamicLoop(SampledBlock):
             self._slices[name] = slice(k, k + size)
             k += size
         x0 = np.zeros(k)
-        for name, value in (("w_hat", w0), ("a_d_hat", a_d0), ("w_I_hat", w_I0), ("w_P_hat", w_P0)):
+        for name, value in (("w_hat", w0), ("a_d_hat", a_d0), ("w_I_hat", w_I0), ("w_P_hat", w_P0),
+                            ("theta_bar", np.concatenate([w0, a_d0])), ("T_prev", [period])):
             x0[self._slices[name]] = value
         if self._substeps > 1:
             # the sub-tick counter of law_substeps (the command and q_r, q_c change every N-th)
@@ -454,11 +482,14 @@ class DynamicLoop(SampledBlock):
                                                     self._dead_zone, self._kappa)
         else:
             s_law, index = v - q_r_dot, np.zeros(2)
+        law_weight = 1.0
+        if self._skip_late and x[self._slices["T_prev"]][0] > self.period * (1.0 + 1e-9):
+            law_weight = 0.0      # the measurement ends an interval longer than the vendor's interpolation
         new, status = _tick(x, n, T_outer, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, self._K_c, Lambda,
                             Gamma_d, Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms,
-                            self._robust, s_law, index, *self._law_args)
+                            self._robust, s_law, index, *self._law_args, law_weight)
         if not command_tick:      # the held command and the compensation it used stay as they were
-            for name in ("q_c_dot", "tau_hat", "index"):
+            for name in ("q_c_dot", "tau_hat", "index", "theta_bar", "T_prev"):
                 new[self._slices[name]] = x[self._slices[name]]
         if status == TICK_BAD_INPUT:
             raise DivergedError(context.get_time(), "non-finite measurement or reference")

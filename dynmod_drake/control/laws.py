@@ -182,6 +182,19 @@ def robust_signal(s, T, P, dead_zone):
 
 
 @numba.njit(cache=True)
+def running_average_step(bar, theta, T, tau):
+    """One step of the running average bar' = (theta - bar) / tau over T
+    (linearly implicit: bar moves by the fraction (T/tau) / (1 + T/tau) of
+    theta - bar, inside [bar, theta] for every T; tau <= 0: bar unchanged).
+    The averaged estimates of the ``command_average`` diagnostic
+    (docs/robust_law.md, section 5)."""
+    if tau <= 0.0:
+        return bar.copy()
+    f = (T / tau) / (1.0 + T / tau)
+    return bar + f * (theta - bar)
+
+
+@numba.njit(cache=True)
 def project_ball(a, radius):
     """a projected onto the ball |a| <= radius (radius <= 0: unchanged)."""
     if radius <= 0.0:
