@@ -92,7 +92,7 @@ from ..harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
 BENCH_DURATION = 4.0      # simulated seconds per run
-BENCH_REPEATS = 16        # interleaved repeats; each ratio is the median of the repeats' paired ratios
+BENCH_REPEATS = 48        # interleaved repeats; each ratio is the median of the repeats' paired ratios
 BENCH_PROCESSES = 4       # the repeats split over this many fresh processes, run one after another
 RUN_NAME = "joint_direct"
 
