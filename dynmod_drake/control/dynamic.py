@@ -138,13 +138,10 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     iw, ia, iI, iP, k = state_offsets(n, p)       # w_hat, a_d_hat, w_I_hat, w_P_hat, q_c_dot
     a_d_hat = x[ia:ia + p]
     Ya = _matvec(Y, a_d_hat)
-    ib = k + 2 * n + 2                              # theta_bar = [w_bar, a_bar]
-    w_cmd = x[iw:iw + n].copy()
-    Ya_cmd = Ya.copy()
+    ib = k + 2 * n + 2                              # theta_bar = [w_bar, a_bar], laid out as [w_hat, a_d_hat]
+    w_cmd, Ya_cmd = x[iw:iw + n], Ya
     if command_average:          # the command uses the running average of the estimates
-        Ya_cmd = _matvec(Y, x[ib + n:ib + n + p])
-        for i in range(n):
-            w_cmd[i] = x[ib + i]
+        w_cmd, Ya_cmd = x[ib:ib + n], _matvec(Y, x[ib + n:ib + n + p])
     s, tau_hat, h, sigma = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     q_c_dot, q_r_rate = np.empty(n), np.empty(n)
     for i in range(n):
@@ -201,12 +198,8 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
         new[k + i] = q_c_dot[i]
         new[k + n + i] = tau_hat[i]
     new[k + 2 * n], new[k + 2 * n + 1] = index[0], index[1]
-    theta = np.empty(n + p)
-    for i in range(n):
-        theta[i] = x[iw + i]
-    for i in range(p):
-        theta[n + i] = x[ia + i]
-    bar_new = running_average_step(x[ib:ib + n + p], theta, T, average_tau)
+    # (w_hat, a_d_hat) are contiguous in the state (ia = iw + n)
+    bar_new = running_average_step(x[ib:ib + n + p], x[iw:iw + n + p], T, average_tau)
     for i in range(n + p):
         new[ib + i] = bar_new[i]
     new[ib + n + p] = T
