@@ -105,3 +105,23 @@ def test_extra_run_baseline_q_r_needs_a_kinematic_baseline():
     scn = loads_scenario("name: x\nextra_runs:\n  odd:\n    baseline_q_r: eq45\n")
     with pytest.raises(ValueError, match="kinematic_baseline: true"):
         variants(scn)
+
+
+@pytest.mark.parametrize("mode", ["velocity", "position"])
+def test_embedded_joint_reference_is_eq_60(mode, rng):
+    """KinematicCommand built with alpha_bar holds (or integrates) the q_r' of
+    the hand-written eq. (60) from its state and desired inputs."""
+    from conftest import started_context
+    alpha_bar, T = 1.5, 0.02
+    block = KinematicCommand(n=2, schedule=TickSchedule(period=T), mode=mode, alpha_bar=alpha_bar)
+    ctx = started_context(block, [0.3, -0.2])
+    x = np.array([0.3, -0.2]) if mode == "position" else np.zeros(2)
+    for _ in range(3):
+        q, v, q_d, q_d_dot, q_d_ddot = rng.normal(size=(5, 2))
+        block.GetInputPort("state").FixValue(ctx, np.r_[q, v])
+        block.GetInputPort("desired").FixValue(ctx, np.r_[q_d, q_d_dot, q_d_ddot])
+        np.testing.assert_array_equal(block.GetOutputPort("error").Eval(ctx), q - q_d)
+        q_r_dot = q_d_dot - alpha_bar * (q - q_d)
+        x = x + T * q_r_dot if mode == "position" else q_r_dot
+        ctx.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).value())
+        np.testing.assert_allclose(block.GetOutputPort("command").Eval(ctx), x, rtol=1e-15, atol=1e-15)

@@ -176,3 +176,24 @@ def test_a_non_finite_input_that_cannot_reach_the_state_is_still_caught():
     ctx = started_context(loop, [0.0])
     with pytest.raises(DivergedError, match="non-finite measurement or reference"):
         step(loop, ctx, np.array([np.inf, 0.0]), np.zeros(1), np.zeros(1))
+
+
+def test_embedded_joint_reference_gives_the_ticks_of_the_reference_fed_by_ports(arm3, rng):
+    """Built with alpha_bar, the block computes q_r', q_r'' by eq. (60) from
+    ``desired`` itself: the same ticks as the block fed with the hand-written
+    eq. (60) through its q_r ports, and its q_d, error outputs are q_d, q - q_d."""
+    alpha_bar = 2.5
+    _, fed = make_loop(arm3)
+    _, inside = make_loop(arm3, alpha_bar=alpha_bar)
+    assert not inside.HasInputPort("q_r_dot") and inside.HasInputPort("desired")
+    c_fed, c_in = started_context(fed, [0.1, 0.2, 0.3]), started_context(inside, [0.1, 0.2, 0.3])
+    for _ in range(3):
+        q, v, q_d, q_d_dot, q_d_ddot = rng.normal(size=(5, 3))
+        step(fed, c_fed, np.r_[q, v], q_d_dot - alpha_bar * (q - q_d), q_d_ddot - alpha_bar * (v - q_d_dot))
+        inside.GetInputPort("state").FixValue(c_in, np.r_[q, v])
+        inside.GetInputPort("desired").FixValue(c_in, np.r_[q_d, q_d_dot, q_d_ddot])
+        np.testing.assert_array_equal(inside.GetOutputPort("q_d").Eval(c_in), q_d)
+        np.testing.assert_array_equal(inside.GetOutputPort("error").Eval(c_in), q - q_d)
+        c_in.SetDiscreteState(inside.EvalUniquePeriodicDiscreteUpdate(c_in).get_vector(0).value())
+        np.testing.assert_array_equal(c_in.get_discrete_state_vector().value(),
+                                      c_fed.get_discrete_state_vector().value())

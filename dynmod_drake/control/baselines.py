@@ -11,6 +11,7 @@ position command", paper Sec. VI).
 import numpy as np
 
 from ..validation import diagonal
+from .references import JointReferencePorts
 from .schedule import SampledBlock
 
 
@@ -26,13 +27,20 @@ class KinematicCommand(SampledBlock):
 
         name: KinematicCommand
         input_ports:
-        - q_r_dot
-        - state (position mode only: [q; q'])
+        - q_r_dot (without alpha_bar)
+        - state (position mode or alpha_bar: [q; q'])
+        - desired (with alpha_bar)
         output_ports:
         - command
+        - q_d (with alpha_bar)
+        - error (with alpha_bar)
+
+    With ``alpha_bar`` the block computes q_r' itself by the joint-space
+    reference eq. (60) (``references.JointReferencePorts``) from ``state``
+    and ``desired`` = [q_d; q_d'; q_d''], and outputs q_d and q - q_d.
     """
 
-    def __init__(self, *, n, schedule, mode, K_c=None):
+    def __init__(self, *, n, schedule, mode, K_c=None, alpha_bar=None):
         super().__init__(schedule)
         if mode not in ("velocity", "position"):
             raise ValueError(f"mode must be 'velocity' or 'position', got {mode!r}")
@@ -40,17 +48,22 @@ class KinematicCommand(SampledBlock):
             raise ValueError("K_c (eq. 45) applies to a position command only")
         self._position, self._n = mode == "position", n
         self._x = self.DeclareDiscreteState(n)
-        self._u = self.DeclareVectorInputPort("q_r_dot", n)
+        self._u = self.DeclareVectorInputPort("q_r_dot", n) if alpha_bar is None else None
         self._K_c = None if K_c is None else diagonal("K_c", K_c, n)   # positive definite (eq. 45)
-        self._state = self.DeclareVectorInputPort("state", 2 * n) if self._position else None
+        self._state = self.DeclareVectorInputPort("state", 2 * n) \
+            if self._position or alpha_bar is not None else None
         self.DeclareStateOutputPort("command", self._x)
+        self._reference = None
+        if alpha_bar is not None:     # the joint-space kinematic loop, eq. (60), inside this block
+            self._reference = JointReferencePorts(self, n=n, alpha_bar=alpha_bar, state=self._state)
+            self._reference.declare_outputs(self, ("q_d", "error"))
 
     def _initialize(self, context, discrete_state):
         if self._position:
             discrete_state.get_mutable_vector(self._x).SetFromVector(self._state.Eval(context)[: self._n])
 
     def _tick(self, context, discrete_state, T):
-        u = self._u.Eval(context)
+        u = self._u.Eval(context) if self._reference is None else self._reference.q_r(context)[0]
         x = context.get_discrete_state(self._x).value()
         if self._K_c is not None:
             u = u + self._K_c * (self._state.Eval(context)[: self._n] - x)   # eq. (45)

@@ -22,8 +22,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from .baselines import KinematicCommand
 from .composite import Composite
 from .dynamic import DynamicLoop
-from .references import (AdaptiveJacobian, FilterReference, JointReference, KnownKinematics,
-                        ObserverReference)
+from .references import AdaptiveJacobian, FilterReference, KnownKinematics, ObserverReference
 from .kinematics import Arm3Kinematics
 from ..models import PlantKinematics, load_plant
 from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_check, sampled_data_check
@@ -149,21 +148,21 @@ class OuterLoopController(Diagram):
         task = controller in TASK_CONTROLLERS
         m = 3 if task else n
         source = self._desired_source(desired, m)
-        if task:
-            ref, tau_extra = self._task_loop(controller, g, kinematics, task_feedback, task_frame, check_at)
+        # joint space: the kinematic loop (eq. (60)) is computed inside the sampled
+        # block (JointReferencePorts), which then carries the ports desired, q_d and error
+        ref, tau_extra = (self._task_loop(controller, g, kinematics, task_feedback, task_frame, check_at)
+                          if task else (None, None))
+        if self._baseline:
+            block = self._add_baseline(g, ref, baseline_q_r)
         else:
-            ref, tau_extra = builder.AddNamedSystem(
-                "kinematic_loop", JointReference(n=n, alpha_bar=g.alpha_bar)), None
-            self._inputs["state_measured"].append(ref.GetInputPort("state"))
+            block = self._add_dynamic_loop(controller, g, ref, tau_extra)
+        if ref is None:
+            ref = block
             builder.ExportOutput(ref.GetOutputPort("q_d"), "q_d")
         if source is None:
             self._inputs["desired"].append(ref.GetInputPort("desired"))
         else:
             builder.Connect(source, ref.GetInputPort("desired"))
-        if self._baseline:
-            self._add_baseline(g, ref, baseline_q_r)
-        else:
-            self._add_dynamic_loop(controller, g, ref, tau_extra)
         builder.ExportOutput(ref.GetOutputPort("error"), "error")
         if not self.schedule.periodic:    # optional: a seed per context (e.g. from a RandomSource)
             self._inputs["jitter_seed"] = [system.GetInputPort("jitter_seed") for system in builder.GetSystems()
@@ -291,11 +290,14 @@ class OuterLoopController(Diagram):
             raise ValueError("baseline_q_r 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
         K_c = per_joint("gains.K_c", g.K_c, self.n) if baseline_q_r == "eq45" else None
         block = self._b.AddNamedSystem("kinematic_baseline", KinematicCommand(
-            n=self.n, schedule=self.schedule, mode="position" if self._pid else "velocity", K_c=K_c))
-        self._b.Connect(ref.GetOutputPort("q_r_dot"), block.GetInputPort("q_r_dot"))
-        if self._pid:
+            n=self.n, schedule=self.schedule, mode="position" if self._pid else "velocity", K_c=K_c,
+            alpha_bar=g.alpha_bar if ref is None else None))
+        if ref is not None:
+            self._b.Connect(ref.GetOutputPort("q_r_dot"), block.GetInputPort("q_r_dot"))
+        if block.HasInputPort("state"):
             self._inputs["state_measured"].append(block.GetInputPort("state"))
         self._b.ExportOutput(block.GetOutputPort("command"), "command")
+        return block
 
     def _add_dynamic_loop(self, controller, g, ref, tau_extra):
         """The dynamic loop of eqs. (11)/(23) (PI) or (48) (PID) with its laws."""
@@ -318,10 +320,11 @@ class OuterLoopController(Diagram):
             Lambda_I=g.Lambda_I, w0=per_joint("gains.w0", g.w0, n),
             w_I0=per_joint("gains.w_I0", g.w_I0, n), w_I_floor=g.w_I_floor,
             a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, schedule=self.schedule,
-            **law_arguments(g, regressor), **pid_args))
+            alpha_bar=g.alpha_bar if ref is None else None, **law_arguments(g, regressor), **pid_args))
         self._inputs["state_measured"].append(dyn.GetInputPort("state"))
-        b.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
-        b.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
+        if ref is not None:
+            b.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
+            b.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
         if tau_extra is not None:
             b.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
         b.ExportOutput(dyn.GetOutputPort("command"), "command")
@@ -331,6 +334,7 @@ class OuterLoopController(Diagram):
             for name in ("Lambda_gain", "Lambda_I_gain", "Gamma_d_gain"):
                 b.ExportOutput(dyn.GetOutputPort(name), name)
         self.dynamic_loop, self.regressor = dyn, regressor
+        return dyn
 
     # -- use ---------------------------------------------------------------
     def log_outputs(self):

@@ -31,6 +31,7 @@ from .composite import momentum_split
 from ..validation import DivergedError, diagonal, spd_matrix
 from .laws import (_matvec, adaptation_rates, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
+from .references import JointReferencePorts
 from .schedule import SampledBlock, TickSchedule
 
 
@@ -223,8 +224,9 @@ class DynamicLoop(SampledBlock):
         name: DynamicLoop
         input_ports:
         - state
-        - q_r_dot
-        - q_r_ddot
+        - q_r_dot (without alpha_bar)
+        - q_r_ddot (without alpha_bar)
+        - desired (with alpha_bar)
         - tau_extra (optional)
         output_ports:
         - command
@@ -236,9 +238,14 @@ class DynamicLoop(SampledBlock):
         - a_d_hat
         - tau_hat
         - controller_state
+        - q_d (with alpha_bar)
+        - error (with alpha_bar)
 
     ``q_r_dot``, ``q_r_ddot`` are the kinematic loop's reference velocity and
-    its derivative (q_r', q_r'' of eqs. (8), (22), (39), (60)).
+    its derivative (q_r', q_r'' of eqs. (8), (22), (39), (60)). Built with
+    ``alpha_bar``, the block computes them itself by the joint-space
+    reference eq. (60) (``references.JointReferencePorts``) from ``state``
+    and ``desired`` = [q_d; q_d'; q_d''], and outputs q_d and q - q_d.
 
     PI velocity vendor (``vendor="pi_velocity"``): q_r = q_r(0) + int q_r'
     (eq. (12)), s = q' - q_r', and the velocity command
@@ -273,6 +280,8 @@ class DynamicLoop(SampledBlock):
     vendor : "pi_velocity" or "pid_position"; K_c : eq. (45) gain (PID only).
     schedule : a TickSchedule (default: exactly periodic at ``period``); with
         jitter each Euler step spans the actual interval to the next tick.
+    alpha_bar : the gain of eq. (60): q_r', q_r'' from the joint-space reference
+        inside the block (default None: from the input ports).
     """
 
     def __init__(self, *, regressor, period, Lambda, Gamma_d, Lambda_I,
@@ -280,7 +289,7 @@ class DynamicLoop(SampledBlock):
                  K_c=None, Lambda_P=None, w_P0=1.0, composite=None, schedule=None,
                  law="paper", dead_zone=0.0, w_floor=0.0, a_d_radius=0.0, e_mod=1.5,
                  integration="euler", law_substeps=1, kappa=1.0, average_tau=0.0, command_average=False,
-                 skip_late=False):
+                 skip_late=False, alpha_bar=None):
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive, got {period!r}")
         if int(law_substeps) != law_substeps or law_substeps < 1:
@@ -391,8 +400,13 @@ class DynamicLoop(SampledBlock):
                 lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xc).value()[sl]),
                 prerequisites_of_calc={self.xd_ticket()})
         self._state = self.DeclareVectorInputPort("state", 2 * n)
-        self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
-        self._q_r_ddot = self.DeclareVectorInputPort("q_r_ddot", n)
+        self._reference = self._q_r_dot = self._q_r_ddot = None
+        if alpha_bar is None:
+            self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
+            self._q_r_ddot = self.DeclareVectorInputPort("q_r_ddot", n)
+        else:     # the joint-space kinematic loop, eq. (60), inside this block
+            self._reference = JointReferencePorts(self, n=n, alpha_bar=alpha_bar, state=self._state)
+            self._reference.declare_outputs(self, ("q_d", "error"))
         self._tau_extra = self.DeclareVectorInputPort("tau_extra", n)
         outputs = {"command": "q_c" if self._pid else "q_c_dot"}
         outputs.update({name: name for name in ("q_c", "q_r", "w_hat", "w_I_hat", "w_P_hat",
@@ -411,7 +425,9 @@ class DynamicLoop(SampledBlock):
         compiled numerics are compiled (or loaded from numba's cache) here
         and not at the first tick of a timed simulation."""
         context = self.CreateDefaultContext()
-        for port, size in ((self._state, 2 * self.n), (self._q_r_dot, self.n), (self._q_r_ddot, self.n)):
+        ports = ((self._q_r_dot, self.n), (self._q_r_ddot, self.n)) if self._reference is None else \
+            ((self._reference.desired, 3 * self.n),)
+        for port, size in ((self._state, 2 * self.n),) + ports:
             port.FixValue(context, np.zeros(size))
         self._tick(context, self.AllocateDiscreteVariables(), self.period)
 
@@ -428,6 +444,13 @@ class DynamicLoop(SampledBlock):
             + (("w_P_hat",) if self._pid else ())
         return {name: X[:, self._slices[name]] for name in names}
 
+    def references(self, context):
+        """(q_r', q_r'') in this block's ``context``: from the input ports, or
+        from eq. (60) inside the block (built with ``alpha_bar``)."""
+        if self._reference is not None:
+            return self._reference.q_r(context)
+        return self._q_r_dot.Eval(context), self._q_r_ddot.Eval(context)
+
     def _initialize(self, context, discrete_state):
         """q_r(0) = q_c(0) = the measured q."""
         x = np.array(context.get_discrete_state(self._xd).value())
@@ -441,8 +464,7 @@ class DynamicLoop(SampledBlock):
         x = np.array(context.get_discrete_state(self._xd).value())   # writable: one compiled layout
         qv = self._state.Eval(context)
         q, v = qv[:n], qv[n:]
-        q_r_dot = self._q_r_dot.Eval(context)
-        q_r_ddot = self._q_r_ddot.Eval(context)
+        q_r_dot, q_r_ddot = self.references(context)
         tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else self._zero_n
         Lambda, Lambda_I, Gamma_d = self._Lambda, self._Lambda_I, self._Gamma_d
         Y = self._Y(q, v, q_r_dot, q_r_ddot)

@@ -206,8 +206,25 @@ def project_ball(a, radius):
 
 
 # ---------------------------------------------------------------------------
-# The kinematic loop (Sec. III): right-hand sides, integrated by the blocks
+# The kinematic loop (Sec. III): the joint-space reference; right-hand sides,
+# integrated by the blocks
 # ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def joint_reference(qv, desired, alpha_bar):
+    """Joint-space reference, eq. (60), from [q; q'] and [q_d; q_d'; q_d'']:
+    [q_r'; q_r''; q_d; q - q_d] with q_r' = q_d' - alpha_bar (q - q_d) and
+    q_r'' = q_d'' - alpha_bar (q' - q_d') (compiled: it runs at every tick)."""
+    n = qv.shape[0] // 2
+    out = np.empty(4 * n)
+    for i in range(n):
+        q, v, q_d, q_d_dot = qv[i], qv[n + i], desired[i], desired[n + i]
+        out[i] = q_d_dot - alpha_bar * (q - q_d)
+        out[n + i] = desired[2 * n + i] - alpha_bar * (v - q_d_dot)
+        out[2 * n + i] = q_d
+        out[3 * n + i] = q - q_d
+    return out
+
+
 def filter_rate(y, u, K1):
     """Adaptive filter, eq. (7): y' = -K1 y + K1 u (u = J_hat^T Delta x)."""
     return -K1 * y + K1 * u

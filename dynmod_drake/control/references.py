@@ -7,16 +7,63 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from ..validation import DivergedError, diagonal
-from .laws import kinematic_rate, normalized_gain
+from .laws import joint_reference, kinematic_rate, normalized_gain
 from .schedule import SampledBlock, as_schedule
 from .trajectories import split_desired
 
 
-class JointReference(LeafSystem):
-    """Joint-space reference velocity, eq. (60):
+JOINT_REFERENCE_OUTPUTS = ("q_r_dot", "q_r_ddot", "q_d", "error")
+
+
+class JointReferencePorts:
+    """The joint-space reference of eq. (60), declared on a host LeafSystem
+    (the one implementation of eq. (60)):
 
         q_r'  = q_d' - alpha_bar (q - q_d)
         q_r'' = q_d'' - alpha_bar (q' - q_d')
+
+    It declares on ``host`` the input port ``desired`` = [q_d; q_d'; q_d'']
+    and one cache entry holding [q_r'; q_r''; q_d; q - q_d], computed once
+    per new time, state or desired value from ``desired`` and the host's
+    ``state`` port [q; q']. :class:`JointReference` is it alone; the sampled
+    blocks of a joint-space controller (``DynamicLoop``, ``KinematicCommand``)
+    carry it inside, so that the controller has one Python system fewer
+    (every system of a Diagram costs time at each integrator step).
+    """
+
+    def __init__(self, host, *, n, alpha_bar, state):
+        if not (np.isfinite(alpha_bar) and alpha_bar > 0):
+            raise ValueError(f"alpha_bar must be positive, got {alpha_bar!r}")
+        self.n = n
+        self._alpha_bar = float(alpha_bar)
+        self._state = state
+        self.desired = host.DeclareVectorInputPort("desired", 3 * n)
+        self._all = host.DeclareCacheEntry(
+            "reference", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(4 * n)), calc=self._calc),
+            prerequisites_of_calc={state.ticket(), self.desired.ticket()})
+
+    def declare_outputs(self, host, names=JOINT_REFERENCE_OUTPUTS):
+        """Output ports ``names`` (of JOINT_REFERENCE_OUTPUTS) on ``host``."""
+        n = self.n
+        for i, name in enumerate(JOINT_REFERENCE_OUTPUTS):
+            if name in names:
+                sl = slice(i * n, (i + 1) * n)
+                host.DeclareVectorOutputPort(name, n, lambda c, o, sl=sl: o.SetFromVector(self._all.Eval(c)[sl]),
+                                             prerequisites_of_calc={self._all.ticket()})
+
+    def q_r(self, context):
+        """(q_r', q_r'') in the host's ``context``."""
+        value = self._all.Eval(context)
+        return value[:self.n], value[self.n:2 * self.n]
+
+    def _calc(self, context, value):
+        value.set_value(joint_reference(self._state.Eval(context), self.desired.Eval(context),
+                                        self._alpha_bar))                               # eq. (60)
+
+
+class JointReference(LeafSystem):
+    """Joint-space reference velocity, eq. (60) (:class:`JointReferencePorts`
+    as a system of its own, for a kinematic loop used alone).
 
     Stateless; the outputs are evaluated from the measured state when the
     outer loop samples them.
@@ -40,30 +87,10 @@ class JointReference(LeafSystem):
 
     def __init__(self, *, n, alpha_bar):
         super().__init__()
-        if not (np.isfinite(alpha_bar) and alpha_bar > 0):
-            raise ValueError(f"alpha_bar must be positive, got {alpha_bar!r}")
         self.n = n
-        self._alpha_bar = float(alpha_bar)
-        self._state = self.DeclareVectorInputPort("state", 2 * n)
-        self._desired = self.DeclareVectorInputPort("desired", 3 * n)
-        # the four outputs are computed together, once per new time or state (a
-        # tick evaluates two of them and a recorded sample the other two)
-        self._all = self.DeclareCacheEntry(
-            "reference", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(4 * n)), calc=self._calc),
-            prerequisites_of_calc={self._state.ticket(), self._desired.ticket()})
-        for i, name in enumerate(("q_r_dot", "q_r_ddot", "q_d", "error")):
-            sl = slice(i * n, (i + 1) * n)
-            self.DeclareVectorOutputPort(name, n, lambda c, o, sl=sl: o.SetFromVector(self._all.Eval(c)[sl]),
-                                         prerequisites_of_calc={self._all.ticket()})
-
-    def _calc(self, context, value):
-        n = self.n
-        qv, desired = self._state.Eval(context), self._desired.Eval(context)
-        q, v = qv[:n], qv[n:]
-        q_d, q_d_dot, q_d_ddot = split_desired(desired, n)
-        value.set_value(np.concatenate([q_d_dot - self._alpha_bar * (q - q_d),        # eq. (60)
-                                        q_d_ddot - self._alpha_bar * (v - q_d_dot),   # its derivative
-                                        q_d, q - q_d]))
+        self._reference = JointReferencePorts(self, n=n, alpha_bar=alpha_bar,
+                                              state=self.DeclareVectorInputPort("state", 2 * n))
+        self._reference.declare_outputs(self)
 
 
 # ---------------------------------------------------------------------------

@@ -89,7 +89,7 @@ class Recorder:
         if record.times and t < record.times[-1]:
             raise ValueError(f"t = {t} is before this context's last sample at {record.times[-1]}; "
                              "Recorder.clear(context) to record a new run in it")
-        values = [(name, port.Eval(context).copy()) for name, port, context in record.contexts]
+        values = [(name, port.Eval(context)) for name, port, context in record.contexts]   # Eval returns a copy
         record.times.append(t)                # after every port evaluated: rows stay aligned
         for name, value in values:
             record.samples[name].append(value)

@@ -155,7 +155,7 @@ def _regressor_only_update(self, context, discrete_state, T):
     """A DynamicLoop update that samples its inputs and evaluates Y_d at them,
     and leaves the state as it is."""
     qv = self._state.Eval(context)
-    self._Y(qv[:self.n], qv[self.n:], self._q_r_dot.Eval(context), self._q_r_ddot.Eval(context))
+    self._Y(qv[:self.n], qv[self.n:], *self.references(context))
 
 
 def time_regressor_update(scn):
