@@ -77,3 +77,17 @@ def test_sinusoid_trajectory_derivatives_of_every_order_against_finite_differenc
         np.testing.assert_array_equal(trajectory.EvalDerivative(t, k), d_k.value(t))
         fd = (d_k.value(t + h) - d_k.value(t - h)) / (2 * h)
         np.testing.assert_allclose(d_next.value(t), fd, rtol=1e-7, atol=1e-8)
+
+
+def test_stacked_orders_are_the_single_orders(rng):
+    """stack=3 gives the orders k, k+1, k+2 of the one-order trajectory, bit for bit."""
+    args = Sinusoid(bias=[0.3, -1.0], amplitude=[0.7, 2.0], omega=1.3, phase=[0.2, -0.5])
+    single, stacked = SinusoidTrajectory(args), SinusoidTrajectory(args, stack=3)
+    assert stacked.rows() == 6
+    for t in rng.uniform(-10, 10, size=5):
+        for k in range(3):
+            expected = np.concatenate([single.MakeDerivative(k + i).value(t) for i in range(3)])
+            np.testing.assert_array_equal(stacked.MakeDerivative(k).value(t), expected)
+            np.testing.assert_array_equal(stacked.EvalDerivative(t, k), expected)
+    with pytest.raises(ValueError, match="stack"):
+        SinusoidTrajectory(args, stack=0)

@@ -53,32 +53,44 @@ class Sinusoid:
 
 
 class SinusoidTrajectory(Trajectory):
-    """A Sinusoid as a Drake ``Trajectory`` (a column of m rows), with its
-    derivatives of every order (``MakeDerivative``, ``EvalDerivative``):
-    order k is c_k sin(omega t + phase) or c_k cos(...) (the cycle sin, cos,
-    -sin, -cos), c_k = amplitude omega^k, plus the bias at order 0; orders
-    0-2 are evaluated exactly as ``Sinusoid.__call__`` (the same
-    floating-point operations). Defined for all t."""
+    """A Sinusoid as a Drake ``Trajectory`` with its derivatives of every
+    order (``MakeDerivative``, ``EvalDerivative``): order k is
+    c_k sin(omega t + phase) or c_k cos(...) (the cycle sin, cos, -sin, -cos),
+    c_k = amplitude omega^k, plus the bias at order 0; orders 0-2 are
+    evaluated exactly as ``Sinusoid.__call__`` (the same floating-point
+    operations). Defined for all t.
 
-    def __init__(self, sinusoid, order=0):
+    Its value is a column of ``stack`` x m rows: the orders ``order``, ...,
+    ``order + stack - 1`` stacked (default one order, m rows). With
+    ``stack=3`` one evaluation gives [y_d; y_d'; y_d''] (one call into
+    Python, one sine and one cosine, for what would otherwise be three)."""
+
+    def __init__(self, sinusoid, order=0, stack=1):
         Trajectory.__init__(self)
         if isinstance(sinusoid, Sinusoid):
             b, a, ph = sinusoid._arrays()
             sinusoid = (b, a, ph, float(sinusoid.omega))
-        if int(order) != order or order < 0:
-            raise ValueError(f"the derivative order must be a non-negative integer, got {order!r}")
+        for name, value, least in (("derivative order", order, 0), ("stack", stack, 1)):
+            if int(value) != value or value < least:
+                raise ValueError(f"the {name} must be an integer >= {least}, got {value!r}")
         self._args = sinusoid
         b, a, ph, w = sinusoid
-        self._order = int(order)
+        self._order, self._stack = int(order), int(stack)
         self._b, self._ph, self._w = b, ph, w
+        coefficients, cosines = [], []
         c = a
         for _ in range(self._order):
             c = c * w                      # a w, a w w, ...: Sinusoid's own products
-        self._c = -c if self._order % 4 in (2, 3) else c
-        self._cos = self._order % 2 == 1
+        for k in range(self._order, self._order + self._stack):
+            coefficients.append(-c if k % 4 in (2, 3) else c)
+            cosines.append(k % 2 == 1)
+            c = c * w
+        self._c = np.concatenate(coefficients)
+        self._cosines = cosines
+        self._m = b.size
 
     def do_rows(self):
-        return self._b.size
+        return self._m * self._stack
 
     def do_cols(self):
         return 1
@@ -93,34 +105,39 @@ class SinusoidTrajectory(Trajectory):
         return True
 
     def DoMakeDerivative(self, derivative_order):
-        return SinusoidTrajectory(self._args, self._order + derivative_order)
+        return SinusoidTrajectory(self._args, self._order + derivative_order, self._stack)
 
     def DoEvalDerivative(self, t, derivative_order):
-        return SinusoidTrajectory(self._args, self._order + derivative_order).do_value(t)
+        return SinusoidTrajectory(self._args, self._order + derivative_order, self._stack).do_value(t)
 
     def do_Clone(self):
-        return SinusoidTrajectory(self._args, self._order)
+        return SinusoidTrajectory(self._args, self._order, self._stack)
 
     def __deepcopy__(self, memo):     # Clone() of a Python Trajectory goes through deepcopy
         return self.do_Clone()
 
     def do_value(self, t):
         arg = self._w * t + self._ph
-        value = self._c * (np.cos(arg) if self._cos else np.sin(arg))
+        if self._stack == 1:
+            trig = np.cos(arg) if self._cosines[0] else np.sin(arg)
+        else:
+            sin, cos = np.sin(arg), np.cos(arg)
+            trig = np.concatenate([cos if is_cos else sin for is_cos in self._cosines])
+        value = self._c * trig
         if self._order == 0:
-            value = self._b + value
+            value[:self._m] = self._b + value[:self._m]
         return value.reshape(-1, 1)
 
 
 def desired_source(sinusoid):
-    """A Sinusoid as a Drake source: ``TrajectorySource(SinusoidTrajectory,
-    output_derivative_order=2)``, one output [y_d; y_d'; y_d''] (3 m
-    entries). A C++ leaf, because every leaf of a Diagram costs time at
-    each integrator step whether or not it is evaluated, a Python leaf
-    about twice a C++ one (``dynmod bench``: ``python_leaf_us_per_step``,
-    ``cpp_leaf_us_per_step``); the trajectory's Python values are computed
+    """A Sinusoid as a Drake source: ``TrajectorySource`` of its
+    SinusoidTrajectory with the orders 0-2 stacked, one output [y_d; y_d';
+    y_d''] (3 m entries). A C++ leaf, because every leaf of a Diagram costs
+    time at each integrator step whether or not it is evaluated, a Python
+    leaf about twice a C++ one (``dynmod bench``: ``python_leaf_us_per_step``,
+    ``cpp_leaf_us_per_step``); the trajectory's Python value is computed
     only when the output is evaluated (the controller's ticks and the
-    recorder's samples).
+    recorder's samples), in one call.
 
     .. pydrake_system::
 
@@ -128,7 +145,7 @@ def desired_source(sinusoid):
         output_ports:
         - y0
     """
-    return TrajectorySource(SinusoidTrajectory(sinusoid), output_derivative_order=2)
+    return TrajectorySource(SinusoidTrajectory(sinusoid, stack=3), output_derivative_order=0)
 
 
 def split_desired(value, m):
