@@ -191,6 +191,21 @@ extra_runs:
     on_demand: true
     description: >-
       ur10_tracking_1800s_average without jitter; pair ur10_tracking_kinematic_1800s_periodic.
+  600s_order4_periodic:
+    duration: 600.0
+    gains: {law: robust, e_mod: 0.0, step_order: 4, period_jitter: 0.0}
+    on_demand: true
+    description: >-
+      The robust law without e-modification with the normalized step of order 4 (closer to the Euler
+      step where the index is below 1, still below 1 above it; docs/robust_law.md, section 5),
+      exactly periodic 0.2 s, 600 s; pair: the first 600 s of ur10_tracking_kinematic_1800s_periodic.
+  1800s_order4_periodic:
+    duration: 1800.0
+    gains: {law: robust, e_mod: 0.0, step_order: 4, period_jitter: 0.0}
+    on_demand: true
+    description: >-
+      ur10_tracking_600s_order4_periodic for 1800 s: where the faster step ends (its applied index
+      reaches 1, the limit that the one-tick delay of the sampled loop sets).
   600s_skip_late:
     duration: 600.0
     gains: {law: robust, e_mod: 0.0, skip_late: true}

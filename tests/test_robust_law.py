@@ -9,7 +9,7 @@ import pytest
 from conftest import started_context
 
 from dynmod_drake.control.dynamic import DynamicLoop
-from dynmod_drake.control.laws import robust_signal, solve_small
+from dynmod_drake.control.laws import applied_index, robust_signal, solve_small
 from dynmod_drake.control.laws import normalized_gain
 from dynmod_drake.control.observers import filter_sampled_data_check
 from dynmod_drake.control.regressors import DynamicRegressor
@@ -120,6 +120,44 @@ def test_the_implicit_step_is_the_euler_step_that_a_unit_sensitivity_predicts(rn
         np.testing.assert_allclose(s - T * P @ s_plus, s_plus, rtol=1e-9, atol=1e-12)
         # the iteration s -> (I + T P)^-1 s has spectral radius < 1 (P similar to a PSD matrix)
         assert np.max(np.abs(np.linalg.eigvals(np.linalg.inv(np.eye(n) + T * P)))) < 1.0
+
+
+@pytest.mark.parametrize("order", [2, 3, 4, 8])
+def test_the_step_of_order_m_against_its_eigen_form(order, rng):
+    """Order m: s_+ = h_m(T P) s with h_m(x) = (1 + ... + x^(m-1)) / (1 + ... + x^m)
+    (from the eigendecomposition of P = D + W G, similar to a symmetric
+    matrix); the step applied, s - s_+' = T P s_+, has its index
+    x h_m(x) in [0, 1) along every eigenvalue x of T P, the scalar
+    applied_index, and it is the implicit step for m = 1 and the Euler step
+    as T -> 0."""
+    n = 3
+    for _ in range(10):
+        G = rng.normal(size=(n, 5))
+        d, w = rng.uniform(0, 1e3, n), rng.uniform(0.01, 1, n)
+        P = np.diag(d) + np.diag(w) @ (G @ G.T)
+        s, T = rng.normal(size=n), 0.02
+        # P = W^1/2 S W^-1/2 with S = D + W^1/2 G G^T W^1/2 symmetric
+        S = np.diag(d) + np.diag(np.sqrt(w)) @ (G @ G.T) @ np.diag(np.sqrt(w))
+        lam, V = np.linalg.eigh(S)
+        x = T * lam
+        h = sum(x ** k for k in range(order)) / sum(x ** k for k in range(order + 1))
+        expected = np.diag(np.sqrt(w)) @ V @ np.diag(h) @ V.T @ np.diag(1 / np.sqrt(w)) @ s
+        np.testing.assert_allclose(robust_signal(s, T, P.copy(), np.zeros(n), order), expected,
+                                   rtol=1e-8, atol=1e-10)
+        assert np.all(x * h < 1.0) and np.all(x * h >= 0.0)
+        np.testing.assert_allclose([applied_index(xi, 1.0, order) for xi in x], x * h, rtol=1e-12)
+        # T -> 0: the Euler step (s_+ -> s)
+        np.testing.assert_allclose(robust_signal(s, 1e-9, P.copy(), np.zeros(n), order), s, rtol=1e-5)
+    np.testing.assert_array_equal(robust_signal(s, T, P.copy(), np.zeros(n), 1),
+                                  robust_signal(s, T, P.copy(), np.zeros(n)))
+    assert applied_index(10.0, 1.0, order) < 1.0 and applied_index(0.5, 1.0, 50) == pytest.approx(0.5)
+
+
+def test_step_order_is_checked(arm3):
+    with pytest.raises(ValueError, match="step_order"):
+        _loop(arm3, step_order=0)
+    with pytest.raises(ValueError, match="step_order"):
+        _loop(arm3, step_order=2.5)
 
 
 def test_dead_zone_and_the_projections(arm3):

@@ -62,7 +62,7 @@ def law_arguments(g, regressor):
         raise ValueError(f"gains.a_d_bound must be >= 0 (0: no bound), got {g.a_d_bound!r}")
     radius = g.a_d_bound * float(np.linalg.norm(regressor.a_true)) if g.a_d_bound else 0.0
     return dict(law=g.law, dead_zone=g.dead_zone, w_floor=g.w_floor, a_d_radius=radius, e_mod=g.e_mod,
-                integration=g.law_integration, law_substeps=g.law_substeps, kappa=g.kappa,
+                integration=g.law_integration, law_substeps=g.law_substeps, kappa=g.kappa, step_order=g.step_order,
                 average_tau=g.average_tau, command_average=g.command_average, skip_late=g.skip_late)
 
 

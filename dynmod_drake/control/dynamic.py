@@ -29,7 +29,7 @@ from pydrake.systems.framework import BasicVector
 
 from .composite import momentum_split
 from ..validation import DivergedError, diagonal, spd_matrix
-from .laws import (_matvec, adaptation_rates, cf_gain_step, composite_filter_step, index_matrix,
+from .laws import (_matvec, adaptation_rates, applied_index, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .references import JointReferencePorts
 from .schedule import SampledBlock, TickSchedule
@@ -69,10 +69,11 @@ def _all_finite(u):
 
 @numba.njit(cache=True)
 def _robust_signal_and_index(x, n, T, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda, Gamma_d, Lambda_I, Lambda_P,
-                             pid, dz_scale, kappa):
-    """The robust law's signal s_+ = (I + kappa T P)^-1 s (with its dead zone
-    dz_scale (T/2) |q_r''|) and the index [T lambda_max(P), T lambda_max(P) /
-    (1 + kappa T lambda_max(P))] from the state x of :func:`_tick` (compiled
+                             pid, dz_scale, kappa, order):
+    """The robust law's signal s_+ = (I + kappa T P)^-1 s (``order`` m > 1: the
+    normalized step of order m of ``laws.robust_signal``; with its dead zone
+    dz_scale (T/2) |q_r''|) and the index [T lambda_max(P), the applied index
+    ``laws.applied_index`` of T lambda_max(P)] from the state x of :func:`_tick` (compiled
     on its own, so that a run with the paper's law never compiles it; it
     repeats the few element-wise lines of s, tau_hat and q_c - q_r that
     :func:`_tick` computes too, which is cheaper than a shared kernel)."""
@@ -89,8 +90,8 @@ def _robust_signal_and_index(x, n, T, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda
     P = index_matrix(Y, tau_hat, x[iw:iw + n], Gamma_d, Lambda, extra)
     lam = T * largest_eigenvalue(P)
     index = np.empty(2)
-    index[0], index[1] = lam, lam / (1.0 + kappa * lam)
-    return robust_signal(s, kappa * T, P, dz), index
+    index[0], index[1] = lam, applied_index(lam, kappa, order)
+    return robust_signal(s, kappa * T, P, dz, order), index
 
 
 @numba.njit(cache=True)
@@ -120,8 +121,8 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     zone dz_scale (T/2) |q_r''|; the paper's law: s_law = s), then w_hat is
     kept >= w_floor, a_d_hat in the ball |a_d_hat| <= a_radius (0: none) and
     the e-modification -e_mod T |s_+| (w_hat, a_d_hat) is added; ``index``
-    (stored) = [T lambda_max(P), T lambda_max(P) / (1 + kappa T lambda_max(P))],
-    the index of the Euler laws and that of the step applied (zeros for the
+    (stored) = [T lambda_max(P), T lambda_max(P) / (1 + kappa T lambda_max(P))]
+    (order m > 1: ``laws.applied_index``), the index of the Euler laws and that of the step applied (zeros for the
     paper's law).
     ``theta_bar``: the running average of (w_hat, a_d_hat) with time constant
     ``average_tau`` (0: it stays at the initial estimates), which the command
@@ -288,8 +289,8 @@ class DynamicLoop(SampledBlock):
                  w0=0.0, w_I0=1.0, a_d0=None, w_I_floor=1e-3, vendor="pi_velocity",
                  K_c=None, Lambda_P=None, w_P0=1.0, composite=None, schedule=None,
                  law="paper", dead_zone=0.0, w_floor=0.0, a_d_radius=0.0, e_mod=1.5,
-                 integration="euler", law_substeps=1, kappa=1.0, average_tau=0.0, command_average=False,
-                 skip_late=False, alpha_bar=None):
+                 integration="euler", law_substeps=1, kappa=1.0, step_order=1, average_tau=0.0,
+                 command_average=False, skip_late=False, alpha_bar=None):
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive, got {period!r}")
         if int(law_substeps) != law_substeps or law_substeps < 1:
@@ -313,7 +314,9 @@ class DynamicLoop(SampledBlock):
             raise ValueError(f"w_floor must be a number or -inf, got {w_floor!r}")
         self.law = law
         self._robust = law == "robust"
-        self._dead_zone, self._kappa = float(dead_zone), float(kappa)
+        if int(step_order) != step_order or step_order < 1:
+            raise ValueError(f"step_order must be an integer >= 1, got {step_order!r}")
+        self._dead_zone, self._kappa, self._step_order = float(dead_zone), float(kappa), int(step_order)
         self._law_args = (float(w_floor) if self._robust else -np.inf, float(a_d_radius), float(e_mod),
                           integration == "exact", float(average_tau), bool(command_average) and self._robust)
         self._skip_late = bool(skip_late) and self._robust
@@ -494,7 +497,7 @@ class DynamicLoop(SampledBlock):
         if self._robust:
             s_law, index = _robust_signal_and_index(x, n, T_outer, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda,
                                                     Gamma_d, Lambda_I, self._Lambda_P, self._pid,
-                                                    self._dead_zone, self._kappa)
+                                                    self._dead_zone, self._kappa, self._step_order)
         else:
             s_law, index = v - q_r_dot, np.zeros(2)
         law_weight = 1.0

@@ -164,21 +164,66 @@ def largest_eigenvalue(P):
 
 
 @numba.njit(cache=True)
-def robust_signal(s, T, P, dead_zone):
+def robust_signal(s, T, P, dead_zone, order=1):
     """The sliding vector the robust law adapts on: s_+ = (I + T P)^-1 s
-    (the linearly implicit step), then each entry shrunk towards zero by its
-    dead zone (soft threshold; zero entries: no dead zone)."""
+    (the linearly implicit step; ``order`` m > 1: the normalized step of
+    order m, (I + A + ... + A^m) s_+ = (I + A + ... + A^(m-1)) s with
+    A = T P, closer to the Euler step where T lambda < 1 and still below 1
+    where it is larger, see :func:`applied_index`), then each entry shrunk
+    towards zero by its dead zone (soft threshold; zero entries: no dead zone)."""
     n = s.shape[0]
     A = T * P
-    for i in range(n):
-        A[i, i] += 1.0
-    s_plus = solve_small(A, s)
+    if order == 1:
+        for i in range(n):
+            A[i, i] += 1.0
+        s_plus = solve_small(A, s)
+    else:
+        D = np.eye(n)
+        power = np.eye(n)
+        rhs = s.copy()
+        term = s.copy()
+        for k in range(1, order + 1):
+            power = _matmul(power, A)
+            for i in range(n):
+                for j in range(n):
+                    D[i, j] += power[i, j]
+            if k < order:
+                term = _matvec(A, term)
+                rhs += term
+        s_plus = solve_small(D, rhs)
     for i in range(n):
         d = dead_zone[i]
         if d > 0.0:
             mag = abs(s_plus[i]) - d
             s_plus[i] = np.sign(s_plus[i]) * mag if mag > 0.0 else 0.0
     return s_plus
+
+
+@numba.njit(cache=True)
+def applied_index(lam, kappa, order):
+    """The index of the step the robust law applies along an eigenvalue
+    lam = T lambda of T P, with A = kappa T P: lam (1 + x + ... + x^(m-1)) /
+    (1 + x + ... + x^m), x = kappa lam; in [0, 1/kappa) for every lam >= 0
+    (m = 1: lam / (1 + kappa lam), the implicit step; m -> inf: min(lam, 1/kappa))."""
+    num, den, xk = 0.0, 1.0, 1.0
+    for _ in range(order):
+        num += xk
+        xk *= kappa * lam
+        den += xk
+    return lam * num / den
+
+
+@numba.njit(cache=True)
+def _matmul(X, Y):
+    """X Y for the small square matrices of the robust law."""
+    n = X.shape[0]
+    Z = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            x = X[i, k]
+            for j in range(n):
+                Z[i, j] += x * Y[k, j]
+    return Z
 
 
 @numba.njit(cache=True)

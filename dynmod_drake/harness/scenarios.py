@@ -107,6 +107,7 @@ class Gains:
     a_d_bound: float = 0.0             # robust: |a_d_hat| <= this x |a_d of the model file| (0: no bound)
     e_mod: float = 1.5                 # robust: e-modification -e_mod T |s_+| (w_hat, a_d_hat) (0: off)
     kappa: float = 1.0                 # robust: (I + kappa T P) s_+ = s; the applied index stays below 1 / kappa
+    step_order: int = 1                # robust: the normalized step of order m (1: the implicit step), docs/robust_law.md
     # robust, diagnostics of docs/robust_law.md section 5 (off by default):
     average_tau: float = 0.0           # time constant (s) of a running average of (w_hat, a_d_hat)
     command_average: bool = False      # the command uses that running average in place of the estimates
@@ -385,7 +386,7 @@ GAIN_RANGES = {
     "jitter_seed": NON_NEGATIVE, "tick_grid": NON_NEGATIVE, "dead_zone": NON_NEGATIVE,
     "w_floor": NON_NEGATIVE, "a_d_bound": NON_NEGATIVE, "e_mod": NON_NEGATIVE, "kappa": NON_NEGATIVE,
     "average_tau": NON_NEGATIVE,
-    "law_substeps": dict(low=1.0), "alpha_bar": POSITIVE, "gamma0": NON_NEGATIVE,
+    "law_substeps": dict(low=1.0), "step_order": dict(low=1.0), "alpha_bar": POSITIVE, "gamma0": NON_NEGATIVE,
     "lambda_f": POSITIVE, "lambda1": NON_NEGATIVE, "lambda2": NON_NEGATIVE, "lambda3": NON_NEGATIVE,
     "Lambda_bar": POSITIVE, "Gamma_bar": POSITIVE, "Lambda_I_bar": POSITIVE,
     "K1": POSITIVE, "K2": POSITIVE, "alpha": POSITIVE, "beta": POSITIVE, "gamma": POSITIVE,
