@@ -125,3 +125,20 @@ def test_embedded_joint_reference_is_eq_60(mode, rng):
         x = x + T * q_r_dot if mode == "position" else q_r_dot
         ctx.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).value())
         np.testing.assert_allclose(block.GetOutputPort("command").Eval(ctx), x, rtol=1e-15, atol=1e-15)
+
+
+def test_embedded_joint_reference_with_eq45(rng):
+    """With alpha_bar and K_c (eq. 45) the integrand is q_r' + K_c (q - q_r),
+    q_r' from eq. (60) inside the block, q_r(0) the measured q."""
+    from conftest import started_context
+    alpha_bar, T, K_c = 1.5, 0.02, np.array([0.8, 0.5])
+    block = KinematicCommand(n=2, schedule=TickSchedule(period=T), mode="position", K_c=K_c, alpha_bar=alpha_bar)
+    x = np.array([0.3, -0.2])
+    ctx = started_context(block, x)
+    for _ in range(3):
+        q, v, q_d, q_d_dot, q_d_ddot = rng.normal(size=(5, 2))
+        block.GetInputPort("state").FixValue(ctx, np.r_[q, v])
+        block.GetInputPort("desired").FixValue(ctx, np.r_[q_d, q_d_dot, q_d_ddot])
+        x = x + T * (q_d_dot - alpha_bar * (q - q_d) + K_c * (q - x))
+        ctx.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).value())
+        np.testing.assert_allclose(block.GetOutputPort("command").Eval(ctx), x, rtol=1e-14, atol=1e-15)

@@ -148,9 +148,26 @@ def test_the_step_of_order_m_against_its_eigen_form(order, rng):
         np.testing.assert_allclose([applied_index(xi, 1.0, order) for xi in x], x * h, rtol=1e-12)
         # T -> 0: the Euler step (s_+ -> s)
         np.testing.assert_allclose(robust_signal(s, 1e-9, P.copy(), np.zeros(n), order), s, rtol=1e-5)
-    np.testing.assert_array_equal(robust_signal(s, T, P.copy(), np.zeros(n), 1),
-                                  robust_signal(s, T, P.copy(), np.zeros(n)))
+    np.testing.assert_allclose(robust_signal(s, T, P.copy(), np.zeros(n), 1),
+                               np.linalg.solve(np.eye(n) + T * P, s), rtol=1e-10)
     assert applied_index(10.0, 1.0, order) < 1.0 and applied_index(0.5, 1.0, 50) == pytest.approx(0.5)
+    assert applied_index(np.inf, 2.0, order) == 0.5 and 0.99 < applied_index(1e3, 1.0, 200) <= 1.0   # no overflow
+
+
+@pytest.mark.parametrize("order", [2, 5, 8])
+def test_the_step_of_order_m_stays_accurate_where_the_index_is_large(order, rng):
+    """T lambda up to 1e4 (a UR10 compensation at 0.2 s reaches about 70): the
+    factored solve keeps the eigen form to 1e-9 (an assembled I + A + ... + A^m
+    is conditioned like (T lambda)^m and loses it)."""
+    n = 3
+    for scale in (10.0, 200.0, 1e4):
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        x = scale * rng.uniform(0.01, 1.0, n)
+        A = Q @ np.diag(x) @ Q.T
+        s = rng.normal(size=n)
+        h = sum(x ** k for k in range(order)) / sum(x ** k for k in range(order + 1))
+        np.testing.assert_allclose(robust_signal(s, 1.0, A.copy(), np.zeros(n), order),
+                                   Q @ (h * (Q.T @ s)), rtol=1e-9, atol=1e-12 * np.linalg.norm(s))
 
 
 def test_step_order_is_checked(arm3):

@@ -238,6 +238,7 @@ class DynamicLoop(SampledBlock):
         - w_P_hat
         - a_d_hat
         - tau_hat
+        - index
         - controller_state
         - q_d (with alpha_bar)
         - error (with alpha_bar)
@@ -409,7 +410,6 @@ class DynamicLoop(SampledBlock):
             self._q_r_ddot = self.DeclareVectorInputPort("q_r_ddot", n)
         else:     # the joint-space kinematic loop, eq. (60), inside this block
             self._reference = JointReferencePorts(self, n=n, alpha_bar=alpha_bar, state=self._state)
-            self._reference.declare_outputs(self, ("q_d", "error"))
         self._tau_extra = self.DeclareVectorInputPort("tau_extra", n)
         outputs = {"command": "q_c" if self._pid else "q_c_dot"}
         outputs.update({name: name for name in ("q_c", "q_r", "w_hat", "w_I_hat", "w_P_hat",
@@ -421,6 +421,8 @@ class DynamicLoop(SampledBlock):
                 lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xd).value()[sl]),
                 prerequisites_of_calc={self.xd_ticket()})
         self.DeclareStateOutputPort("controller_state", self._xd)
+        if self._reference is not None:
+            self._reference.declare_outputs(self, ("q_d", "error"))
         self._warm_up()
 
     def _warm_up(self):

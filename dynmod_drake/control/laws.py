@@ -178,19 +178,28 @@ def robust_signal(s, T, P, dead_zone, order=1):
             A[i, i] += 1.0
         s_plus = solve_small(A, s)
     else:
-        D = np.eye(n)
-        power = np.eye(n)
+        # rhs = (I + A + ... + A^(m-1)) s; then the solve with I + A + ... + A^m factored over
+        # the roots of unity w_j = exp(2 pi i j / (m + 1)), j = 1..m: the conjugate pairs give
+        # A^2 - 2 cos(theta_j) A + I, and w = -1 (m odd) gives A + I; each factor is
+        # conditioned like (T lambda)^2 at most, where the assembled sum is like (T lambda)^m
         rhs = s.copy()
         term = s.copy()
-        for k in range(1, order + 1):
-            power = _matmul(power, A)
+        for _ in range(order - 1):
+            term = _matvec(A, term)
+            rhs += term
+        A2 = _matmul(A, A)
+        s_plus = rhs
+        for j in range(1, order // 2 + 1):
+            c = 2.0 * np.cos(2.0 * np.pi * j / (order + 1))
+            F = A2 - c * A
             for i in range(n):
-                for j in range(n):
-                    D[i, j] += power[i, j]
-            if k < order:
-                term = _matvec(A, term)
-                rhs += term
-        s_plus = solve_small(D, rhs)
+                F[i, i] += 1.0
+            s_plus = solve_small(F, s_plus)
+        if order % 2 == 1:
+            F = A.copy()
+            for i in range(n):
+                F[i, i] += 1.0
+            s_plus = solve_small(F, s_plus)
     for i in range(n):
         d = dead_zone[i]
         if d > 0.0:
@@ -205,12 +214,25 @@ def applied_index(lam, kappa, order):
     lam = T lambda of T P, with A = kappa T P: lam (1 + x + ... + x^(m-1)) /
     (1 + x + ... + x^m), x = kappa lam; in [0, 1/kappa) for every lam >= 0
     (m = 1: lam / (1 + kappa lam), the implicit step; m -> inf: min(lam, 1/kappa))."""
-    num, den, xk = 0.0, 1.0, 1.0
-    for _ in range(order):
-        num += xk
-        xk *= kappa * lam
-        den += xk
-    return lam * num / den
+    if order == 1:
+        return lam / (1.0 + kappa * lam)
+    x = kappa * lam
+    if x <= 1.0:
+        num, den, xk = 0.0, 1.0, 1.0
+        for _ in range(order):
+            num += xk
+            xk *= x
+            den += xk
+        return lam * num / den
+    # the same ratio in powers of y = 1 / x (no overflow; y = 0: the limit 1 / kappa)
+    y = 1.0 / x
+    num, den, yk = 1.0, 1.0, 1.0
+    for k in range(order):
+        yk *= y
+        den += yk
+        if k < order - 1:
+            num += yk
+    return num / den / kappa
 
 
 @numba.njit(cache=True)
