@@ -206,6 +206,22 @@ extra_runs:
     description: >-
       ur10_tracking_600s_order4_periodic for 1800 s: where the faster step ends (its applied index
       reaches 1, the limit that the one-tick delay of the sampled loop sets).
+  1800s_order8_cap95_periodic:
+    duration: 1800.0
+    gains: {law: robust, step_order: 8, kappa: 1.0526315789473684, e_mod: 0.25, period_jitter: 0.0}
+    on_demand: true
+    description: >-
+      The robust law with the normalized step of order 8 and its applied index capped at 0.95
+      (kappa = 1/0.95), a weak e-modification (0.25 /s, 0.05 per tick), exactly periodic 0.2 s,
+      1800 s (docs/robust_law.md, section 5); pair ur10_tracking_kinematic_1800s_periodic.
+  1800s_order8_cap95_skip_late:
+    duration: 1800.0
+    gains: {law: robust, step_order: 8, kappa: 1.0526315789473684, e_mod: 0.25, skip_late: true}
+    on_demand: true
+    description: >-
+      ur10_tracking_1800s_order8_cap95_periodic with +-10 % jitter and no adaptation on the ticks
+      that end an interval longer than the nominal 0.2 s (skip_late; without it the weak
+      e-modification lets the late ticks drive the estimates up); pair ur10_tracking_kinematic_1800s.
   600s_skip_late:
     duration: 600.0
     gains: {law: robust, e_mod: 0.0, skip_late: true}
