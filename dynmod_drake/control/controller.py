@@ -156,14 +156,14 @@ class OuterLoopController(Diagram):
             block = self._add_baseline(g, ref, baseline_q_r)
         else:
             block = self._add_dynamic_loop(controller, g, ref, tau_extra)
+        reference = block if ref is None else ref      # the system with the ports desired and error
         if ref is None:
-            ref = block
-            builder.ExportOutput(ref.GetOutputPort("q_d"), "q_d")
+            builder.ExportOutput(block.GetOutputPort("q_d"), "q_d")
         if source is None:
-            self._inputs["desired"].append(ref.GetInputPort("desired"))
+            self._inputs["desired"].append(reference.GetInputPort("desired"))
         else:
-            builder.Connect(source, ref.GetInputPort("desired"))
-        builder.ExportOutput(ref.GetOutputPort("error"), "error")
+            builder.Connect(source, reference.GetInputPort("desired"))
+        builder.ExportOutput(reference.GetOutputPort("error"), "error")
         if not self.schedule.periodic:    # optional: a seed per context (e.g. from a RandomSource)
             self._inputs["jitter_seed"] = [system.GetInputPort("jitter_seed") for system in builder.GetSystems()
                                            if isinstance(system, SampledBlock)]

@@ -173,33 +173,27 @@ def robust_signal(s, T, P, dead_zone, order=1):
     towards zero by its dead zone (soft threshold; zero entries: no dead zone)."""
     n = s.shape[0]
     A = T * P
-    if order == 1:
+    # rhs = (I + A + ... + A^(m-1)) s; then the solve with I + A + ... + A^m factored over the
+    # roots of unity w_j = exp(2 pi i j / (m + 1)), j = 1..m: the conjugate pairs give
+    # A^2 - 2 cos(theta_j) A + I, and w = -1 (m odd) gives A + I (m = 1: the implicit step
+    # alone); each factor is conditioned like (T lambda)^2 at most, where the assembled sum
+    # is like (T lambda)^m
+    s_plus = s.copy()
+    term = s.copy()
+    for _ in range(order - 1):
+        term = _matvec(A, term)
+        s_plus += term
+    if order >= 2:
+        A2 = _matmul(A, A)
+        for j in range(1, order // 2 + 1):
+            F = A2 - 2.0 * np.cos(2.0 * np.pi * j / (order + 1)) * A
+            for i in range(n):
+                F[i, i] += 1.0
+            s_plus = solve_small(F, s_plus)
+    if order % 2 == 1:
         for i in range(n):
             A[i, i] += 1.0
-        s_plus = solve_small(A, s)
-    else:
-        # rhs = (I + A + ... + A^(m-1)) s; then the solve with I + A + ... + A^m factored over
-        # the roots of unity w_j = exp(2 pi i j / (m + 1)), j = 1..m: the conjugate pairs give
-        # A^2 - 2 cos(theta_j) A + I, and w = -1 (m odd) gives A + I; each factor is
-        # conditioned like (T lambda)^2 at most, where the assembled sum is like (T lambda)^m
-        rhs = s.copy()
-        term = s.copy()
-        for _ in range(order - 1):
-            term = _matvec(A, term)
-            rhs += term
-        A2 = _matmul(A, A)
-        s_plus = rhs
-        for j in range(1, order // 2 + 1):
-            c = 2.0 * np.cos(2.0 * np.pi * j / (order + 1))
-            F = A2 - c * A
-            for i in range(n):
-                F[i, i] += 1.0
-            s_plus = solve_small(F, s_plus)
-        if order % 2 == 1:
-            F = A.copy()
-            for i in range(n):
-                F[i, i] += 1.0
-            s_plus = solve_small(F, s_plus)
+        s_plus = solve_small(A, s_plus)
     for i in range(n):
         d = dead_zone[i]
         if d > 0.0:

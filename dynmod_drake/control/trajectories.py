@@ -118,12 +118,8 @@ class SinusoidTrajectory(Trajectory):
 
     def do_value(self, t):
         arg = self._w * t + self._ph
-        if self._stack == 1:
-            trig = np.cos(arg) if self._cosines[0] else np.sin(arg)
-        else:
-            sin, cos = np.sin(arg), np.cos(arg)
-            trig = np.concatenate([cos if is_cos else sin for is_cos in self._cosines])
-        value = self._c * trig
+        sin, cos = np.sin(arg), np.cos(arg)
+        value = self._c * np.concatenate([cos if is_cos else sin for is_cos in self._cosines])
         if self._order == 0:
             value[:self._m] = self._b + value[:self._m]
         return value.reshape(-1, 1)
