@@ -197,3 +197,23 @@ def test_embedded_joint_reference_gives_the_ticks_of_the_reference_fed_by_ports(
         c_in.SetDiscreteState(inside.EvalUniquePeriodicDiscreteUpdate(c_in).get_vector(0).value())
         np.testing.assert_array_equal(c_in.get_discrete_state_vector().value(),
                                       c_fed.get_discrete_state_vector().value())
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(law="robust"), dict(law="robust", step_order=3, kappa=1.2),
+                                dict(vendor="pid_position", K_c=0.8, Lambda_P=[0.2, 0.2, 0.2])])
+def test_the_one_call_update_is_the_update_from_python(arm3, rng, kw):
+    """The tick's numerics in one compiled call (Y_d evaluated inside it) give
+    the same state, to the last bit, as Y_d evaluated from Python and passed
+    in (the path of composite adaptation, law_substeps and the Drake
+    regressor), over three ticks."""
+    _, fast = make_loop(arm3, **kw)
+    _, general = make_loop(arm3, **kw)
+    assert fast._kernel is not None
+    general._kernel = None
+    contexts = [started_context(loop, [0.1, 0.2, 0.3]) for loop in (fast, general)]
+    for _ in range(3):
+        q, v, qrd, qrdd, extra = rng.normal(size=(5, 3))
+        for loop, ctx in zip((fast, general), contexts):
+            step(loop, ctx, np.r_[q, v], qrd, qrdd, extra)
+        np.testing.assert_array_equal(contexts[0].get_discrete_state_vector().value(),
+                                      contexts[1].get_discrete_state_vector().value())

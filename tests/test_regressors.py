@@ -328,4 +328,4 @@ def test_the_compiled_kernel_has_one_signature(arm3, rng):
     strided = np.repeat(s, 2, axis=1)[:, ::2]
     for args in (readonly, strided, s.tolist()):
         np.testing.assert_array_equal(Y(*args), expected)
-    assert regressors._regressor_kernel.signatures == [regressors._KERNEL_SIGNATURE.args]
+    assert regressors.regressor_kernel.signatures == [regressors._KERNEL_SIGNATURE.args]

@@ -32,6 +32,7 @@ from ..validation import DivergedError, diagonal, spd_matrix
 from .laws import (_matvec, adaptation_rates, applied_index, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .references import JointReferencePorts
+from .regressors import regressor_kernel
 from .schedule import SampledBlock, TickSchedule
 
 
@@ -208,6 +209,40 @@ def _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Ga
     return new, (0 if _all_finite(new) else TICK_BAD_STATE)
 
 
+@numba.njit(cache=True)
+def _update(kernel, Y, x, qv, q_r_dot, q_r_ddot, tau_extra, T, T_law, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
+            floor, pid, composite, robust_step, w_floor, a_radius, e_mod, exact, average_tau, command_average,
+            law_weight):
+    """The numerics of a tick in one compiled call (each call from Python
+    costs a few microseconds of argument dispatch, two to three times that
+    with the cold caches of a tick inside a simulation): Y_d(q, q', q_r',
+    q_r'') at the measured state qv = [q; q'] (``kernel``: the arguments
+    ``DynamicRegressor.kernel_arguments()`` of ``regressors.regressor_kernel``;
+    None: ``Y`` evaluated by the caller), the signal the laws adapt on
+    (s = q' - q_r', the paper's law, ``robust_step`` None; or the robust
+    signal and index of :func:`_robust_signal_and_index` with ``robust_step``
+    = (dead-zone scale, kappa, step order)) and :func:`_tick`. (None is a
+    type of its own for numba: a run with the paper's law compiles none of
+    the robust law's kernels.)"""
+    n = q_r_dot.shape[0]
+    q, v = qv[:n], qv[n:]
+    if kernel is not None:
+        Y = regressor_kernel(kernel[0], kernel[1], kernel[2], kernel[3], kernel[4], kernel[5], kernel[6],
+                             q, v, q_r_dot, q_r_ddot)
+    if robust_step is None:
+        s_law, index, robust = np.empty(n), np.zeros(2), False
+        for i in range(n):
+            s_law[i] = v[i] - q_r_dot[i]
+    else:
+        s_law, index = _robust_signal_and_index(x, n, T, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda, Gamma_d,
+                                                Lambda_I, Lambda_P, pid, robust_step[0], robust_step[1],
+                                                robust_step[2])
+        robust = True
+    return _tick(x, n, T, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, K_c, Lambda, Gamma_d, Lambda_I, Lambda_P,
+                 floor, pid, composite, robust, s_law, index, w_floor, a_radius, e_mod, exact, average_tau,
+                 command_average, law_weight)
+
+
 def k_c_bound(w_P, w_I):
     """Right side of condition (58) in terms of the vendor ratios
     K_P = K_D^-1 K_P = diag(w_P) and K_I = K_D^-1 K_I = diag(w_I):
@@ -317,10 +352,10 @@ class DynamicLoop(SampledBlock):
         self._robust = law == "robust"
         if int(step_order) != step_order or step_order < 1:
             raise ValueError(f"step_order must be an integer >= 1, got {step_order!r}")
-        self._dead_zone, self._kappa, self._step_order = float(dead_zone), float(kappa), int(step_order)
         self._law_args = (float(w_floor) if self._robust else -np.inf, float(a_d_radius), float(e_mod),
                           integration == "exact", float(average_tau), bool(command_average) and self._robust)
         self._skip_late = bool(skip_late) and self._robust
+        self._robust_step = (float(dead_zone), float(kappa), int(step_order)) if self._robust else None
         self._substeps = int(law_substeps)
         n, p = regressor.n, regressor.num_params
         if vendor not in ("pi_velocity", "pid_position"):
@@ -403,6 +438,10 @@ class DynamicLoop(SampledBlock):
                 "Gamma_d_gain", p * p,
                 lambda context, out, sl=sl: out.SetFromVector(context.get_discrete_state(self._xc).value()[sl]),
                 prerequisites_of_calc={self.xd_ticket()})
+        # the numerics of a tick in one compiled call where it can (compiled regressor, no
+        # composite adaptation, one law step per tick); otherwise Y_d from Python
+        kernel = getattr(regressor, "kernel_arguments", lambda: None)()
+        self._kernel = kernel if composite is None and self._substeps == 1 else None
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._reference = self._q_r_dot = self._q_r_ddot = None
         if alpha_bar is None:
@@ -468,46 +507,46 @@ class DynamicLoop(SampledBlock):
         n = self.n
         x = np.array(context.get_discrete_state(self._xd).value())   # writable: one compiled layout
         qv = self._state.Eval(context)
-        q, v = qv[:n], qv[n:]
         q_r_dot, q_r_ddot = self.references(context)
         tau_extra = self._tau_extra.Eval(context) if self._tau_extra.HasValue(context) else self._zero_n
-        Lambda, Lambda_I, Gamma_d = self._Lambda, self._Lambda_I, self._Gamma_d
-        Y = self._Y(q, v, q_r_dot, q_r_ddot)
-        composite_terms = None
-        if self._composite is not None:
-            with np.errstate(over="ignore", invalid="ignore"):
-                xc = context.get_discrete_state(self._xc).value()
-                cs = {name: xc[sl] for name, sl in self._cslices.items()}
-                Lambda, Lambda_I = cs["Lambda"], cs["Lambda_I"]
-                Gamma_d = cs["Gamma_d"].reshape(self.p, self.p)
-                lam_f, gamma0 = self._composite.lambda_f, self._composite.gamma0
-                Y_p, Y_r = momentum_split(self._Y, q, v)
-                Z_p, Z_r = cs["Z_p"].reshape(n, self.p), cs["Z_r"].reshape(n, self.p)
-                Y_f = lam_f * (Y_p - Z_p) + Z_r                                   # Y_f = F[Y_d(q, q', q', q'')]
-                Yf_a = Y_f @ x[self._slices["a_d_hat"]]
-                e_f = (x[self._slices["w_hat"]] * Yf_a + cs["h_f"] * x[self._slices["w_I_hat"]]
-                       - cs["u_f"])                                               # eq. (64)
-                composite_terms = (float(gamma0), Yf_a, Y_f, cs["h_f"], e_f)
-        T_outer, T_law, command_tick = T, T, True
-        if self._substeps > 1:
-            # the laws every T / N with fresh measurements; the command, q_r, q_c every N-th event
-            count = int(context.get_discrete_state(self._counter).value()[0])
-            discrete_state.get_mutable_vector(self._counter).SetAtIndex(0, (count + 1) % self._substeps)
-            command_tick = count == 0
-            T_law = T / self._substeps
-            T_outer = T if command_tick else 0.0
-        if self._robust:
-            s_law, index = _robust_signal_and_index(x, n, T_outer, Y, tau_extra, v, q_r_dot, q_r_ddot, Lambda,
-                                                    Gamma_d, Lambda_I, self._Lambda_P, self._pid,
-                                                    self._dead_zone, self._kappa, self._step_order)
-        else:
-            s_law, index = v - q_r_dot, np.zeros(2)
         law_weight = 1.0
         if self._skip_late and x[self._slices["T_prev"]][0] > self.period * (1.0 + 1e-9):
             law_weight = 0.0      # the measurement ends an interval longer than the vendor's interpolation
-        new, status = _tick(x, n, T_outer, T_law, Y, tau_extra, q, v, q_r_dot, q_r_ddot, self._K_c, Lambda,
-                            Gamma_d, Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms,
-                            self._robust, s_law, index, *self._law_args, law_weight)
+        if self._kernel is not None:      # the numerics in one compiled call
+            new, status = _update(self._kernel, None, x, qv, q_r_dot, q_r_ddot, tau_extra, T, T, self._K_c,
+                                  self._Lambda, self._Gamma_d, self._Lambda_I, self._Lambda_P, self._w_I_floor,
+                                  self._pid, None, self._robust_step, *self._law_args, law_weight)
+            command_tick, composite_terms = True, None
+        else:
+            q, v = qv[:n], qv[n:]
+            Lambda, Lambda_I, Gamma_d = self._Lambda, self._Lambda_I, self._Gamma_d
+            Y = self._Y(q, v, q_r_dot, q_r_ddot)
+            composite_terms = None
+            if self._composite is not None:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    xc = context.get_discrete_state(self._xc).value()
+                    cs = {name: xc[sl] for name, sl in self._cslices.items()}
+                    Lambda, Lambda_I = cs["Lambda"], cs["Lambda_I"]
+                    Gamma_d = cs["Gamma_d"].reshape(self.p, self.p)
+                    lam_f, gamma0 = self._composite.lambda_f, self._composite.gamma0
+                    Y_p, Y_r = momentum_split(self._Y, q, v)
+                    Z_p, Z_r = cs["Z_p"].reshape(n, self.p), cs["Z_r"].reshape(n, self.p)
+                    Y_f = lam_f * (Y_p - Z_p) + Z_r                                   # Y_f = F[Y_d(q, q', q', q'')]
+                    Yf_a = Y_f @ x[self._slices["a_d_hat"]]
+                    e_f = (x[self._slices["w_hat"]] * Yf_a + cs["h_f"] * x[self._slices["w_I_hat"]]
+                           - cs["u_f"])                                               # eq. (64)
+                    composite_terms = (float(gamma0), Yf_a, Y_f, cs["h_f"], e_f)
+            T_outer, T_law, command_tick = T, T, True
+            if self._substeps > 1:
+                # the laws every T / N with fresh measurements; the command, q_r, q_c every N-th event
+                count = int(context.get_discrete_state(self._counter).value()[0])
+                discrete_state.get_mutable_vector(self._counter).SetAtIndex(0, (count + 1) % self._substeps)
+                command_tick = count == 0
+                T_law = T / self._substeps
+                T_outer = T if command_tick else 0.0
+            new, status = _update(None, Y, x, qv, q_r_dot, q_r_ddot, tau_extra, T_outer, T_law, self._K_c, Lambda,
+                                  Gamma_d, Lambda_I, self._Lambda_P, self._w_I_floor, self._pid, composite_terms,
+                                  self._robust_step, *self._law_args, law_weight)
         if not command_tick:      # the held command and the compensation it used stay as they were
             for name in ("q_c_dot", "tau_hat", "index", "theta_bar", "T_prev"):
                 new[self._slices[name]] = x[self._slices[name]]

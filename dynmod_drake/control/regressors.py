@@ -340,11 +340,13 @@ def _accelerations(order, parent, kind, vel, p, p_M, h, v, zeta, sign, zeta_dot,
 
 
 @numba.njit(cache=True)
-def _regressor_kernel(tree_ints, tree_rotations, tree_vectors, g_W, G, source, coulomb,
-                      q, v, zeta, zeta_dot):
+def regressor_kernel(tree_ints, tree_rotations, tree_vectors, g_W, G, source, coulomb,
+                     q, v, zeta, zeta_dot):
     """The regressor's columns ``source`` at (q, v, zeta, zeta_dot): the
     kinematic pass, the body blocks J_B^T Y_B and the extra columns (the
-    joint tree: _JointTree.arrays())."""
+    joint tree: _JointTree.arrays()). Compiled code calls it with
+    ``DynamicRegressor.kernel_arguments()`` followed by q, v, zeta, zeta_dot
+    (C-contiguous float arrays of n entries each)."""
     order, parent, kind, vel, pos = tree_ints[0], tree_ints[1], tree_ints[2], tree_ints[3], tree_ints[4]
     R_PF, R_FM0, R_MB = tree_rotations[0], tree_rotations[1], tree_rotations[2]
     axis, p_PF, p_FM0, p_MB = tree_vectors[0], tree_vectors[1], tree_vectors[2], tree_vectors[3]
@@ -456,9 +458,9 @@ _KERNEL_SIGNATURE = numba.float64[:, ::1](
 def _compile_kernel():
     """Compile (or load from numba's cache) the kernel for its one signature,
     and forbid any other (a call with other types raises TypeError)."""
-    if not _regressor_kernel.signatures:
-        _regressor_kernel.compile(_KERNEL_SIGNATURE)
-        _regressor_kernel.disable_compile()
+    if not regressor_kernel.signatures:
+        regressor_kernel.compile(_KERNEL_SIGNATURE)
+        regressor_kernel.disable_compile()
 
 
 class _DrakeSource:
@@ -667,8 +669,16 @@ class DynamicRegressor:
                              f"{q.shape}, {v.shape}, {zeta.shape}, {zeta_dot.shape}")
         if self._drake is not None:
             return self._drake(q, v, zeta, zeta_dot)[cols.source]
-        return _regressor_kernel(*self._tree, self._g_W, self._G, cols.source, self._coulomb,
+        return regressor_kernel(*self._tree, self._g_W, self._G, cols.source, self._coulomb,
                                  q, v, zeta, zeta_dot)
+
+    def kernel_arguments(self):
+        """The arguments of :func:`regressor_kernel` before (q, v, zeta,
+        zeta_dot) that give this regressor (base parameters), for compiled
+        code that evaluates Y_d itself; None with ``backend="drake"``."""
+        if self._drake is not None:
+            return None
+        return (*self._tree, self._g_W, self._G, self._base_cols.source, self._coulomb)
 
     def full(self, q, v, zeta, zeta_dot):
         """Regressor over the full (non-reduced) parameter list, n x num_full."""

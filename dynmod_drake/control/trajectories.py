@@ -2,6 +2,9 @@
 from dataclasses import dataclass, field
 from typing import List
 
+import math
+
+import numba
 import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import Trajectory
@@ -86,7 +89,7 @@ class SinusoidTrajectory(Trajectory):
             cosines.append(k % 2 == 1)
             c = c * w
         self._c = np.concatenate(coefficients)
-        self._cosines = cosines
+        self._cosines = np.array(cosines, dtype=np.bool_)
         self._m = b.size
 
     def do_rows(self):
@@ -117,12 +120,27 @@ class SinusoidTrajectory(Trajectory):
         return self.do_Clone()
 
     def do_value(self, t):
-        arg = self._w * t + self._ph
-        sin, cos = np.sin(arg), np.cos(arg)
-        value = self._c * np.concatenate([cos if is_cos else sin for is_cos in self._cosines])
-        if self._order == 0:
-            value[:self._m] = self._b + value[:self._m]
-        return value.reshape(-1, 1)
+        return _stacked_value(float(t), float(self._w), self._ph, self._c, self._b, self._cosines,
+                              self._order == 0)
+
+
+@numba.njit(cache=True)
+def _stacked_value(t, w, ph, c, b, cosines, bias):
+    """SinusoidTrajectory's value: block k (m rows) is c_k sin(w t + ph) or
+    c_k cos(w t + ph) (``cosines[k]``), plus b on block 0 if ``bias``; as a
+    column. Element by element the operations of ``Sinusoid.__call__``
+    (one compiled call: a Python trajectory is evaluated from C++ at every
+    tick of the controller)."""
+    m = ph.shape[0]
+    out = np.empty((m * cosines.shape[0], 1))
+    for i in range(m):
+        arg = w * t + ph[i]
+        sin, cos = math.sin(arg), math.cos(arg)
+        for k in range(cosines.shape[0]):
+            out[k * m + i, 0] = c[k * m + i] * (cos if cosines[k] else sin)
+        if bias:
+            out[i, 0] = b[i] + out[i, 0]
+    return out
 
 
 def desired_source(sinusoid):

@@ -31,6 +31,7 @@ class _Record:
         self.contexts = [(name, port, port.get_system().GetMyContextFromRoot(root))
                          for name, port in ports.items()]
         self.times, self.samples = [], {name: [] for name in ports}
+        self.rows = [self.samples[name] for name in ports]     # in the order of ``contexts``
 
 
 class Recorder:
@@ -89,12 +90,12 @@ class Recorder:
         if record.times and t < record.times[-1]:
             raise ValueError(f"t = {t} is before this context's last sample at {record.times[-1]}; "
                              "Recorder.clear(context) to record a new run in it")
-        values = [(name, port.Eval(context)) for name, port, context in record.contexts]   # Eval returns a copy
+        values = [port.Eval(context) for _, port, context in record.contexts]   # Eval returns a copy
         record.times.append(t)                # after every port evaluated: rows stay aligned
-        for name, value in values:
-            record.samples[name].append(value)
+        for rows, value in zip(record.rows, values):
+            rows.append(value)
         norm = math.hypot(*record.samples[self._error][-1])     # no overflow for huge errors
-        if not np.isfinite(norm):
+        if not math.isfinite(norm):
             raise DivergedError(t, "non-finite tracking error")
         if norm > self._limit:
             raise DivergedError(t, f"|error| = {norm:.3g} > limit {self._limit:g}")
