@@ -582,3 +582,35 @@ def test_holding_voltage_is_an_equilibrium(make):
         assert_close(v.GetOutputPort("voltage").Eval(ctx), np.clip(u0, -limit, limit))
     with pytest.raises(ValueError, match="holding_voltage"):
         v.set_initial_command_position(ctx, Q0, holding_voltage=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("make", [
+    lambda **kw: PIVelocityVendor(K_P=KP_PI, K_I=KI_PI, period=H, **kw),
+    lambda **kw: PIDPositionVendor(K_D=KD_PID, K_P=KP_PID, K_I=KI_PID, period=H, **kw),
+    lambda **kw: PIDPositionVendor(K_D=KD_PID, K_P=KP_PID, K_I=KI_PID, period=H, velocity_reference="interpolate",
+                                   command_period=10 * H, **kw),
+])
+@pytest.mark.parametrize("limit", [None, 0.4])
+def test_output_gain_gives_the_motor_torque_of_the_voltage(make, limit):
+    """With ``output_gain`` M the vendor's ``torque`` is M times the voltage
+    the same vendor without it outputs, tick by tick (to the last bit for a
+    diagonal M; M folded into the law's output when there is no voltage
+    limit, a MatrixGain after the saturation otherwise, where ``voltage``
+    is exported too); a wrong shape is refused."""
+    rng = np.random.default_rng(3)
+    M = np.diag([60.0, 30.0, 10.0])
+    plain, geared = make(voltage_limit=limit), make(voltage_limit=limit, output_gain=M)
+    assert geared.HasOutputPort("torque") and geared.HasOutputPort("voltage") == (limit is not None)
+    contexts = [plain.CreateDefaultContext(), geared.CreateDefaultContext()]
+    for _ in range(25):
+        c, x = rng.normal(size=N_JOINTS), rng.normal(size=2 * N_JOINTS)
+        for system, ctx in zip((plain, geared), contexts):
+            system.GetInputPort("command").FixValue(ctx, c)
+            system.GetInputPort("measured_state").FixValue(ctx, x)
+            step(system, ctx)
+        u = voltage(plain, contexts[0])
+        np.testing.assert_array_equal(geared.GetOutputPort("torque").Eval(contexts[1]), np.diag(M) * u)
+        if limit is not None:
+            np.testing.assert_array_equal(voltage(geared, contexts[1]), u)
+    with pytest.raises(ValueError, match="output_gain"):
+        make(output_gain=np.eye(2))

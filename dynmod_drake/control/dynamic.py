@@ -223,7 +223,7 @@ def _update(kernel, Y, x, qv, q_r_dot, q_r_ddot, tau_extra, T, T_law, K_c, Lambd
     signal and index of :func:`_robust_signal_and_index` with ``robust_step``
     = (dead-zone scale, kappa, step order)) and :func:`_tick`. (None is a
     type of its own for numba: a run with the paper's law compiles none of
-    the robust law's kernels.)"""
+    the robust signal's kernels.)"""
     n = q_r_dot.shape[0]
     q, v = qv[:n], qv[n:]
     if kernel is not None:
@@ -442,6 +442,8 @@ class DynamicLoop(SampledBlock):
         # composite adaptation, one law step per tick); otherwise Y_d from Python
         kernel = getattr(regressor, "kernel_arguments", lambda: None)()
         self._kernel = kernel if composite is None and self._substeps == 1 else None
+        self._constants = (self._K_c, self._Lambda, self._Gamma_d, self._Lambda_I, self._Lambda_P, self._w_I_floor,
+                           self._pid, None, self._robust_step, *self._law_args)   # _update's, in order
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._reference = self._q_r_dot = self._q_r_ddot = None
         if alpha_bar is None:
@@ -513,9 +515,8 @@ class DynamicLoop(SampledBlock):
         if self._skip_late and x[self._slices["T_prev"]][0] > self.period * (1.0 + 1e-9):
             law_weight = 0.0      # the measurement ends an interval longer than the vendor's interpolation
         if self._kernel is not None:      # the numerics in one compiled call
-            new, status = _update(self._kernel, None, x, qv, q_r_dot, q_r_ddot, tau_extra, T, T, self._K_c,
-                                  self._Lambda, self._Gamma_d, self._Lambda_I, self._Lambda_P, self._w_I_floor,
-                                  self._pid, None, self._robust_step, *self._law_args, law_weight)
+            new, status = _update(self._kernel, None, x, qv, q_r_dot, q_r_ddot, tau_extra, T, T,
+                                  *self._constants, law_weight)
             command_tick, composite_terms = True, None
         else:
             q, v = qv[:n], qv[n:]

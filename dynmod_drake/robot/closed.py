@@ -52,14 +52,15 @@ class TaskSpaceSensor(LeafSystem):
 VENDORS = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
 
 
-def make_vendor(vendor):
+def make_vendor(vendor, **extra):
     """(type, the vendor system, its keyword arguments) from a dict with
-    ``type`` and the vendor's keyword arguments."""
+    ``type`` and the vendor's keyword arguments (``extra``: more keyword
+    arguments of the system, left out of the returned ones)."""
     args = dict(vendor)
     kind = args.pop("type")
     if kind not in VENDORS:
         raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(VENDORS)}")
-    return kind, VENDORS[kind](**args), args
+    return kind, VENDORS[kind](**args, **extra), args
 
 
 def export_user_ports(builder, plant, vendor, task_frame, joint_sensors=True):
@@ -126,7 +127,9 @@ class ClosedArchitectureRobot(Diagram):
         B_u = plant.MakeActuationMatrix()
         if B_u.shape != (n, n):
             raise ValueError("ClosedArchitectureRobot needs one actuator per joint")
-        kind, vendor_system, self._vendor_args = make_vendor(vendor)
+        # Motor: torque = K u, mapped from joints to actuators (B_u^-1), applied by the vendor
+        # system to its voltage (its ``torque`` output; one system fewer at every integrator step).
+        kind, vendor_system, self._vendor_args = make_vendor(vendor, output_gain=np.linalg.solve(B_u, np.diag(K)))
         self.vendor_type = kind
         self.n = n
         self._K = K
@@ -136,10 +139,7 @@ class ClosedArchitectureRobot(Diagram):
         plant.set_name("plant")
         self._plant = plant
         self._vendor = builder.AddNamedSystem("vendor", vendor_system)
-        # Motor: torque = K u, mapped from joints to actuators (B_u^-1).
-        motor = builder.AddNamedSystem("motor_gain", MatrixGain(np.linalg.solve(B_u, np.diag(K))))
-        builder.Connect(self._vendor.GetOutputPort("voltage"), motor.get_input_port())
-        builder.Connect(motor.get_output_port(), plant.get_actuation_input_port())
+        builder.Connect(self._vendor.GetOutputPort("torque"), plant.get_actuation_input_port())
         builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
         self._coulomb = None
         if coulomb is not None:

@@ -78,23 +78,52 @@ def _own_context(system, context):
         return system.GetMyMutableContextFromRoot(context)
 
 
-def _finish_vendor(builder, *, core, mux, n, command_sink, voltage_limit):
+def _output_gain(output_gain, n):
+    """The ``output_gain`` argument of a vendor as an n x n float matrix (or None)."""
+    if output_gain is None:
+        return None
+    M = np.asarray(output_gain, dtype=float)
+    if M.shape != (n, n) or not np.all(np.isfinite(M)):
+        raise ValueError(f"output_gain must be a finite {n} x {n} matrix, got shape {M.shape}")
+    return M
+
+
+def _law_output(C, D, output_gain, voltage_limit):
+    """The output matrices of the law's LinearSystem: (C, D), or (M C, M D)
+    with ``output_gain`` M and no voltage limit (the output is then the
+    torque M u itself: a MatrixGain after the law would be one system more at
+    every integrator step; with the selection C = [I 0], D = 0 and a diagonal
+    M both give M u to the last bit)."""
+    if output_gain is None or voltage_limit is not None:
+        return C, D
+    return output_gain @ C, output_gain @ D
+
+
+def _finish_vendor(builder, *, core, mux, n, command_sink, voltage_limit, output_gain=None):
     """Export the three vendor ports. ``command_sink`` is the list of input
     ports that receive the (raw) command; the measured state goes to the
-    multiplexer's port 1. Returns the Saturation block (or None)."""
+    multiplexer's port 1; the output is ``voltage``, or with ``output_gain``
+    M ``torque`` = M (saturated) voltage (folded into the law's output
+    matrices by :func:`_law_output` when there is no voltage limit; with a
+    limit ``voltage`` is exported too). Returns the Saturation block (or None)."""
     index = builder.ExportInput(command_sink[0], "command")
     for port in command_sink[1:]:
         builder.ConnectInput(index, port)  # one exported port, several sinks
     builder.ExportInput(mux.get_input_port(1), "measured_state")
     saturation = None
-    if voltage_limit is None:
-        builder.ExportOutput(core.get_output_port(), "voltage")
-    else:
+    output = core.get_output_port()
+    if voltage_limit is not None:
         saturation = builder.AddNamedSystem(
             "voltage_saturation", Saturation(min_value=-voltage_limit, max_value=voltage_limit)
         )
-        builder.Connect(core.get_output_port(), saturation.get_input_port())
-        builder.ExportOutput(saturation.get_output_port(), "voltage")
+        builder.Connect(output, saturation.get_input_port())
+        output = saturation.get_output_port()
+        if output_gain is not None:
+            builder.ExportOutput(output, "voltage")      # the saturated voltage, for the metrics
+            gain = builder.AddNamedSystem("output_gain", MatrixGain(output_gain))
+            builder.Connect(output, gain.get_input_port())
+            output = gain.get_output_port()
+    builder.ExportOutput(output, "voltage" if output_gain is None else "torque")
     return saturation
 
 
@@ -176,7 +205,8 @@ class PIVelocityVendor(_Vendor):
         - command
         - measured_state
         output_ports:
-        - voltage
+        - voltage (with output_gain: only with voltage_limit)
+        - torque (with output_gain)
 
     At each tick t_k = k h (h = ``period``) with the (possibly delayed)
     velocity command :math:`\dot q_{c,k}` and the measured state
@@ -210,6 +240,11 @@ class PIVelocityVendor(_Vendor):
         (default 0: no delay block). Samples before t_0 are 0.
     voltage_limit : None, float or array_like, optional
         If given, ``voltage`` is clipped to [-limit, limit] (per joint).
+    output_gain : None or array_like, shape (n, n), optional
+        If given, a matrix M: the output is ``torque`` = M times the
+        (clipped) voltage (the robot's motor map), and ``voltage`` is
+        exported only with a voltage limit; without one M is folded into
+        the law's output matrices.
 
     Raises
     ------
@@ -226,9 +261,10 @@ class PIVelocityVendor(_Vendor):
     a ``Saturation`` (``"voltage_saturation"``).
     """
 
-    def __init__(self, *, K_P, K_I, period=5e-4, command_delay_steps=0, voltage_limit=None):
+    def __init__(self, *, K_P, K_I, period=5e-4, command_delay_steps=0, voltage_limit=None, output_gain=None):
         Diagram.__init__(self)
         gains, n = gains_of_one_length(K_P=K_P, K_I=K_I)
+        output_gain = _output_gain(output_gain, n)
         self._K_P, self._K_I = gains["K_P"], gains["K_I"]
         self._n = n
         self._period = h = positive_scalar("period", period)
@@ -246,6 +282,7 @@ class PIVelocityVendor(_Vendor):
         D = np.zeros((n, 3 * n))
 
         builder = DiagramBuilder()
+        C, D = _law_output(C, D, output_gain, self._voltage_limit)
         core = builder.AddNamedSystem("pi_law", LinearSystem(A=A, B=B, C=C, D=D, time_period=h))
         mux = builder.AddNamedSystem("input_mux", Multiplexer(input_sizes=[n, 2 * n]))
         builder.Connect(mux.get_output_port(), core.get_input_port())
@@ -259,7 +296,8 @@ class PIVelocityVendor(_Vendor):
         else:
             sinks = [mux.get_input_port(0)]
         self._saturation = _finish_vendor(
-            builder, core=core, mux=mux, n=n, command_sink=sinks, voltage_limit=self._voltage_limit
+            builder, core=core, mux=mux, n=n, command_sink=sinks, voltage_limit=self._voltage_limit,
+            output_gain=output_gain,
         )
         self._core = core
         builder.BuildInto(self)
@@ -308,7 +346,8 @@ class PIDPositionVendor(_Vendor):
         - command
         - measured_state
         output_ports:
-        - voltage
+        - voltage (with output_gain: only with voltage_limit)
+        - torque (with output_gain)
 
     At each tick t_k = k h (h = ``period``), with the (possibly delayed)
     position command :math:`c_k`, the measured state :math:`[q_k; \dot q_k]`
@@ -359,6 +398,11 @@ class PIDPositionVendor(_Vendor):
         The law at t_k uses the command sampled at t_{k-d} (default 0).
     voltage_limit : None, float or array_like, optional
         If given, ``voltage`` is clipped to [-limit, limit] (per joint).
+    output_gain : None or array_like, shape (n, n), optional
+        If given, a matrix M: the output is ``torque`` = M times the
+        (clipped) voltage (the robot's motor map), and ``voltage`` is
+        exported only with a voltage limit; without one M is folded into
+        the law's output matrices.
 
     Raises
     ------
@@ -394,9 +438,11 @@ class PIDPositionVendor(_Vendor):
         command_period=None,
         command_delay_steps=0,
         voltage_limit=None,
+        output_gain=None,
     ):
         Diagram.__init__(self)
         gains, n = gains_of_one_length(K_D=K_D, K_P=K_P, K_I=K_I)
+        output_gain = _output_gain(output_gain, n)
         self._K_D, self._K_P, self._K_I = gains["K_D"], gains["K_P"], gains["K_I"]
         self._n = n
         self._period = h = positive_scalar("period", period)
@@ -502,14 +548,15 @@ class PIDPositionVendor(_Vendor):
             B = np.block([[-KP, -KD], [h * I, Z]])
         else:
             B = np.block([[-KP, g * KD, -KD], [h * I, Z, Z]])
-        C = np.hstack([I, Z])
+        C, D = _law_output(np.hstack([I, Z]), np.zeros((n, w_size)), output_gain, self._voltage_limit)
         core = builder.AddNamedSystem(
-            "pid_law", LinearSystem(A=A, B=B, C=C, D=np.zeros((n, w_size)), time_period=h)
+            "pid_law", LinearSystem(A=A, B=B, C=C, D=D, time_period=h)
         )
         builder.Connect(errors.get_output_port(), core.get_input_port())
 
         self._saturation = _finish_vendor(
-            builder, core=core, mux=mux, n=n, command_sink=command_sinks, voltage_limit=self._voltage_limit
+            builder, core=core, mux=mux, n=n, command_sink=command_sinks, voltage_limit=self._voltage_limit,
+            output_gain=output_gain,
         )
         self._core = core
         builder.BuildInto(self)
