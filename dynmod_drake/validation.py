@@ -94,6 +94,14 @@ def gains_of_one_length(**named):
     return out, n
 
 
+def finite_matrix(name, value, n):
+    """An n x n matrix of finite numbers."""
+    M = np.asarray(value, dtype=float)
+    if M.shape != (n, n) or not np.all(np.isfinite(M)):
+        raise ValueError(f"{name} must be a finite {n} x {n} matrix, got shape {M.shape}")
+    return M
+
+
 def finite_vector(name, value, n):
     """n finite numbers."""
     v = np.asarray(value, dtype=float).reshape(-1)

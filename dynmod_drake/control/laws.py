@@ -55,6 +55,19 @@ def _matvec_T(A, x):
 
 
 @numba.njit(cache=True)
+def _matmul(X, Y):
+    """X Y for the small square matrices of the robust law."""
+    n = X.shape[0]
+    Z = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            x = X[i, k]
+            for j in range(n):
+                Z[i, j] += x * Y[k, j]
+    return Z
+
+
+@numba.njit(cache=True)
 def adaptation_rates(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I,
                      sigma=None, Lambda_P=None, composite=None):
     """Right-hand sides of the adaptation laws, with tau_hat = Y_d a_d_hat
@@ -227,19 +240,6 @@ def applied_index(lam, kappa, order):
         if k < order - 1:
             num += yk
     return num / den / kappa
-
-
-@numba.njit(cache=True)
-def _matmul(X, Y):
-    """X Y for the small square matrices of the robust law."""
-    n = X.shape[0]
-    Z = np.zeros((n, n))
-    for i in range(n):
-        for k in range(n):
-            x = X[i, k]
-            for j in range(n):
-                Z[i, j] += x * Y[k, j]
-    return Z
 
 
 @numba.njit(cache=True)

@@ -1,8 +1,7 @@
 """Desired trajectories q_d(t) / x_d(t) with their first two derivatives."""
+import math
 from dataclasses import dataclass, field
 from typing import List
-
-import math
 
 import numba
 import numpy as np

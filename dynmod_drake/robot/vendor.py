@@ -55,7 +55,7 @@ from pydrake.systems.primitives import (
     Saturation,
 )
 
-from ..validation import count, finite_vector, gains_of_one_length, limit_vector, positive_scalar
+from ..validation import count, finite_matrix, finite_vector, gains_of_one_length, limit_vector, positive_scalar
 
 __all__ = [
     "PIVelocityVendor",
@@ -76,16 +76,6 @@ def _own_context(system, context):
         return context
     except RuntimeError:  # not our context; try it as a root context
         return system.GetMyMutableContextFromRoot(context)
-
-
-def _output_gain(output_gain, n):
-    """The ``output_gain`` argument of a vendor as an n x n float matrix (or None)."""
-    if output_gain is None:
-        return None
-    M = np.asarray(output_gain, dtype=float)
-    if M.shape != (n, n) or not np.all(np.isfinite(M)):
-        raise ValueError(f"output_gain must be a finite {n} x {n} matrix, got shape {M.shape}")
-    return M
 
 
 def _law_output(C, D, output_gain, voltage_limit):
@@ -264,7 +254,7 @@ class PIVelocityVendor(_Vendor):
     def __init__(self, *, K_P, K_I, period=5e-4, command_delay_steps=0, voltage_limit=None, output_gain=None):
         Diagram.__init__(self)
         gains, n = gains_of_one_length(K_P=K_P, K_I=K_I)
-        output_gain = _output_gain(output_gain, n)
+        output_gain = None if output_gain is None else finite_matrix("output_gain", output_gain, n)
         self._K_P, self._K_I = gains["K_P"], gains["K_I"]
         self._n = n
         self._period = h = positive_scalar("period", period)
@@ -442,7 +432,7 @@ class PIDPositionVendor(_Vendor):
     ):
         Diagram.__init__(self)
         gains, n = gains_of_one_length(K_D=K_D, K_P=K_P, K_I=K_I)
-        output_gain = _output_gain(output_gain, n)
+        output_gain = None if output_gain is None else finite_matrix("output_gain", output_gain, n)
         self._K_D, self._K_P, self._K_I = gains["K_D"], gains["K_P"], gains["K_I"]
         self._n = n
         self._period = h = positive_scalar("period", period)
