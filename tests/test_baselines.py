@@ -82,22 +82,24 @@ def test_eq45_rejects_a_gain_that_is_not_positive(K_c, jitter):
 
 @pytest.mark.parametrize("jitter", [0.0, 0.1])
 def test_eq45_baseline_reads_the_measured_joint_position(jitter):
-    """In the UR10 recipe the eq. 45 block reads the controller's
-    state_measured input, which the robot's state_measured feeds."""
+    """In the UR10 recipe the eq. 45 block reads the robot's state_measured;
+    in the controller Diagram it reads the input state_measured."""
+    from dynmod_drake.control.controller import OuterLoopController
     from dynmod_drake.harness.runner import build
     from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
     scn = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))["ur10_tracking_kinematic_eq45"]
     scn.gains.period_jitter = jitter
     built = build(scn)
-    controller = built.controller
-    block = controller.GetSubsystemByName("kinematic_baseline")
-    port = controller.GetInputPort("state_measured")
-    fed = {(system.get_name(), index) for system, index in controller.GetInputPortLocators(port.get_index())}
-    assert ("kinematic_baseline", block.GetInputPort("state").get_index()) in fed
+    block = built.controller.GetSubsystemByName("kinematic_baseline")
     sources = {(dst.get_name(), p): (src.get_name(), sp)
                for (dst, p), (src, sp) in built.diagram.connection_map().items()}
-    assert sources[("controller", port.get_index())] == (
+    assert sources[("kinematic_baseline", block.GetInputPort("state").get_index())] == (
         "robot", built.robot.GetOutputPort("state_measured").get_index())
+    controller = OuterLoopController.from_scenario(scn)
+    port = controller.GetInputPort("state_measured")
+    fed = {(system.get_name(), index) for system, index in controller.GetInputPortLocators(port.get_index())}
+    inner = controller.GetSubsystemByName("kinematic_baseline")
+    assert ("kinematic_baseline", inner.GetInputPort("state").get_index()) in fed
 
 
 def test_extra_run_baseline_q_r_needs_a_kinematic_baseline():

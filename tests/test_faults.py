@@ -275,10 +275,11 @@ def test_each_fault_perturbs_its_run_and_is_reproducible_by_seed(exp, name):
 def test_no_fault_no_fault_system_and_the_same_diagram():
     scn = _scenario("joint_direct", {})
     names = {s.get_name() for s in build(scn).diagram.GetSystems()}
-    assert names == {"robot", "controller"}
+    controller = {"desired_trajectory", "dynamic_loop"}      # the OuterLoopController's systems
+    assert names == {"robot"} | controller
     with_faults = _scenario("joint_direct", dict(joint_position_noise=1e-3, drop_probability=0.1))
     names = {s.get_name() for s in build(with_faults).diagram.GetSystems()}
-    assert names == {"robot", "controller", "joint_sensor_faults", "command_faults"}
+    assert names == {"robot", "joint_sensor_faults", "command_faults"} | controller
 
 
 def test_the_metrics_judge_the_true_error():

@@ -66,6 +66,285 @@ def law_arguments(g, regressor):
                 average_tau=g.average_tau, command_average=g.command_average, skip_late=g.skip_late)
 
 
+def controller_arguments(scn, *, kinematic_baseline=None, **options):
+    """The keyword arguments of OuterLoopController (and OuterLoop) for a
+    Scenario: its controller, gains, desired trajectory, the robot's model
+    and vendor type; ``options``: further keyword arguments (e.g. missed
+    ticks)."""
+    return dict(controller=scn.controller, model=scn.robot.model, gains=scn.gains, desired=scn.desired,
+                vendor=scn.robot.vendor.type, held_joints=scn.robot.held_joints or None,
+                task_frame=scn.robot.task_frame, kinematics=scn.kinematics, task_feedback=scn.task_feedback,
+                kinematic_baseline=scn.kinematic_baseline if kinematic_baseline is None else kinematic_baseline,
+                baseline_q_r=scn.baseline_q_r, check_at=scn.q0, **options)
+
+
+class OuterLoop:
+    """The systems of one outer-loop controller (:class:`OuterLoopController`
+    without a Diagram of its own), added to ``builder``, each named
+    ``prefix`` + its name in the Diagram. Its inputs and outputs have the
+    Diagram's names: :attr:`inputs` (name -> the input ports that read it;
+    connect with :meth:`connect_input`) and :attr:`outputs` (name -> output
+    port, :meth:`GetOutputPort`). Keyword arguments: those of
+    OuterLoopController, and ``builder``, ``prefix``. The attributes of
+    OuterLoopController (``dynamic_loop``, ``regressor``, ``kinematics``,
+    ``schedule``, ``n``, ``sampled_data_index``, ``log_splitters``) and its
+    seed setters are here too; ``systems`` lists what was added.
+    """
+
+    def __init__(self, *, controller, model, gains, desired, vendor="pi_velocity", held_joints=None,
+                 task_frame="tool_tip", kinematics="arm3", task_feedback="observer",
+                 kinematic_baseline=False, baseline_q_r="integrated", check_at=None,
+                 missed_tick_probability=0.0, missed_seed=0, builder, prefix=""):
+        if controller not in CONTROLLERS:
+            raise ValueError(f"unknown controller {controller!r}; valid: {sorted(CONTROLLERS)}")
+        if vendor not in ("pi_velocity", "pid_position"):
+            raise ValueError(f"vendor must be 'pi_velocity' or 'pid_position', got {vendor!r}")
+        self._model = load_plant(model, held_joints=held_joints or None)
+        self.n = n = self._model.num_velocities()
+        g = gains
+        self.schedule = TickSchedule(period=g.period, jitter=g.period_jitter, seed=g.jitter_seed,
+                                     grid=g.tick_grid, missed_probability=missed_tick_probability,
+                                     missed_seed=missed_seed)
+        self.dynamic_loop = self.regressor = self.kinematics = None
+        self.sampled_data_index = None
+        self.log_splitters = {}
+        self._pid = vendor == "pid_position"
+        self._baseline = bool(kinematic_baseline)
+        self._b, self._prefix = builder, str(prefix)
+        self.systems = []                          # what this controller added to the builder
+        self.inputs = {"state_measured": [], "x_measured": [], "desired": []}   # input name -> its sinks
+        self.outputs = {}                          # output name -> port, in the order of the Diagram's
+        task = controller in TASK_CONTROLLERS
+        m = 3 if task else n
+        source = self._desired_source(desired, m)
+        # joint space: the kinematic loop (eq. (60)) is computed inside the sampled
+        # block (JointReferencePorts), which then carries the ports desired, q_d and error
+        ref, tau_extra = (self._task_loop(controller, g, kinematics, task_feedback, task_frame, check_at)
+                          if task else (None, None))
+        if self._baseline:
+            block = self._add_baseline(g, ref, baseline_q_r)
+        else:
+            block = self._add_dynamic_loop(controller, g, ref, tau_extra)
+        reference = block if ref is None else ref      # the system with the ports desired and error
+        if ref is None:
+            self._output("q_d", block.GetOutputPort("q_d"))
+        if source is None:
+            self.inputs["desired"].append(reference.GetInputPort("desired"))
+        else:
+            builder.Connect(source, reference.GetInputPort("desired"))
+        self._output("error", reference.GetOutputPort("error"))
+        if not self.schedule.periodic:    # optional: a seed per context (e.g. from a RandomSource)
+            self.inputs["jitter_seed"] = [system.GetInputPort("jitter_seed") for system in self.systems
+                                          if isinstance(system, SampledBlock)]
+        self.inputs = {name: sinks for name, sinks in self.inputs.items() if sinks}
+        del self._b
+
+    # -- building ----------------------------------------------------------
+    def _add(self, name, system):
+        """Add ``system`` to the builder as prefix + name."""
+        self.systems.append(system)
+        return self._b.AddNamedSystem(self._prefix + name, system)
+
+    def _output(self, name, port):
+        self.outputs[name] = port
+
+    def _desired_source(self, desired, m):
+        """The output port of the desired trajectory (None: an input port)."""
+        if desired is None:
+            return None
+        if isinstance(desired, Sinusoid):
+            if desired.size != m:
+                raise ValueError(f"the desired trajectory has {desired.size} coordinates, the controller "
+                                 f"needs {m}")
+            desired = desired_source(desired)
+        if not isinstance(desired, System) or desired.num_output_ports() != 1:
+            raise ValueError("desired must be a Sinusoid, a Drake system with one output port "
+                             "[y_d; y_d'; y_d''], or None")
+        source = self._add("desired_trajectory", desired)
+        if source.get_output_port().size() != 3 * m:
+            raise ValueError(f"the desired trajectory's output has {source.get_output_port().size()} "
+                             f"entries; the controller needs [y_d; y_d'; y_d''] = {3 * m}")
+        return source.get_output_port()
+
+    def _task_loop(self, controller, g, kinematics, task_feedback, task_frame, check_at):
+        """The task-space kinematic loop (Sec. III-A to III-C): the reference
+        (eq. (8) or (22)/(39)), the filter or the observer, the Jacobian
+        adaptation; returns (reference, tau_extra port or None)."""
+        b, n, T = self._b, self.n, self.schedule
+        observer = controller != "filter_regulation"
+        measured = task_feedback == "measured"
+        if task_feedback not in ("observer", "measured") or (measured and not observer):
+            raise ValueError(f"task_feedback must be 'observer', or 'measured' with observer_tracking/"
+                             f"regulation; got {task_feedback!r} with {controller}")
+        if observer and not g.beta > 4.0 * g.gamma / 9.0:
+            raise ValueError(f"Theorem 2 needs beta > 4 gamma / 9 (eq. 30); got beta = {g.beta}, "
+                             f"gamma = {g.gamma} (4 gamma / 9 = {4 * g.gamma / 9:.4g})")
+        if kinematics == "arm3":
+            kin = Arm3Kinematics()
+        elif kinematics == "known":
+            kin = KnownKinematics(PlantKinematics(self._model, task_frame))
+        else:
+            raise ValueError(f"unknown kinematics {kinematics!r}; valid: 'arm3' (a_k = [l2, l3, lE] "
+                             "estimated) or 'known' (the model's own)")
+        self.kinematics = kin
+        # the robust law keeps the kinematic loop's sampled steps inside their stable region
+        # (docs/robust_law.md); the kinematic baseline keeps the paper's kinematic loop
+        robust_period = g.period if (g.law == "robust" and g.kinematic_normalization
+                                     and not self._baseline) else None
+        if observer:
+            ref = ObserverReference(kinematics=kin, n=n, gamma=g.gamma, feedback=task_feedback,
+                                    normalize_period=robust_period)
+        else:
+            ref = FilterReference(kinematics=kin, n=n, K2=g.K2, alpha=g.alpha, normalize_period=robust_period)
+        self._add("kinematic_loop", ref)
+        self.inputs["state_measured"].append(ref.GetInputPort("state"))
+        self.inputs["x_measured"].append(ref.GetInputPort("x"))
+        a_k0 = np.asarray(g.a_k0, float) if kin.num_params else None
+        if kin.num_params:
+            aj = self._add("kinematic_adaptation", AdaptiveJacobian(
+                kinematics=kin, n=n, schedule=T, Gamma_k=g.Gamma_k, a_k0=g.a_k0,
+                a_k_min=(g.a_k_min or None) if g.a_k_projection else None,
+                a_k_max=(g.a_k_max or None) if g.a_k_projection else None))
+            self.inputs["state_measured"].append(aj.GetInputPort("state"))
+            self.inputs["x_measured"].append(aj.GetInputPort("x"))
+            b.Connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
+            b.Connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
+            b.Connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
+            self._output("a_k_hat", aj.GetOutputPort("a_k_hat"))
+        J0 = kin.jacobian(np.asarray(check_at, float), a_k0) if check_at is not None else None
+        tau_extra = None
+        if observer and not measured:
+            obs = self._add("observer", TaskSpaceObserver(
+                m=3, n=n, beta=g.beta, schedule=T, normalized=robust_period is not None))
+            if J0 is not None:
+                self.sampled_data_index = sampled_data_check(period=g.period, beta=g.beta, gamma=g.gamma,
+                                                             J_hat=J0)
+            b.Connect(ref.GetOutputPort("J_hat"), obs.GetInputPort("J_hat"))
+            b.Connect(ref.GetOutputPort("q_r_dot"), obs.GetInputPort("q_r_dot"))
+            self.inputs["x_measured"].append(obs.GetInputPort("x"))
+            b.Connect(obs.GetOutputPort("x_o"), ref.GetInputPort("x_o"))
+            b.Connect(obs.GetOutputPort("x_o_dot"), ref.GetInputPort("x_o_dot"))
+            if kin.num_params:
+                b.Connect(obs.GetOutputPort("x_o"), aj.GetInputPort("x_o"))
+            self._output("x_o", obs.GetOutputPort("x_o"))
+        elif not observer:
+            filt = self._add("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, schedule=T))
+            if J0 is not None:
+                self.sampled_data_index = filter_sampled_data_check(period=g.period, K1=g.K1, K2=g.K2,
+                                                                    J_hat=J0)
+            b.Connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
+            b.Connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
+            b.Connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))
+            self._output("y", filt.GetOutputPort("y"))
+            tau_extra = ref.GetOutputPort("tau_extra")
+        self._output("x_d", ref.GetOutputPort("x_d"))
+        return ref, tau_extra
+
+    def _add_baseline(self, g, ref, baseline_q_r):
+        """The conventional kinematic controller: the vendor gets q_r'
+        (velocity vendor) or q_r = q(0) + int q_r' (position vendor), or with
+        baseline_q_r "eq45" the q_r of eq. (45)."""
+        if baseline_q_r not in ("integrated", "eq45"):
+            raise ValueError(f"baseline_q_r must be 'integrated' or 'eq45', got {baseline_q_r!r}")
+        if baseline_q_r == "eq45" and not self._pid:
+            raise ValueError("baseline_q_r 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
+        K_c = per_joint("gains.K_c", g.K_c, self.n) if baseline_q_r == "eq45" else None
+        block = self._add("kinematic_baseline", KinematicCommand(
+            n=self.n, schedule=self.schedule, mode="position" if self._pid else "velocity", K_c=K_c,
+            alpha_bar=g.alpha_bar if ref is None else None))
+        if ref is not None:
+            self._b.Connect(ref.GetOutputPort("q_r_dot"), block.GetInputPort("q_r_dot"))
+        if block.HasInputPort("state"):
+            self.inputs["state_measured"].append(block.GetInputPort("state"))
+        self._output("command", block.GetOutputPort("command"))
+        return block
+
+    def _add_dynamic_loop(self, controller, g, ref, tau_extra):
+        """The dynamic loop of eqs. (11)/(23) (PI) or (48) (PID) with its laws."""
+        n = self.n
+        regressor = DynamicRegressor(self._model, coulomb=g.coulomb_columns)
+        if g.regressor_columns not in ("all", "rigid_body"):
+            raise ValueError(f"gains.regressor_columns must be 'all' or 'rigid_body', got {g.regressor_columns!r}")
+        if g.regressor_columns == "rigid_body":
+            regressor = RigidBodyColumns(regressor)
+        pid_args = dict(vendor="pid_position", K_c=per_joint("gains.K_c", g.K_c, n),
+                        Lambda_P=g.Lambda_P, w_P0=per_joint("gains.w_P0", g.w_P0, n)) if self._pid else {}
+        if controller in ("joint_composite", "joint_composite_cf"):
+            pid_args["composite"] = Composite(
+                gamma0=g.gamma0, lambda_f=g.lambda_f, cf=controller == "joint_composite_cf",
+                lambda1=g.lambda1, lambda2=g.lambda2, lambda3=g.lambda3, Lambda_bar=g.Lambda_bar,
+                Gamma_bar=g.Gamma_bar, Lambda_I_bar=g.Lambda_I_bar)
+        b = self._b
+        dyn = self._add("dynamic_loop", DynamicLoop(
+            regressor=regressor, period=g.period, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
+            Lambda_I=g.Lambda_I, w0=per_joint("gains.w0", g.w0, n),
+            w_I0=per_joint("gains.w_I0", g.w_I0, n), w_I_floor=g.w_I_floor,
+            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, schedule=self.schedule,
+            alpha_bar=g.alpha_bar if ref is None else None, **law_arguments(g, regressor), **pid_args))
+        self.inputs["state_measured"].append(dyn.GetInputPort("state"))
+        if ref is not None:
+            b.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
+            b.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
+        if tau_extra is not None:
+            b.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
+        self._output("command", dyn.GetOutputPort("command"))
+        self._output("controller_state", dyn.GetOutputPort("controller_state"))
+        self.log_splitters["controller_state"] = dyn.log_parts
+        if controller == "joint_composite_cf":
+            for name in ("Lambda_gain", "Lambda_I_gain", "Gamma_d_gain"):
+                self._output(name, dyn.GetOutputPort(name))
+        self.dynamic_loop, self.regressor = dyn, regressor
+        return dyn
+
+    # -- use ---------------------------------------------------------------
+    def GetOutputPort(self, name):
+        """The output port ``name`` (one of :attr:`outputs`) of the system that computes it."""
+        if name not in self.outputs:
+            raise ValueError(f"no output {name!r}; this controller has {list(self.outputs)}")
+        return self.outputs[name]
+
+    def HasInputPort(self, name):
+        return name in self.inputs
+
+    def connect_input(self, builder, name, source):
+        """Connect the output port ``source`` to every input that reads ``name``
+        (one of :attr:`inputs`: state_measured, x_measured, desired, jitter_seed)."""
+        if name not in self.inputs:
+            raise ValueError(f"no input {name!r}; this controller reads {list(self.inputs)}")
+        for sink in self.inputs[name]:
+            builder.Connect(source, sink)
+
+    def GetSubsystemByName(self, name):
+        """The system this controller added as ``name`` (without the prefix)."""
+        for system in self.systems:
+            if system.get_name() == self._prefix + name:
+                return system
+        raise ValueError(f"no system {name!r} in this controller")
+
+    def log_outputs(self):
+        """The names of the outputs a run records (all but ``command``)."""
+        return [name for name in self.outputs if name != "command"]
+
+    def set_missed_seed(self, context, seed):
+        """Use missed-tick seed ``seed`` in the root context ``context`` for
+        every block that follows the tick schedule (built with
+        ``missed_tick_probability`` > 0)."""
+        if not self.schedule.missed_probability:
+            raise ValueError("this controller misses no ticks (missed_tick_probability 0)")
+        for system in self.systems:
+            if isinstance(system, SampledBlock):
+                system.set_missed_seed(system.GetMyMutableContextFromRoot(context), seed)
+
+    def set_jitter_seed(self, context, seed):
+        """Use jitter seed ``seed`` in the root context ``context`` for every
+        block that follows the (jittered) tick schedule."""
+        if self.schedule.periodic:
+            raise ValueError("a periodic schedule has no jitter seed")
+        for system in self.systems:
+            if isinstance(system, SampledBlock):
+                system.set_jitter_seed(system.GetMyMutableContextFromRoot(context), seed)
+
+
 class OuterLoopController(Diagram):
     """The paper's outer loop (or the kinematic baseline) for one robot.
 
@@ -123,242 +402,49 @@ class OuterLoopController(Diagram):
     ``log_splitters`` (output name -> function splitting its samples).
     """
 
-    def __init__(self, *, controller, model, gains, desired, vendor="pi_velocity", held_joints=None,
-                 task_frame="tool_tip", kinematics="arm3", task_feedback="observer",
-                 kinematic_baseline=False, baseline_q_r="integrated", check_at=None,
-                 missed_tick_probability=0.0, missed_seed=0):
+    def __init__(self, **options):
         super().__init__()
-        if controller not in CONTROLLERS:
-            raise ValueError(f"unknown controller {controller!r}; valid: {sorted(CONTROLLERS)}")
-        if vendor not in ("pi_velocity", "pid_position"):
-            raise ValueError(f"vendor must be 'pi_velocity' or 'pid_position', got {vendor!r}")
-        self._model = load_plant(model, held_joints=held_joints or None)
-        self.n = n = self._model.num_velocities()
-        g = gains
-        self.schedule = TickSchedule(period=g.period, jitter=g.period_jitter, seed=g.jitter_seed,
-                                     grid=g.tick_grid, missed_probability=missed_tick_probability,
-                                     missed_seed=missed_seed)
-        self.dynamic_loop = self.regressor = self.kinematics = None
-        self.sampled_data_index = None
-        self.log_splitters = {}
-        self._pid = vendor == "pid_position"
-        self._baseline = bool(kinematic_baseline)
-        self._b = builder = DiagramBuilder()
-        self._inputs = {"state_measured": [], "x_measured": [], "desired": []}   # port -> its sinks
-        task = controller in TASK_CONTROLLERS
-        m = 3 if task else n
-        source = self._desired_source(desired, m)
-        # joint space: the kinematic loop (eq. (60)) is computed inside the sampled
-        # block (JointReferencePorts), which then carries the ports desired, q_d and error
-        ref, tau_extra = (self._task_loop(controller, g, kinematics, task_feedback, task_frame, check_at)
-                          if task else (None, None))
-        if self._baseline:
-            block = self._add_baseline(g, ref, baseline_q_r)
-        else:
-            block = self._add_dynamic_loop(controller, g, ref, tau_extra)
-        reference = block if ref is None else ref      # the system with the ports desired and error
-        if ref is None:
-            builder.ExportOutput(block.GetOutputPort("q_d"), "q_d")
-        if source is None:
-            self._inputs["desired"].append(reference.GetInputPort("desired"))
-        else:
-            builder.Connect(source, reference.GetInputPort("desired"))
-        builder.ExportOutput(reference.GetOutputPort("error"), "error")
-        if not self.schedule.periodic:    # optional: a seed per context (e.g. from a RandomSource)
-            self._inputs["jitter_seed"] = [system.GetInputPort("jitter_seed") for system in builder.GetSystems()
-                                           if isinstance(system, SampledBlock)]
-        for name, sinks in self._inputs.items():
-            if sinks:
-                index = builder.ExportInput(sinks[0], name)
-                for sink in sinks[1:]:
-                    builder.ConnectInput(index, sink)
-        del self._b, self._inputs
+        builder = DiagramBuilder()
+        parts = OuterLoop(builder=builder, **options)
+        for name, sinks in parts.inputs.items():
+            index = builder.ExportInput(sinks[0], name)
+            for sink in sinks[1:]:
+                builder.ConnectInput(index, sink)
+        for name, port in parts.outputs.items():
+            builder.ExportOutput(port, name)
         builder.BuildInto(self)
+        self._parts = parts
+        self.dynamic_loop, self.regressor, self.kinematics = parts.dynamic_loop, parts.regressor, parts.kinematics
+        self.schedule, self.n, self.sampled_data_index = parts.schedule, parts.n, parts.sampled_data_index
+        self.log_splitters = parts.log_splitters
 
     @classmethod
     def from_scenario(cls, scn, *, kinematic_baseline=None, **options):
         """The controller of a Scenario (its controller, gains, desired
         trajectory, the robot's model and vendor type); ``options``: further
         keyword arguments of the constructor (e.g. missed ticks)."""
-        return cls(controller=scn.controller, model=scn.robot.model, gains=scn.gains, desired=scn.desired,
-                   vendor=scn.robot.vendor.type, held_joints=scn.robot.held_joints or None,
-                   task_frame=scn.robot.task_frame, kinematics=scn.kinematics,
-                   task_feedback=scn.task_feedback,
-                   kinematic_baseline=scn.kinematic_baseline if kinematic_baseline is None else kinematic_baseline,
-                   baseline_q_r=scn.baseline_q_r, check_at=scn.q0, **options)
-
-    # -- building ----------------------------------------------------------
-    def _desired_source(self, desired, m):
-        """The output port of the desired trajectory (None: an input port)."""
-        if desired is None:
-            return None
-        if isinstance(desired, Sinusoid):
-            if desired.size != m:
-                raise ValueError(f"the desired trajectory has {desired.size} coordinates, the controller "
-                                 f"needs {m}")
-            desired = desired_source(desired)
-        if not isinstance(desired, System) or desired.num_output_ports() != 1:
-            raise ValueError("desired must be a Sinusoid, a Drake system with one output port "
-                             "[y_d; y_d'; y_d''], or None")
-        source = self._b.AddNamedSystem("desired_trajectory", desired)
-        if source.get_output_port().size() != 3 * m:
-            raise ValueError(f"the desired trajectory's output has {source.get_output_port().size()} "
-                             f"entries; the controller needs [y_d; y_d'; y_d''] = {3 * m}")
-        return source.get_output_port()
-
-    def _task_loop(self, controller, g, kinematics, task_feedback, task_frame, check_at):
-        """The task-space kinematic loop (Sec. III-A to III-C): the reference
-        (eq. (8) or (22)/(39)), the filter or the observer, the Jacobian
-        adaptation; returns (reference, tau_extra port or None)."""
-        b, n, T = self._b, self.n, self.schedule
-        observer = controller != "filter_regulation"
-        measured = task_feedback == "measured"
-        if task_feedback not in ("observer", "measured") or (measured and not observer):
-            raise ValueError(f"task_feedback must be 'observer', or 'measured' with observer_tracking/"
-                             f"regulation; got {task_feedback!r} with {controller}")
-        if observer and not g.beta > 4.0 * g.gamma / 9.0:
-            raise ValueError(f"Theorem 2 needs beta > 4 gamma / 9 (eq. 30); got beta = {g.beta}, "
-                             f"gamma = {g.gamma} (4 gamma / 9 = {4 * g.gamma / 9:.4g})")
-        if kinematics == "arm3":
-            kin = Arm3Kinematics()
-        elif kinematics == "known":
-            kin = KnownKinematics(PlantKinematics(self._model, task_frame))
-        else:
-            raise ValueError(f"unknown kinematics {kinematics!r}; valid: 'arm3' (a_k = [l2, l3, lE] "
-                             "estimated) or 'known' (the model's own)")
-        self.kinematics = kin
-        # the robust law keeps the kinematic loop's sampled steps inside their stable region
-        # (docs/robust_law.md); the kinematic baseline keeps the paper's kinematic loop
-        robust_period = g.period if (g.law == "robust" and g.kinematic_normalization
-                                     and not self._baseline) else None
-        if observer:
-            ref = ObserverReference(kinematics=kin, n=n, gamma=g.gamma, feedback=task_feedback,
-                                    normalize_period=robust_period)
-        else:
-            ref = FilterReference(kinematics=kin, n=n, K2=g.K2, alpha=g.alpha, normalize_period=robust_period)
-        b.AddNamedSystem("kinematic_loop", ref)
-        self._inputs["state_measured"].append(ref.GetInputPort("state"))
-        self._inputs["x_measured"].append(ref.GetInputPort("x"))
-        a_k0 = np.asarray(g.a_k0, float) if kin.num_params else None
-        if kin.num_params:
-            aj = b.AddNamedSystem("kinematic_adaptation", AdaptiveJacobian(
-                kinematics=kin, n=n, schedule=T, Gamma_k=g.Gamma_k, a_k0=g.a_k0,
-                a_k_min=(g.a_k_min or None) if g.a_k_projection else None,
-                a_k_max=(g.a_k_max or None) if g.a_k_projection else None))
-            self._inputs["state_measured"].append(aj.GetInputPort("state"))
-            self._inputs["x_measured"].append(aj.GetInputPort("x"))
-            b.Connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
-            b.Connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
-            b.Connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
-            b.ExportOutput(aj.GetOutputPort("a_k_hat"), "a_k_hat")
-        J0 = kin.jacobian(np.asarray(check_at, float), a_k0) if check_at is not None else None
-        tau_extra = None
-        if observer and not measured:
-            obs = b.AddNamedSystem("observer", TaskSpaceObserver(
-                m=3, n=n, beta=g.beta, schedule=T, normalized=robust_period is not None))
-            if J0 is not None:
-                self.sampled_data_index = sampled_data_check(period=g.period, beta=g.beta, gamma=g.gamma,
-                                                             J_hat=J0)
-            b.Connect(ref.GetOutputPort("J_hat"), obs.GetInputPort("J_hat"))
-            b.Connect(ref.GetOutputPort("q_r_dot"), obs.GetInputPort("q_r_dot"))
-            self._inputs["x_measured"].append(obs.GetInputPort("x"))
-            b.Connect(obs.GetOutputPort("x_o"), ref.GetInputPort("x_o"))
-            b.Connect(obs.GetOutputPort("x_o_dot"), ref.GetInputPort("x_o_dot"))
-            if kin.num_params:
-                b.Connect(obs.GetOutputPort("x_o"), aj.GetInputPort("x_o"))
-            b.ExportOutput(obs.GetOutputPort("x_o"), "x_o")
-        elif not observer:
-            filt = b.AddNamedSystem("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, schedule=T))
-            if J0 is not None:
-                self.sampled_data_index = filter_sampled_data_check(period=g.period, K1=g.K1, K2=g.K2,
-                                                                    J_hat=J0)
-            b.Connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
-            b.Connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
-            b.Connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))
-            b.ExportOutput(filt.GetOutputPort("y"), "y")
-            tau_extra = ref.GetOutputPort("tau_extra")
-        b.ExportOutput(ref.GetOutputPort("x_d"), "x_d")
-        return ref, tau_extra
-
-    def _add_baseline(self, g, ref, baseline_q_r):
-        """The conventional kinematic controller: the vendor gets q_r'
-        (velocity vendor) or q_r = q(0) + int q_r' (position vendor), or with
-        baseline_q_r "eq45" the q_r of eq. (45)."""
-        if baseline_q_r not in ("integrated", "eq45"):
-            raise ValueError(f"baseline_q_r must be 'integrated' or 'eq45', got {baseline_q_r!r}")
-        if baseline_q_r == "eq45" and not self._pid:
-            raise ValueError("baseline_q_r 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
-        K_c = per_joint("gains.K_c", g.K_c, self.n) if baseline_q_r == "eq45" else None
-        block = self._b.AddNamedSystem("kinematic_baseline", KinematicCommand(
-            n=self.n, schedule=self.schedule, mode="position" if self._pid else "velocity", K_c=K_c,
-            alpha_bar=g.alpha_bar if ref is None else None))
-        if ref is not None:
-            self._b.Connect(ref.GetOutputPort("q_r_dot"), block.GetInputPort("q_r_dot"))
-        if block.HasInputPort("state"):
-            self._inputs["state_measured"].append(block.GetInputPort("state"))
-        self._b.ExportOutput(block.GetOutputPort("command"), "command")
-        return block
-
-    def _add_dynamic_loop(self, controller, g, ref, tau_extra):
-        """The dynamic loop of eqs. (11)/(23) (PI) or (48) (PID) with its laws."""
-        n = self.n
-        regressor = DynamicRegressor(self._model, coulomb=g.coulomb_columns)
-        if g.regressor_columns not in ("all", "rigid_body"):
-            raise ValueError(f"gains.regressor_columns must be 'all' or 'rigid_body', got {g.regressor_columns!r}")
-        if g.regressor_columns == "rigid_body":
-            regressor = RigidBodyColumns(regressor)
-        pid_args = dict(vendor="pid_position", K_c=per_joint("gains.K_c", g.K_c, n),
-                        Lambda_P=g.Lambda_P, w_P0=per_joint("gains.w_P0", g.w_P0, n)) if self._pid else {}
-        if controller in ("joint_composite", "joint_composite_cf"):
-            pid_args["composite"] = Composite(
-                gamma0=g.gamma0, lambda_f=g.lambda_f, cf=controller == "joint_composite_cf",
-                lambda1=g.lambda1, lambda2=g.lambda2, lambda3=g.lambda3, Lambda_bar=g.Lambda_bar,
-                Gamma_bar=g.Gamma_bar, Lambda_I_bar=g.Lambda_I_bar)
-        b = self._b
-        dyn = b.AddNamedSystem("dynamic_loop", DynamicLoop(
-            regressor=regressor, period=g.period, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
-            Lambda_I=g.Lambda_I, w0=per_joint("gains.w0", g.w0, n),
-            w_I0=per_joint("gains.w_I0", g.w_I0, n), w_I_floor=g.w_I_floor,
-            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, schedule=self.schedule,
-            alpha_bar=g.alpha_bar if ref is None else None, **law_arguments(g, regressor), **pid_args))
-        self._inputs["state_measured"].append(dyn.GetInputPort("state"))
-        if ref is not None:
-            b.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
-            b.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
-        if tau_extra is not None:
-            b.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
-        b.ExportOutput(dyn.GetOutputPort("command"), "command")
-        b.ExportOutput(dyn.GetOutputPort("controller_state"), "controller_state")
-        self.log_splitters["controller_state"] = dyn.log_parts
-        if controller == "joint_composite_cf":
-            for name in ("Lambda_gain", "Lambda_I_gain", "Gamma_d_gain"):
-                b.ExportOutput(dyn.GetOutputPort(name), name)
-        self.dynamic_loop, self.regressor = dyn, regressor
-        return dyn
+        return cls(**controller_arguments(scn, kinematic_baseline=kinematic_baseline, **options))
 
     # -- use ---------------------------------------------------------------
+    def connect_input(self, builder, name, source):
+        """Connect the output port ``source`` to the input port ``name`` in
+        ``builder`` (the builder this Diagram was added to), as
+        :meth:`OuterLoop.connect_input`."""
+        if not self.HasInputPort(name):
+            raise ValueError(f"no input {name!r}; this controller reads {list(self._parts.inputs)}")
+        builder.Connect(source, self.GetInputPort(name))
+
     def log_outputs(self):
         """The names of the output ports a run records (all but ``command``)."""
-        return [self.get_output_port(i).get_name() for i in range(self.num_output_ports())
-                if self.get_output_port(i).get_name() != "command"]
+        return self._parts.log_outputs()
 
     def set_missed_seed(self, context, seed):
         """Use missed-tick seed ``seed`` in the root context ``context`` for
         every block that follows the tick schedule (built with
         ``missed_tick_probability`` > 0)."""
-        if not self.schedule.missed_probability:
-            raise ValueError("this controller misses no ticks (missed_tick_probability 0)")
-        own = self.GetMyMutableContextFromRoot(context)
-        for system in self.GetSystems():
-            if isinstance(system, SampledBlock):
-                system.set_missed_seed(self.GetMutableSubsystemContext(system, own), seed)
+        self._parts.set_missed_seed(context, seed)
 
     def set_jitter_seed(self, context, seed):
         """Use jitter seed ``seed`` in the root context ``context`` for every
         block that follows the (jittered) tick schedule."""
-        if self.schedule.periodic:
-            raise ValueError("a periodic schedule has no jitter seed")
-        own = self.GetMyMutableContextFromRoot(context)
-        for system in self.GetSystems():
-            if isinstance(system, SampledBlock):
-                system.set_jitter_seed(self.GetMutableSubsystemContext(system, own), seed)
+        self._parts.set_jitter_seed(context, seed)

@@ -1,11 +1,16 @@
-"""Recipes: a Scenario's closed robot and its OuterLoopController, connected
+"""Recipes: a Scenario's closed robot and its outer-loop controller, connected
 in one DiagramBuilder. :func:`build` returns a ``Built`` with the diagram, the
 robot (for setting the initial state), the controller and the Recorder of
 the signals the experiment plots (sampled between simulator steps by
 :func:`dynmod_drake.harness.recording.advance`, not a system of the diagram).
 
 Every controller of the paper (``Scenario.controller``) is one
-:class:`~dynmod_drake.control.controller.OuterLoopController`:
+:class:`~dynmod_drake.control.controller.OuterLoopController`; a recipe adds
+its systems straight into the robot's builder
+(:class:`~dynmod_drake.control.controller.OuterLoop`, the same construction
+without the Diagram around it), because a nested Diagram costs time at every
+integrator step (about 0.04 of a run's wall time on the arm, measured); a
+run gives the same log bit for bit either way (tests/test_controller_forms.py):
 
 * ``joint_direct``: joint-space direct adaptive control, Sec. IV-A
   (eq. (60) with (23), (12), (25), (16), (17));
@@ -27,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from ..control.controller import CONTROLLERS, TASK_CONTROLLERS, OuterLoopController
+from ..control.controller import (CONTROLLERS, TASK_CONTROLLERS, OuterLoop, OuterLoopController,
+                                  controller_arguments)
 from ..robot.flexible import FlexibleJointRobot
 from ..models import load_plant, scaled_model
 from ..robot.faults import CommandFaults, JointSensorFaults, SampleDelay, TaskSensorFaults, add_point_mass
@@ -40,7 +46,7 @@ from ..validation import per_joint
 class Built:
     diagram: object
     robot: object                                 # ClosedArchitectureRobot (or flexible, ideal)
-    controller: OuterLoopController
+    controller: object                            # OuterLoop (or OuterLoopController, nested)
     recorder: Recorder                            # samples the logged signals (recording.advance)
 
     @property
@@ -127,25 +133,29 @@ def controller_model(scn):
     return load_plant(scn.robot.model, held_joints=scn.robot.held_joints or None)
 
 
-def build(scn):
+def build(scn, *, nested=False):
     """The scenario's robot and controller, connected; the Recorder samples
     the controller's outputs (error, the desired trajectory, the estimates)
-    and the measured state (and x in task space)."""
+    and the measured state (and x in task space). The controller's systems
+    are added to the diagram itself (:class:`OuterLoop`), or with ``nested``
+    as one :class:`OuterLoopController` Diagram named "controller" (the same
+    run, one Diagram level slower)."""
     if scn.controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {scn.controller!r}; valid: {sorted(CONTROLLERS)}")
     builder = DiagramBuilder()
     task = scn.controller in TASK_CONTROLLERS
     robot = add_robot(builder, scn, scn.gains.period, task_sensor=task)
     faults = scn.faults if scn.faults.any() else None
-    controller = builder.AddNamedSystem("controller", fault_controller(scn) if faults else
-                                        OuterLoopController.from_scenario(scn))
+    arguments = fault_controller_arguments(scn) if faults else controller_arguments(scn)
+    controller = (builder.AddNamedSystem("controller", OuterLoopController(**arguments)) if nested
+                  else OuterLoop(builder=builder, **arguments))
     if controller.n != robot.n:
         raise ValueError(f"the controller's model has {controller.n} joints, the robot {robot.n}")
     state = robot.GetOutputPort("state_measured")
     sensed = fault_blocks(builder, scn, robot, controller) if faults else {}
-    builder.Connect(sensed.get("state", state), controller.GetInputPort("state_measured"))
+    controller.connect_input(builder, "state_measured", sensed.get("state", state))
     if task:
-        builder.Connect(sensed.get("x", robot.GetOutputPort("x_measured")), controller.GetInputPort("x_measured"))
+        controller.connect_input(builder, "x_measured", sensed.get("x", robot.GetOutputPort("x_measured")))
     if "command" in sensed:
         builder.Connect(controller.GetOutputPort("command"), sensed["command"][0])
         builder.Connect(sensed["command"][1], robot.GetInputPort("command"))
@@ -162,8 +172,8 @@ def build(scn):
     return Built(diagram=builder.Build(), robot=robot, controller=controller, recorder=recorder)
 
 
-def fault_controller(scn):
-    """The OuterLoopController of a scenario with faults: its own model
+def fault_controller_arguments(scn):
+    """The OuterLoopController's arguments for a scenario with faults: its own model
     (``faults.controller_model``, masses and inertias x
     ``faults.controller_mass_scale``, lengths x ``controller_length_scale``:
     the regressor's structure and, with known kinematics, J and x; the
@@ -180,7 +190,7 @@ def fault_controller(scn):
     options = {}
     if f.missed_tick_probability:
         options = dict(missed_tick_probability=f.missed_tick_probability, missed_seed=f.seed)
-    return OuterLoopController.from_scenario(own, **options)
+    return controller_arguments(own, **options)
 
 
 def fault_blocks(builder, scn, robot, controller):
