@@ -13,6 +13,12 @@ task-space variants), ``command`` out. Connect it to a simulated robot
 Every piece of state it changes is in its Context (discrete state); its
 blocks take their initial state from the measured state at initialization,
 so the controller starts wherever the robot is.
+
+:class:`OuterLoop` is the same systems added straight into a builder of
+yours, without a Diagram of their own (one construction, two packagings,
+the same run bit for bit): a nested Diagram costs time at each integrator
+step (on the arm about 0.9 us per step, 0.04 of the robot-only wall time),
+which the project's own runs (``harness.recipes``) do without.
 """
 import math
 
@@ -110,8 +116,9 @@ class OuterLoop:
         self.log_splitters = {}
         self._pid = vendor == "pid_position"
         self._baseline = bool(kinematic_baseline)
-        self._b, self._prefix = builder, str(prefix)
-        self.systems = []                          # what this controller added to the builder
+        self._prefix = str(prefix)
+        self.systems = []                          # what this controller adds to the builder
+        self._links = []                           # (output port, input port) between them
         self.inputs = {"state_measured": [], "x_measured": [], "desired": []}   # input name -> its sinks
         self.outputs = {}                          # output name -> port, in the order of the Diagram's
         task = controller in TASK_CONTROLLERS
@@ -131,19 +138,32 @@ class OuterLoop:
         if source is None:
             self.inputs["desired"].append(reference.GetInputPort("desired"))
         else:
-            builder.Connect(source, reference.GetInputPort("desired"))
+            self._connect(source, reference.GetInputPort("desired"))
         self._output("error", reference.GetOutputPort("error"))
         if not self.schedule.periodic:    # optional: a seed per context (e.g. from a RandomSource)
             self.inputs["jitter_seed"] = [system.GetInputPort("jitter_seed") for system in self.systems
                                           if isinstance(system, SampledBlock)]
         self.inputs = {name: sinks for name, sinks in self.inputs.items() if sinks}
-        del self._b
+        # added only now, when every argument has been checked: a refused controller leaves
+        # the builder as it was
+        taken = [system.get_name() for system in self.systems if builder.HasSubsystemNamed(system.get_name())]
+        if taken:
+            raise ValueError(f"the builder already has systems named {taken}; give this controller a prefix")
+        for system in self.systems:
+            builder.AddNamedSystem(system.get_name(), system)
+        for source, sink in self._links:
+            builder.Connect(source, sink)
+        del self._links
 
     # -- building ----------------------------------------------------------
     def _add(self, name, system):
-        """Add ``system`` to the builder as prefix + name."""
+        """Name ``system`` prefix + name; it is added to the builder at the end of __init__."""
+        system.set_name(self._prefix + name)
         self.systems.append(system)
-        return self._b.AddNamedSystem(self._prefix + name, system)
+        return system
+
+    def _connect(self, source, sink):
+        self._links.append((source, sink))
 
     def _output(self, name, port):
         self.outputs[name] = port
@@ -170,7 +190,7 @@ class OuterLoop:
         """The task-space kinematic loop (Sec. III-A to III-C): the reference
         (eq. (8) or (22)/(39)), the filter or the observer, the Jacobian
         adaptation; returns (reference, tau_extra port or None)."""
-        b, n, T = self._b, self.n, self.schedule
+        n, T = self.n, self.schedule
         observer = controller != "filter_regulation"
         measured = task_feedback == "measured"
         if task_feedback not in ("observer", "measured") or (measured and not observer):
@@ -207,9 +227,9 @@ class OuterLoop:
                 a_k_max=(g.a_k_max or None) if g.a_k_projection else None))
             self.inputs["state_measured"].append(aj.GetInputPort("state"))
             self.inputs["x_measured"].append(aj.GetInputPort("x"))
-            b.Connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
-            b.Connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
-            b.Connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
+            self._connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
+            self._connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
+            self._connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
             self._output("a_k_hat", aj.GetOutputPort("a_k_hat"))
         J0 = kin.jacobian(np.asarray(check_at, float), a_k0) if check_at is not None else None
         tau_extra = None
@@ -219,22 +239,22 @@ class OuterLoop:
             if J0 is not None:
                 self.sampled_data_index = sampled_data_check(period=g.period, beta=g.beta, gamma=g.gamma,
                                                              J_hat=J0)
-            b.Connect(ref.GetOutputPort("J_hat"), obs.GetInputPort("J_hat"))
-            b.Connect(ref.GetOutputPort("q_r_dot"), obs.GetInputPort("q_r_dot"))
+            self._connect(ref.GetOutputPort("J_hat"), obs.GetInputPort("J_hat"))
+            self._connect(ref.GetOutputPort("q_r_dot"), obs.GetInputPort("q_r_dot"))
             self.inputs["x_measured"].append(obs.GetInputPort("x"))
-            b.Connect(obs.GetOutputPort("x_o"), ref.GetInputPort("x_o"))
-            b.Connect(obs.GetOutputPort("x_o_dot"), ref.GetInputPort("x_o_dot"))
+            self._connect(obs.GetOutputPort("x_o"), ref.GetInputPort("x_o"))
+            self._connect(obs.GetOutputPort("x_o_dot"), ref.GetInputPort("x_o_dot"))
             if kin.num_params:
-                b.Connect(obs.GetOutputPort("x_o"), aj.GetInputPort("x_o"))
+                self._connect(obs.GetOutputPort("x_o"), aj.GetInputPort("x_o"))
             self._output("x_o", obs.GetOutputPort("x_o"))
         elif not observer:
             filt = self._add("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, schedule=T))
             if J0 is not None:
                 self.sampled_data_index = filter_sampled_data_check(period=g.period, K1=g.K1, K2=g.K2,
                                                                     J_hat=J0)
-            b.Connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
-            b.Connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
-            b.Connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))
+            self._connect(ref.GetOutputPort("filter_input"), filt.GetInputPort("filter_input"))
+            self._connect(filt.GetOutputPort("y"), ref.GetInputPort("y"))
+            self._connect(filt.GetOutputPort("y_dot"), ref.GetInputPort("y_dot"))
             self._output("y", filt.GetOutputPort("y"))
             tau_extra = ref.GetOutputPort("tau_extra")
         self._output("x_d", ref.GetOutputPort("x_d"))
@@ -253,7 +273,7 @@ class OuterLoop:
             n=self.n, schedule=self.schedule, mode="position" if self._pid else "velocity", K_c=K_c,
             alpha_bar=g.alpha_bar if ref is None else None))
         if ref is not None:
-            self._b.Connect(ref.GetOutputPort("q_r_dot"), block.GetInputPort("q_r_dot"))
+            self._connect(ref.GetOutputPort("q_r_dot"), block.GetInputPort("q_r_dot"))
         if block.HasInputPort("state"):
             self.inputs["state_measured"].append(block.GetInputPort("state"))
         self._output("command", block.GetOutputPort("command"))
@@ -274,7 +294,6 @@ class OuterLoop:
                 gamma0=g.gamma0, lambda_f=g.lambda_f, cf=controller == "joint_composite_cf",
                 lambda1=g.lambda1, lambda2=g.lambda2, lambda3=g.lambda3, Lambda_bar=g.Lambda_bar,
                 Gamma_bar=g.Gamma_bar, Lambda_I_bar=g.Lambda_I_bar)
-        b = self._b
         dyn = self._add("dynamic_loop", DynamicLoop(
             regressor=regressor, period=g.period, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
             Lambda_I=g.Lambda_I, w0=per_joint("gains.w0", g.w0, n),
@@ -283,10 +302,10 @@ class OuterLoop:
             alpha_bar=g.alpha_bar if ref is None else None, **law_arguments(g, regressor), **pid_args))
         self.inputs["state_measured"].append(dyn.GetInputPort("state"))
         if ref is not None:
-            b.Connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
-            b.Connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
+            self._connect(ref.GetOutputPort("q_r_dot"), dyn.GetInputPort("q_r_dot"))
+            self._connect(ref.GetOutputPort("q_r_ddot"), dyn.GetInputPort("q_r_ddot"))
         if tau_extra is not None:
-            b.Connect(tau_extra, dyn.GetInputPort("tau_extra"))
+            self._connect(tau_extra, dyn.GetInputPort("tau_extra"))
         self._output("command", dyn.GetOutputPort("command"))
         self._output("controller_state", dyn.GetOutputPort("controller_state"))
         self.log_splitters["controller_state"] = dyn.log_parts
@@ -296,14 +315,28 @@ class OuterLoop:
         self.dynamic_loop, self.regressor = dyn, regressor
         return dyn
 
+    @classmethod
+    def from_scenario(cls, scn, *, builder, prefix="", kinematic_baseline=None, **options):
+        """The controller of a Scenario (as OuterLoopController.from_scenario),
+        added to ``builder``."""
+        return cls(builder=builder, prefix=prefix,
+                   **controller_arguments(scn, kinematic_baseline=kinematic_baseline, **options))
+
     # -- use ---------------------------------------------------------------
     def GetOutputPort(self, name):
-        """The output port ``name`` (one of :attr:`outputs`) of the system that computes it."""
+        """The output port ``name`` (one of :attr:`outputs`) of the system
+        that computes it; evaluate it in a root context ``root`` with
+        ``port.Eval(port.get_system().GetMyContextFromRoot(root))``."""
         if name not in self.outputs:
             raise ValueError(f"no output {name!r}; this controller has {list(self.outputs)}")
         return self.outputs[name]
 
+    def HasOutputPort(self, name):
+        """Whether this controller has the output ``name``."""
+        return name in self.outputs
+
     def HasInputPort(self, name):
+        """Whether this controller reads the input ``name``."""
         return name in self.inputs
 
     def connect_input(self, builder, name, source):
@@ -319,7 +352,8 @@ class OuterLoop:
         for system in self.systems:
             if system.get_name() == self._prefix + name:
                 return system
-        raise ValueError(f"no system {name!r} in this controller")
+        raise ValueError(f"no system {name!r} in this controller; it has "
+                         f"{[system.get_name()[len(self._prefix):] for system in self.systems]}")
 
     def log_outputs(self):
         """The names of the outputs a run records (all but ``command``)."""
@@ -402,10 +436,17 @@ class OuterLoopController(Diagram):
     ``log_splitters`` (output name -> function splitting its samples).
     """
 
-    def __init__(self, **options):
+    def __init__(self, *, controller, model, gains, desired, vendor="pi_velocity", held_joints=None,
+                 task_frame="tool_tip", kinematics="arm3", task_feedback="observer",
+                 kinematic_baseline=False, baseline_q_r="integrated", check_at=None,
+                 missed_tick_probability=0.0, missed_seed=0):
         super().__init__()
         builder = DiagramBuilder()
-        parts = OuterLoop(builder=builder, **options)
+        parts = OuterLoop(builder=builder, controller=controller, model=model, gains=gains, desired=desired,
+                          vendor=vendor, held_joints=held_joints, task_frame=task_frame, kinematics=kinematics,
+                          task_feedback=task_feedback, kinematic_baseline=kinematic_baseline,
+                          baseline_q_r=baseline_q_r, check_at=check_at,
+                          missed_tick_probability=missed_tick_probability, missed_seed=missed_seed)
         for name, sinks in parts.inputs.items():
             index = builder.ExportInput(sinks[0], name)
             for sink in sinks[1:]:
