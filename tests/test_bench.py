@@ -16,13 +16,15 @@ KEYS = (
     "python_leaf_us_per_step", "cpp_leaf_us_per_step",
     "idle_update_wall_s", "idle_update_overhead_ratio", "update_us_per_tick", "update_budget_us_per_tick",
     "regressor_update_wall_s", "regressor_update_overhead_ratio", "regressor_update_us_per_tick",
+    "nested_wall_s", "nested_overhead_ratio", "diagram_level_us_per_step",
 )
 
 
 # differences of two short noisy runs: may come out at or below 0
 DIFFERENCES = ("outer_us_per_tick", "dynamic_loop_us_per_tick", "python_leaf_us_per_step",
                "cpp_leaf_us_per_step",
-               "update_us_per_tick", "update_budget_us_per_tick", "regressor_update_us_per_tick")
+               "update_us_per_tick", "update_budget_us_per_tick", "regressor_update_us_per_tick",
+               "diagram_level_us_per_step")
 
 
 def test_run_bench_short(tmp_path, capsys):
@@ -45,6 +47,7 @@ def test_run_bench_short(tmp_path, capsys):
     for name, (a, b) in {"outer_overhead_ratio": ("scenario", "robot_only"),
                          "vendor_overhead_ratio": ("robot_only", "plant_only"),
                          "kinematic_overhead_ratio": ("kinematic", "robot_only"),
+                         "nested_overhead_ratio": ("nested", "robot_only"),
                          "idle_update_overhead_ratio": ("idle_update", "robot_only"),
                          "regressor_update_overhead_ratio": ("regressor_update", "robot_only")}.items():
         values = paired(a, b)
@@ -60,6 +63,9 @@ def test_run_bench_short(tmp_path, capsys):
     assert result["update_budget_us_per_tick"] == pytest.approx(median(
         [1e6 * (1.2 * r - i) / ticks for r, i in zip(runs["robot_only"], runs["idle_update"])]), rel=1e-12)
     assert result["scenario_wall_s"] == pytest.approx(median(runs["scenario"]), rel=1e-12)
+    steps = result["integrator_steps"]["scenario"]
+    assert result["diagram_level_us_per_step"] == pytest.approx(
+        median([1e6 * (x - y) / steps for x, y in zip(runs["nested"], runs["scenario"])]), rel=1e-12)
     # Outer updates at 0, T, ..., duration - T (T = 20 ms in joint_direct.yaml).
     assert result["outer_ticks"] == 50
     assert result["yd_eval_us_ur10"] < 5000.0          # sanity bound only

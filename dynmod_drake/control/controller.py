@@ -17,7 +17,7 @@ so the controller starts wherever the robot is.
 :class:`OuterLoop` is the same systems added straight into a builder of
 yours, without a Diagram of their own (one construction, two packagings,
 the same run bit for bit): a nested Diagram costs time at each integrator
-step (on the arm about 0.9 us per step, 0.04 of the robot-only wall time),
+step (on the arm about 1 us per step, 0.04-0.05 of the robot-only wall time),
 which the project's own runs (``harness.recipes``) do without.
 """
 import math

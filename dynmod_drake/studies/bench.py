@@ -11,6 +11,10 @@ scenario's simulator config and from the scenario's q(0):
 * ``robot``: the same ClosedArchitectureRobot alone, with a constant zero
   velocity command and no outer controller;
 * ``plant``: the MultibodyPlant alone, with a constant zero actuation torque;
+* ``nested``: the same recipe with the controller as one nested
+  OuterLoopController Diagram (``build(scn, nested=True)``; the recipes add
+  its systems to the root diagram), which measures what a Diagram level
+  costs;
 * ``kinematic``: the scenario's kinematic baseline (``joint_direct_kinematic``:
   the same kinematic loop and recording, a C++ hold instead of the dynamic
   loop), which splits the outer overhead into the part every outer loop in
@@ -42,6 +46,8 @@ are medians; the per-tick and per-step costs are medians of paired differences:
 
 * ``outer_overhead_ratio = scenario_wall_s / robot_only_wall_s`` (target <= 1.2),
 * ``vendor_overhead_ratio = robot_only_wall_s / plant_only_wall_s`` (target <= 1.3),
+* ``nested_overhead_ratio = nested_wall_s / robot_only_wall_s`` (no target) and
+  ``diagram_level_us_per_step`` = (nested - scenario) / integrator steps,
 * ``kinematic_overhead_ratio = kinematic_wall_s / robot_only_wall_s`` (no target),
   and ``dynamic_loop_us_per_tick`` = (scenario - kinematic) / ticks;
 * ``idle_update_overhead_ratio = idle_update_wall_s / robot_only_wall_s``,
@@ -118,11 +124,12 @@ def _timed_advance(sim, duration):
     return time.perf_counter() - start, sim.get_num_steps_taken()
 
 
-def time_scenario(scn):
+def time_scenario(scn, nested=False):
     """(wall seconds of the recorded run to scn.duration, integrator steps,
     outer ticks) for the full scenario, recording included (``runner.simulate``,
-    as ``dynmod reproduce`` runs it)."""
-    built = build(scn)
+    as ``dynmod reproduce`` runs it); ``nested``: with the controller as one
+    nested Diagram."""
+    built = build(scn, nested=nested)
     sim = make_simulator(scn, built)
     start = time.perf_counter()
     simulate(sim, built, scn.duration)
@@ -257,6 +264,7 @@ def format_table(result):
         ("scenario_wall_s", "s"), ("robot_only_wall_s", "s"), ("plant_only_wall_s", "s"),
         ("outer_ticks", ""), ("outer_us_per_tick", "us"),
         ("outer_overhead_ratio", ""), ("vendor_overhead_ratio", ""),
+        ("nested_wall_s", "s"), ("nested_overhead_ratio", ""), ("diagram_level_us_per_step", "us"),
         ("kinematic_wall_s", "s"), ("kinematic_overhead_ratio", ""), ("dynamic_loop_us_per_tick", "us"),
         ("idle_update_wall_s", "s"), ("idle_update_overhead_ratio", ""), ("update_us_per_tick", "us"),
         ("update_budget_us_per_tick", "us"),
@@ -300,7 +308,7 @@ def _spread(values):
 
 
 TIMERS = (("scenario", None), ("robot_only", time_robot_only), ("plant_only", time_plant_only),
-          ("kinematic", time_kinematic),
+          ("nested", lambda s: time_scenario(s, nested=True)[:2]), ("kinematic", time_kinematic),
           ("robot_python_leaves", lambda s: time_robot_only(s, _IdleLeaf)),
           ("robot_cpp_leaves", lambda s: time_robot_only(s, lambda: ConstantVectorSource(np.zeros(1)))),
           ("idle_update", time_idle_update), ("regressor_update", time_regressor_update))
@@ -377,6 +385,7 @@ def run_bench(out, *, duration=BENCH_DURATION, repeats=BENCH_REPEATS, processes=
     leaf_steps = IDLE_LEAVES * steps["robot_only"]
     ratios = {"outer_overhead_ratio": _paired(runs, "scenario", "robot_only"),
               "vendor_overhead_ratio": _paired(runs, "robot_only", "plant_only"),
+              "nested_overhead_ratio": _paired(runs, "nested", "robot_only"),
               "kinematic_overhead_ratio": _paired(runs, "kinematic", "robot_only"),
               "idle_update_overhead_ratio": _paired(runs, "idle_update", "robot_only"),
               "regressor_update_overhead_ratio": _paired(runs, "regressor_update", "robot_only")}
@@ -390,6 +399,9 @@ def run_bench(out, *, duration=BENCH_DURATION, repeats=BENCH_REPEATS, processes=
         "plant_only_wall_s": median(runs["plant_only"]),
         "outer_ticks": int(ticks),
         "outer_us_per_tick": per_tick("scenario", "robot_only"),
+        "nested_wall_s": median(runs["nested"]),
+        "diagram_level_us_per_step": median(_paired(runs, "nested", "scenario",
+                                                    lambda x, y: 1e6 * (x - y) / steps["scenario"])),
         "kinematic_wall_s": median(runs["kinematic"]),
         "dynamic_loop_us_per_tick": per_tick("scenario", "kinematic"),
         "idle_update_wall_s": median(runs["idle_update"]),
