@@ -61,17 +61,24 @@ def plot_run(log, *, title, error_kind, outdir, joint_units=None):
 
 def plot_comparison(results, *, title, error_kind, outfile):
     """Error norm of every run of an experiment on one log-scale axis."""
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    for r in results:
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    lowest = []
+    for i, r in enumerate(results):
         norms = error_norms(r.log, error_kind, r.metrics.get("joint_units"))
         label = r.name + (f" (diverged at {r.metrics['diverged_at']:.2f} s)"
                           if r.metrics["diverged"] else "")
-        ax.semilogy(r.log["t"], np.maximum(norms, 1e-10), label=label)
+        # the colour cycle has ten colours: the next ten runs are dashed
+        ax.semilogy(r.log["t"], np.maximum(norms, 1e-10), label=label, linestyle=("-", "--", ":")[i // 10 % 3])
+        after_start = norms[1:][np.isfinite(norms[1:]) & (norms[1:] > 0)]   # a run may start on q_d
+        if after_start.size:
+            lowest.append(after_start.min())
+    if lowest:
+        ax.set_ylim(bottom=max(0.5 * min(lowest), 1e-10))
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"|error| ({units_of(error_kind, results[0].metrics.get('joint_units') if results else None)})")
     ax.set_title(f"{title}: all runs")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))      # beside the curves, not on them
     fig.tight_layout()
     fig.savefig(outfile, dpi=110)
     plt.close(fig)
