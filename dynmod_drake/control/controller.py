@@ -150,7 +150,7 @@ class OuterLoop:
         if taken:
             raise ValueError(f"the builder already has systems named {taken}; give this controller a prefix")
         for system in self.systems:
-            builder.AddNamedSystem(system.get_name(), system)
+            builder.AddSystem(system)                      # named by _add
         for source, sink in self._links:
             builder.Connect(source, sink)
         del self._links

@@ -670,7 +670,7 @@ class DynamicRegressor:
         if self._drake is not None:
             return self._drake(q, v, zeta, zeta_dot)[cols.source]
         return regressor_kernel(*self._tree, self._g_W, self._G, cols.source, self._coulomb,
-                                 q, v, zeta, zeta_dot)
+                                q, v, zeta, zeta_dot)
 
     def kernel_arguments(self):
         """The arguments of :func:`regressor_kernel` before (q, v, zeta,

@@ -161,7 +161,7 @@ class SampledBlock(LeafSystem):
 
     def _on_event(self, context, discrete_state):
         if self._tick_state is None:
-            if self._missed_seed is not None and self._missed(context, int(round(context.get_time() / self.period))):
+            if self._missed(context, int(round(context.get_time() / self.period))):
                 return
             self._tick(context, discrete_state, self.period)
             return
