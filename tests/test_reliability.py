@@ -560,7 +560,7 @@ def test_a_folder_or_a_missing_file_named_like_a_scenario_is_one_line(tmp_path, 
 @pytest.mark.parametrize("address, message", [
     ("tcp://127.0.0.1:notaport", "argument --scheduler: must be the address of a Dask scheduler"),
     ("tcp://127.0.0.1", "argument --scheduler: must be the address of a Dask scheduler"),
-    ("tcp://127.0.0.1:1", "--scheduler tcp://127.0.0.1:1: no Dask scheduler answers there within 10 s"),
+    ("tcp://127.0.0.1:1", "--scheduler tcp://127.0.0.1:1: no Dask scheduler answers there (nothing listens"),
 ])
 def test_a_bad_scheduler_address_is_one_line(tmp_path, capsys, address, message):
     start = time.time()
@@ -571,7 +571,7 @@ def test_a_bad_scheduler_address_is_one_line(tmp_path, capsys, address, message)
         code = e.code
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1, err
-    assert time.time() - start < 40
+    assert time.time() - start < (5 if "nothing listens" in message else 40)   # a refusal: at once, no timeout
 
 
 def test_the_rehearsal_robot_reports_its_failure_without_a_traceback(capfd):

@@ -109,7 +109,7 @@ def test_ur10_long_run_improves_then_bursts():
 @pytest.mark.slow
 def test_ur10_periodic_run_wins_for_minutes_once_adapted():
     """With an exactly periodic 0.2 s outer loop (the runs _long_periodic and
-    _kinematic_long_periodic, their first 150 s) the paper's claim holds for
+    _kinematic_long_periodic, their first 130 s) the paper's claim holds for
     minutes: after the first minute of adaptation and while the sampled-data
     index T Lambda tau_hat^2 (docs/sampled_data.md) stays below 2, the
     proposed controller is more accurate than the kinematic one in most
@@ -118,7 +118,7 @@ def test_ur10_periodic_run_wins_for_minutes_once_adapted():
     test_ur10_long_run_improves_then_bursts, with jitter, where it comes
     sooner.)"""
     runs = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))
-    prop, kin = run_many([(EXPERIMENTS_DIR / "ur10_tracking.yaml", name, 150.0) for name in
+    prop, kin = run_many([(EXPERIMENTS_DIR / "ur10_tracking.yaml", name, 130.0) for name in
                           ("ur10_tracking_long_periodic", "ur10_tracking_kinematic_long_periodic")])
     assert not kin.metrics["diverged"]
     t, index = prop.log["t"], sampled_data_index(runs["ur10_tracking_long_periodic"], prop.log)

@@ -17,7 +17,10 @@ timestamp changes); read q, q'; controller; clamp; ``speedJ`` / ``servoJ``
 overwrite the command register the control script reads once per cycle).
 The run ends when the robot's state stops coming (no new state for the
 watchdog's period). Python's garbage
-collector is off during the loop (``gc.freeze`` after a collection first).
+collector is off during the loop (``gc.freeze`` after a collection first),
+and the loop's threads (ur_rtde's included) run on the real-time scheduler
+at ``hardware.real_time_priority`` where the system permits
+(:mod:`.realtime`; the metrics say which: ``hardware.real_time_priority``).
 Every way out of the loop (the end, divergence, an exception, Ctrl-C, a
 protective stop, the robot refusing commands) sends ``speedStop`` /
 ``servoStop`` and ``stopScript`` and keeps the log; a silent robot gets one
@@ -43,6 +46,7 @@ from ..models import PlantKinematics, RobotModel
 from ..harness.scenarios import validate
 from ..validation import DivergedError, InputError
 from .joints import JointMap
+from .realtime import ordinary, real_time
 
 
 class StartRefused(RuntimeError):
@@ -260,6 +264,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     gc.collect()
     gc.freeze()
     gc.disable()
+    priority = real_time(hw.real_time_priority, every_thread=True)
     if not dry_run:
         control.setWatchdog(hw.watchdog_frequency)     # armed: from now on a stall stops the arm
         # ur_rtde sends a command only once its control script answers "ready", which after a
@@ -341,6 +346,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     finally:
         gc.enable()
         gc.unfreeze()
+        ordinary(every_thread=True)
         if not dry_run:
             if silent:
                 hold_robot(control, position_mode, hw, list(q_full) + pad)
@@ -355,6 +361,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     timing = period_timing(starts[:i], compute[:i], index[:i], dt, sent[:i])
     metrics["hardware"] = dict(
         robot_period=dt, ticks_per_grid=ticks_per_grid, dry_run=dry_run, stop_reason=reason,
+        real_time_priority=priority,
         clamped=dict(zip(joints.moving_names, limits.count.tolist())), clamped_total=int(limits.count.sum()),
         **timing_summary(timing, dt))
     return HardwareResult(name=scn.name, metrics=metrics, log=log, timing=timing, reason=reason, silent=silent)

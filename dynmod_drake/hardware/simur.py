@@ -69,11 +69,13 @@ def _serve(scn_yaml, state, conn, t0_value, q_start, faults, calls):
 
     from ..harness.scenarios import Scenario
     from .arm import SimulatedArm
+    from .realtime import real_time
     scn = yaml_load_typed(schema=Scenario, data=scn_yaml)
     dt = scn.hardware.robot_period
     arm = SimulatedArm(scn, period=dt, q_start=q_start, protective_stop_at=faults.get("protective_stop_at"))
     arm.events = calls                   # what it received, with what it did, in order
     gc.disable()
+    real_time(scn.hardware.real_time_priority)     # (its own process: back to ordinary when it ends)
     state.array[:] = np.concatenate([arm.q_full, arm.qd_full, [0.0, 0]])
     state.flags[0] = 1
     state.flags[3] = 1

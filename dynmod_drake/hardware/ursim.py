@@ -15,6 +15,7 @@ and serves the sockets until the next cycle. The arm rests where it starts
 (it is released one cycle before that command is read); from then on it runs
 until the server stops. What it emulates and what not: docs/hardware.md."""
 import errno
+import gc
 import selectors
 import socket
 import struct
@@ -25,6 +26,7 @@ import numpy as np
 from . import dashboard, rtde
 from .arm import SimulatedArm
 from .control_script import SERVOJ, SPEEDJ, ControlScript, command_name, read_programs, recognize
+from .realtime import describe, ordinary, real_time
 
 HOST = "127.0.0.1"
 RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT = 30004, 29999, 30003
@@ -207,6 +209,7 @@ class URSim:
             raise ValueError(f"--version must be one of {', '.join(VERSIONS)}, got {version!r}")
         self.version, self.rate = VERSIONS[version]
         self.period = 1.0 / self.rate
+        self.real_time_priority = scn.hardware.real_time_priority
         self._print = log or (lambda line: print(line, flush=True))
         self._selector = selectors.SelectSelector()     # select(): timeouts finer than epoll's 1 ms
         self._connections = set()
@@ -330,8 +333,16 @@ class URSim:
         after it without waiting until the clock is caught up (the arm's time
         keeps to the wall clock, publishing only the last state); after a stall
         of more than STALL seconds (the process was not scheduled, or stopped)
-        the missed cycles are dropped instead."""
+        the missed cycles are dropped instead. The loop runs on the real-time
+        scheduler at ``hardware.real_time_priority`` where the system permits
+        (:mod:`.realtime`; its log says which), with the garbage collector off
+        (a collection would pause a cycle for milliseconds)."""
         dt = self.period
+        priority = real_time(self.real_time_priority)
+        self.log("cycles on " + describe(priority))
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         self._t0 = t0 = time.monotonic()
         k = 0
         try:
@@ -357,6 +368,9 @@ class URSim:
                 self.execution_time = time.monotonic() - now
                 k += 1
         finally:
+            gc.enable()
+            gc.unfreeze()
+            ordinary()
             self.log(f"stopped after {self.cycles} cycles of {dt * 1e3:g} ms; {self.late_cycles} started over a "
                      f"period late (the longest {self.max_late * 1e3:.2f} ms), {self.dropped} dropped in stalls; "
                      f"the arm ran {self.arm.time:.3f} s")

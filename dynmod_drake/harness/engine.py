@@ -24,6 +24,7 @@ import hashlib
 import json
 import math
 import os
+import socket
 import sys
 import time
 import traceback
@@ -167,6 +168,26 @@ class Engine:
             self.client.cancel(futures)
 
 
+def _refused(address):
+    """Whether a tcp:// address refuses a connection at once (nothing listens
+    there: Dask's client would retry until its timeout)."""
+    from urllib.parse import urlsplit
+    try:
+        url = urlsplit(address if "://" in address else f"tcp://{address}")
+        host, port = url.hostname, url.port
+    except ValueError:
+        return False
+    if url.scheme != "tcp" or not host or not port:
+        return False
+    try:
+        with socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT):
+            return False
+    except ConnectionRefusedError:
+        return True
+    except OSError:                       # (no answer, no route: Dask's own timeout says so)
+        return False
+
+
 @contextlib.contextmanager
 def start(workers=None, scheduler=None, *, in_process=None):
     """An :class:`Engine`: on the Dask scheduler at ``scheduler`` if given;
@@ -175,6 +196,10 @@ def start(workers=None, scheduler=None, *, in_process=None):
     single-threaded worker processes on 127.0.0.1, without a dashboard."""
     from dask.distributed import Client, LocalCluster
     if scheduler:
+        if _refused(scheduler):
+            from ..validation import InputError
+            raise InputError(f"--scheduler {scheduler}: no Dask scheduler answers there (nothing listens on that "
+                             "port: the connection is refused); start one (README) or leave --scheduler out")
         try:
             client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
         except (OSError, TimeoutError, ValueError, TypeError) as e:

@@ -147,6 +147,7 @@ class HardwareConfig:
     rest_velocity: float = 0.01        # rad/s: "at rest" means every |q'| below this at the start
     velocity_limit_scale: float = 1.0  # the command's velocity limits: this x the model file's
     watchdog_frequency: float = 10.0   # ur_rtde setWatchdog: the arm stops if not kicked for 1/this s
+    real_time_priority: int = 10       # the loop's threads on SCHED_FIFO at this priority where the system permits (0: ordinary)
 
 
 def _default_simulator():
@@ -724,6 +725,7 @@ HARDWARE_RULES = Rules("HardwareConfig", {
     "rest_velocity": number(low=0.0, low_open=True, high=0.1),      # rad/s
     "velocity_limit_scale": number(low=0.0, low_open=True, high=1.0),   # never above the model file's limits
     "watchdog_frequency": number(low=1.0),                  # Hz: a stall of at most 1 s
+    "real_time_priority": number(integer=True, low=0, high=99),     # SCHED_FIFO's range (0: off)
 })
 
 
