@@ -47,15 +47,20 @@ from pydrake.systems.framework import (
     DiagramBuilder,
     LeafSystem,
 )
+from pydrake.common import RandomDistribution
 from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
     DiscreteTimeDelay,
+    LinearTransformDensity,
     LinearSystem,
     MatrixGain,
     Multiplexer,
     Saturation,
 )
 
-from ..validation import count, finite_matrix, finite_vector, gains_of_one_length, limit_vector, positive_scalar
+from ..validation import (count, finite_matrix, finite_vector, gain_vector, gains_of_one_length, limit_vector,
+                          positive_scalar)
 
 __all__ = [
     "PIVelocityVendor",
@@ -78,30 +83,62 @@ def _own_context(system, context):
         return system.GetMyMutableContextFromRoot(context)
 
 
-def _law_output(C, D, output_gain, voltage_limit):
-    """The output matrices of the law's LinearSystem: (C, D), or (M C, M D)
-    with ``output_gain`` M and no voltage limit (the output is then the
-    torque M u itself: a MatrixGain after the law would be one system more at
-    every integrator step; with the selection C = [I 0], D = 0 and a diagonal
-    M both give M u to the last bit)."""
-    if output_gain is None or voltage_limit is not None:
-        return C, D
-    return output_gain @ C, output_gain @ D
+def _gain_product(builder, name, matrix, *, inputs):
+    """y = W w with the numeric parameter W: a ``ConstantVectorSource``
+    ``name + "_gains"`` holding W (column-major; its source value is a
+    numeric parameter of the Context, the constructor's value by default)
+    feeding the ``A`` input of a ``LinearTransformDensity`` ``name`` (y = A w,
+    evaluated in C++; its density output is not used), whose input ``w`` is a
+    Multiplexer ``name + "_input"`` of ``inputs`` (port sizes). Eigen sums
+    W w column by column, as a LinearSystem sums A x + B u: with the columns
+    in the order of those sums the result is the same to the last bit.
+    Returns (the multiplexer, the source, the product)."""
+    rows, cols = matrix.shape
+    if sum(inputs) != cols:
+        raise ValueError(f"{name}: {cols} columns for inputs of {sum(inputs)}")
+    mux = builder.AddNamedSystem(name + "_input", Multiplexer(input_sizes=list(inputs)))
+    source = builder.AddNamedSystem(name + "_gains", ConstantVectorSource(matrix.ravel(order="F")))
+    product = builder.AddNamedSystem(name, LinearTransformDensity(
+        distribution=RandomDistribution.kGaussian, input_size=cols, output_size=rows))
+    builder.Connect(mux.get_output_port(), product.get_input_port_w_in())
+    builder.Connect(source.get_output_port(), product.get_input_port_A())
+    return mux, source, product
 
 
-def _finish_vendor(builder, *, core, mux, n, command_sink, voltage_limit, output_gain=None):
+def _held_law(builder, name, *, n, h, integral_inputs):
+    """The law's state [u; z] (u the held voltage, z the vendor's integral)
+    as a discrete ``LinearSystem`` ``name`` with input [v; w_z]: u_{k+1} = v
+    (the gain product of this tick) and z_{k+1} = z_k + h w_z[:n] (the other
+    entries of w_z, ``integral_inputs`` - n of them, are not used); its
+    output [u; z] is split by a Demultiplexer ``name + "_state"``. Returns
+    (the law, the multiplexer of its input [v; w_z], the split)."""
+    I, Z = np.eye(n), np.zeros((n, n))
+    m = integral_inputs
+    A = np.block([[Z, Z], [Z, I]])
+    B = np.block([[I, np.zeros((n, m))], [Z, np.hstack([h * I, np.zeros((n, m - n))])]])
+    law = builder.AddNamedSystem(name, LinearSystem(A=A, B=B, C=np.eye(2 * n), D=np.zeros((2 * n, n + m)),
+                                                    time_period=h))
+    update = builder.AddNamedSystem(name + "_update", Multiplexer(input_sizes=[n, m]))
+    builder.Connect(update.get_output_port(), law.get_input_port())
+    split = builder.AddNamedSystem(name + "_state", Demultiplexer([n, n]))
+    builder.Connect(law.get_output_port(), split.get_input_port())
+    return law, update, split
+
+
+def _finish_vendor(builder, *, voltage, mux, n, command_sink, voltage_limit, output_gain=None):
     """Export the three vendor ports. ``command_sink`` is the list of input
     ports that receive the (raw) command; the measured state goes to the
-    multiplexer's port 1; the output is ``voltage``, or with ``output_gain``
-    M ``torque`` = M (saturated) voltage (folded into the law's output
-    matrices by :func:`_law_output` when there is no voltage limit; with a
-    limit ``voltage`` is exported too). Returns the Saturation block (or None)."""
+    multiplexer's port 1; the output is ``voltage`` (the output port
+    ``voltage``, the held u), or with ``output_gain`` M ``torque`` = M
+    (saturated) voltage, M a numeric parameter (:func:`_gain_product`
+    ``"motor_map"``; with a limit ``voltage`` is exported too). Returns (the
+    Saturation block or None, the source of M or None)."""
     index = builder.ExportInput(command_sink[0], "command")
     for port in command_sink[1:]:
         builder.ConnectInput(index, port)  # one exported port, several sinks
     builder.ExportInput(mux.get_input_port(1), "measured_state")
     saturation = None
-    output = core.get_output_port()
+    output = voltage
     if voltage_limit is not None:
         saturation = builder.AddNamedSystem(
             "voltage_saturation", Saturation(min_value=-voltage_limit, max_value=voltage_limit)
@@ -110,11 +147,13 @@ def _finish_vendor(builder, *, core, mux, n, command_sink, voltage_limit, output
         output = saturation.get_output_port()
         if output_gain is not None:
             builder.ExportOutput(output, "voltage")      # the saturated voltage, for the metrics
-            gain = builder.AddNamedSystem("output_gain", MatrixGain(output_gain))
-            builder.Connect(output, gain.get_input_port())
-            output = gain.get_output_port()
+    source = None
+    if output_gain is not None:
+        motor, source, product = _gain_product(builder, "motor_map", output_gain, inputs=[n])
+        builder.Connect(output, motor.get_input_port(0))
+        output = product.get_output_port_w_out()
     builder.ExportOutput(output, "voltage" if output_gain is None else "torque")
-    return saturation
+    return saturation, source
 
 
 def fill_delays(diagram, context, delays, q0):
@@ -158,12 +197,14 @@ class _Vendor(Diagram):
 
     @property
     def K_P(self):
-        """Copy of the proportional gains."""
+        """Copy of the proportional gains given to the constructor (a
+        context's: :meth:`gains`)."""
         return self._K_P.copy()
 
     @property
     def K_I(self):
-        """Copy of the integral gains."""
+        """Copy of the integral gains given to the constructor (a context's:
+        :meth:`gains`)."""
         return self._K_I.copy()
 
     @property
@@ -175,6 +216,41 @@ class _Vendor(Diagram):
     def voltage_limit(self):
         """Per-joint voltage limit, or None."""
         return None if self._voltage_limit is None else self._voltage_limit.copy()
+
+    # -- the gains, numeric parameters of the Context ----------------------
+    def _gain_matrix(self, context):
+        ctx = self.GetSubsystemContext(self._gain_source, _own_context(self, context))
+        return self._gain_source.get_source_value(ctx).value().reshape((self._n, -1), order="F")
+
+    def set_gains(self, context, **gains):
+        """Set some of the gains (``gain_names``: K_P, K_I, and K_D of the PID
+        loop; positive, one per joint) in ``context`` (this
+        diagram's or a root context); the others keep their value there. The
+        vendor's gains are a numeric parameter of the Context (the
+        constructor's gains by default), so one diagram serves any gains."""
+        unknown = sorted(set(gains) - set(self.gain_names))
+        if unknown:
+            raise ValueError(f"unknown vendor gains {unknown}; this vendor has {list(self.gain_names)}")
+        current = self.gains(context)
+        current.update({name: gain_vector(name, value, self._n) for name, value in gains.items()})
+        ctx = self.GetMutableSubsystemContext(self._gain_source, _own_context(self, context))
+        self._gain_source.get_mutable_source_value(ctx).SetFromVector(self._law_matrix(**current).ravel(order="F"))
+
+    def output_gain(self, context):
+        """The matrix M of ``torque`` = M u in ``context`` (None without an output gain)."""
+        if self._output_gain_source is None:
+            return None
+        ctx = self.GetSubsystemContext(self._output_gain_source, _own_context(self, context))
+        return self._output_gain_source.get_source_value(ctx).value().reshape((self._n, self._n), order="F")
+
+    def set_output_gain(self, context, output_gain):
+        """Set M of ``torque`` = M u (a finite n x n matrix) in ``context``
+        (a numeric parameter, as the gains)."""
+        if self._output_gain_source is None:
+            raise ValueError("this vendor has no output gain (built without output_gain)")
+        M = finite_matrix("output_gain", output_gain, self._n)
+        ctx = self.GetMutableSubsystemContext(self._output_gain_source, _own_context(self, context))
+        self._output_gain_source.get_mutable_source_value(ctx).SetFromVector(M.ravel(order="F"))
 
     def get_held_voltage(self, context):
         """The held (unsaturated) voltage u (the first n entries of the law's state)."""
@@ -261,33 +337,27 @@ class PIVelocityVendor(_Vendor):
         self._command_delay_steps = count("command_delay_steps", command_delay_steps)
         self._voltage_limit = limit_vector("voltage_limit", voltage_limit, n)
 
-        I, Z = np.eye(n), np.zeros((n, n))
-        KP, KI = np.diag(self._K_P), np.diag(self._K_I)
-        # state x = [u; q_c], input w = [qc'; q; q']
-        # eq. (6): u_k = K_P qc'_k - K_I q_k - K_P q'_k + K_I q_c,k
-        # vendor integral: q_c,k+1 = q_c,k + h qc'_k
-        A = np.block([[Z, KI], [Z, I]])
-        B = np.block([[KP, -KI, -KP], [h * I, Z, Z]])
-        C = np.block([[I, Z]])
-        D = np.zeros((n, 3 * n))
-
+        # eq. (6): u_k = K_P qc'_k - K_I q_k - K_P q'_k + K_I q_c,k, the gains a numeric parameter
+        # (_gain_product "pi_gains"); vendor integral: q_c,k+1 = q_c,k + h qc'_k ("pi_law", state [u; q_c])
         builder = DiagramBuilder()
-        C, D = _law_output(C, D, output_gain, self._voltage_limit)
-        core = builder.AddNamedSystem("pi_law", LinearSystem(A=A, B=B, C=C, D=D, time_period=h))
-        mux = builder.AddNamedSystem("input_mux", Multiplexer(input_sizes=[n, 2 * n]))
-        builder.Connect(mux.get_output_port(), core.get_input_port())
+        core, update, split = _held_law(builder, "pi_law", n=n, h=h, integral_inputs=n)
+        mux, self._gain_source, product = _gain_product(
+            builder, "pi_gains", self._law_matrix(K_P=self._K_P, K_I=self._K_I), inputs=[n, 2 * n, n])
+        builder.Connect(split.get_output_port(1), mux.get_input_port(2))
+        builder.Connect(product.get_output_port_w_out(), update.get_input_port(0))
         self._command_delay = None
         if self._command_delay_steps > 0:
             self._command_delay = _delay_block(
                 builder, "command_delay", period=h, ticks=self._command_delay_steps, n=n
             )
             builder.Connect(self._command_delay.get_output_port(), mux.get_input_port(0))
+            builder.Connect(self._command_delay.get_output_port(), update.get_input_port(1))
             sinks = [self._command_delay.get_input_port()]
         else:
-            sinks = [mux.get_input_port(0)]
-        self._saturation = _finish_vendor(
-            builder, core=core, mux=mux, n=n, command_sink=sinks, voltage_limit=self._voltage_limit,
-            output_gain=output_gain,
+            sinks = [mux.get_input_port(0), update.get_input_port(1)]
+        self._saturation, self._output_gain_source = _finish_vendor(
+            builder, voltage=split.get_output_port(0), mux=mux, n=n, command_sink=sinks,
+            voltage_limit=self._voltage_limit, output_gain=output_gain,
         )
         self._core = core
         builder.BuildInto(self)
@@ -314,8 +384,22 @@ class PIVelocityVendor(_Vendor):
         q0 = finite_vector("q0", q0, self._n)
         u0 = np.zeros(self._n) if holding_voltage is None else finite_vector("holding_voltage", holding_voltage,
                                                                               self._n)
-        ctx = self.GetMutableSubsystemContext(self._core, _own_context(self, context))
-        ctx.SetDiscreteState(np.concatenate([u0, q0 + u0 / self._K_I]))
+        context = _own_context(self, context)
+        K_I = self.gains(context)["K_I"]
+        self.GetMutableSubsystemContext(self._core, context).SetDiscreteState(np.concatenate([u0, q0 + u0 / K_I]))
+
+    gain_names = ("K_P", "K_I")
+
+    def _law_matrix(self, *, K_P, K_I):
+        """W of eq. (6) on [qc'; q; q'; q_c]: the columns of the
+        LinearSystem's B and then A."""
+        KP, KI = np.diag(K_P), np.diag(K_I)
+        return np.hstack([KP, -KI, -KP, KI])
+
+    def gains(self, context):
+        """{K_P, K_I} in ``context`` (this diagram's or a root context)."""
+        W, n = self._gain_matrix(context), self._n
+        return {"K_P": W[:, :n].diagonal().copy(), "K_I": W[:, 3 * n:].diagonal().copy()}
 
     def get_command_position(self, context):
         """The vendor's current integral q_c (the position it servos to)."""
@@ -461,7 +545,6 @@ class PIDPositionVendor(_Vendor):
             self._command_period = Tc
 
         I, Z = np.eye(n), np.zeros((n, n))
-        KD, KP, KI = np.diag(self._K_D), np.diag(self._K_P), np.diag(self._K_I)
         mode = self._mode
         builder = DiagramBuilder()
 
@@ -530,23 +613,21 @@ class PIDPositionVendor(_Vendor):
             builder.Connect(errors.get_output_port(), self._interpolator.get_input_port())
             builder.Connect(self._interpolator.get_output_port(), mux.get_input_port(3))
 
-        # (3) the PID law, state x = [u; S], input w
-        # eq. (42): u_k = -K_D (q' - r') - K_P (q - r) - K_I S_k,  r' = g dc
-        #           S_{k+1} = S_k + h (q - r)
-        A = np.block([[Z, -KI], [Z, I]])
-        if g is None:
-            B = np.block([[-KP, -KD], [h * I, Z]])
-        else:
-            B = np.block([[-KP, g * KD, -KD], [h * I, Z, Z]])
-        C, D = _law_output(np.hstack([I, Z]), np.zeros((n, w_size)), output_gain, self._voltage_limit)
-        core = builder.AddNamedSystem(
-            "pid_law", LinearSystem(A=A, B=B, C=C, D=D, time_period=h)
-        )
-        builder.Connect(errors.get_output_port(), core.get_input_port())
+        # (3) the PID law: eq. (42) u_k = -K_D (q' - r') - K_P (q - r) - K_I S_k, r' = g dc, the gains a
+        # numeric parameter ("pid_gains" on [w; S]); S_{k+1} = S_k + h (q - r) ("pid_law", state [u; S])
+        self._g = g
+        core, update, split = _held_law(builder, "pid_law", n=n, h=h, integral_inputs=w_size)
+        law_in, self._gain_source, product = _gain_product(
+            builder, "pid_gains", self._law_matrix(K_D=self._K_D, K_P=self._K_P, K_I=self._K_I),
+            inputs=[w_size, n])
+        builder.Connect(errors.get_output_port(), law_in.get_input_port(0))
+        builder.Connect(split.get_output_port(1), law_in.get_input_port(1))
+        builder.Connect(product.get_output_port_w_out(), update.get_input_port(0))
+        builder.Connect(errors.get_output_port(), update.get_input_port(1))
 
-        self._saturation = _finish_vendor(
-            builder, core=core, mux=mux, n=n, command_sink=command_sinks, voltage_limit=self._voltage_limit,
-            output_gain=output_gain,
+        self._saturation, self._output_gain_source = _finish_vendor(
+            builder, voltage=split.get_output_port(0), mux=mux, n=n, command_sink=command_sinks,
+            voltage_limit=self._voltage_limit, output_gain=output_gain,
         )
         self._core = core
         builder.BuildInto(self)
@@ -565,8 +646,24 @@ class PIDPositionVendor(_Vendor):
 
     @property
     def K_D(self):
-        """Copy of the derivative gains."""
+        """Copy of the derivative gains given to the constructor (a
+        context's: :meth:`gains`)."""
         return self._K_D.copy()
+
+    gain_names = ("K_D", "K_P", "K_I")
+
+    def _law_matrix(self, *, K_D, K_P, K_I):
+        """W of eq. (42) on [q - r; dc; q'; S] (no dc in "zero" mode): the
+        columns of the LinearSystem's B and then A, with r' = g dc."""
+        KD, KP, KI = np.diag(K_D), np.diag(K_P), np.diag(K_I)
+        return np.hstack([-KP, -KD, -KI] if self._g is None else [-KP, self._g * KD, -KD, -KI])
+
+    def gains(self, context):
+        """{K_D, K_P, K_I} in ``context`` (this diagram's or a root context)."""
+        W, n = self._gain_matrix(context), self._n
+        kd = n if self._g is None else 2 * n
+        return {"K_D": -W[:, kd:kd + n].diagonal().copy(), "K_P": -W[:, :n].diagonal().copy(),
+                "K_I": -W[:, -n:].diagonal().copy()}
 
     # -- state access --------------------------------------------------------
     def set_initial_command_position(self, context, q0, holding_voltage=None):
@@ -592,7 +689,7 @@ class PIDPositionVendor(_Vendor):
         u0 = np.zeros(n) if holding_voltage is None else finite_vector("holding_voltage", holding_voltage, n)
         ctx = _own_context(self, context)
         self.GetMutableSubsystemContext(self._core, ctx).SetDiscreteState(
-            np.concatenate([u0, -u0 / self._K_I]))
+            np.concatenate([u0, -u0 / self.gains(ctx)["K_I"]]))
         if self._interpolator is not None:
             self.GetMutableSubsystemContext(self._interpolator, ctx).SetDiscreteState(q0)
         fill_delays(self, ctx, (self._command_delay, self._previous_command, self._interp_delay), q0)
