@@ -20,6 +20,7 @@ the same run bit for bit): a nested Diagram costs time at each integrator
 step (on the arm about 1 us per step, 0.04-0.05 of the robot-only wall time),
 which the project's own runs (``harness.recipes``) do without.
 """
+import dataclasses
 import math
 
 import numpy as np
@@ -131,7 +132,7 @@ class OuterLoop:
         self.n = n = self._model.num_velocities()
         task = controller in TASK_CONTROLLERS
         # the checks of the scenario loader, with its messages
-        g = check_gains("gains", gains or Gains(), n)
+        g = self._gains = check_gains("gains", gains or Gains(), n)
         self._law = check_law("law", law or LawConfig())
         self._diagnostics = check_diagnostics("diagnostics", diagnostics or DiagnosticsConfig())
         sc = check_schedule("schedule", schedule or ScheduleConfig())
@@ -389,6 +390,30 @@ class OuterLoop:
     def log_outputs(self):
         """The names of the outputs a run records (all but ``command``)."""
         return [name for name in self.outputs if name != "command"]
+
+    def set_gains(self, context, gains):
+        """Use the dynamic loop's gains of the ``config.Gains`` ``gains``
+        (Lambda, Gamma_d, Lambda_I; over a PID position vendor also K_c and
+        Lambda_P) in the root context ``context``
+        (:meth:`DynamicLoop.set_gains`: a numeric parameter). The other
+        fields of ``gains`` (initial estimates, kinematic-loop gains) are
+        the controller's structure: a ValueError names those that differ
+        from the ones it was built with."""
+        if self.dynamic_loop is None:
+            raise ValueError("this controller has no dynamic loop (the kinematic controller) and no gains to set")
+        names = ("Lambda", "Gamma_d", "Lambda_I") + (("K_c", "Lambda_P") if self._pid else ())
+        built, gains = self._gains, check_gains("gains", gains, self.n)
+        fixed = [f.name for f in dataclasses.fields(gains)
+                 if f.name not in names + (() if self._pid else ("K_c", "Lambda_P"))
+                 and getattr(gains, f.name) != getattr(built, f.name)]
+        if fixed:
+            raise ValueError(f"gains {fixed} are the controller's structure (build it with them); "
+                             f"a context takes {list(names)}")
+        values = {name: getattr(gains, name) for name in names}
+        if self._pid:       # as the constructor gives them
+            values["K_c"] = per_joint("gains.K_c", gains.K_c, self.n)
+        dyn = self.dynamic_loop
+        dyn.set_gains(dyn.GetMyMutableContextFromRoot(context), **values)
 
     def set_missed_seed(self, context, seed):
         """Use missed-tick seed ``seed`` in the root context ``context`` for

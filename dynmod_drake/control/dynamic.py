@@ -53,6 +53,11 @@ from .schedule import SampledBlock, TickSchedule
 
 TICK_BAD_INPUT, TICK_BAD_STATE = 1, 2
 
+
+class GainConditionWarning(RuntimeWarning):
+    """A gain violates a condition of the paper (condition (58) on K_c), warned
+    where the gain is given: at construction and by ``DynamicLoop.set_gains``."""
+
 #: the dynamic loop's discrete state, in order, with the size of each part
 #: for n joints and p parameters ("n", "p" or a number): the one statement
 #: of the layout, from which :func:`state_layout` makes the offsets the
@@ -65,8 +70,10 @@ STATE_PARTS = (("q_r", "n"), ("q_c", "n"), ("sigma", "n"), ("w_hat", "n"), ("a_d
                ("q_r_rate", "n"), ("command", "n"), ("T_outer", 1))
 #: the state of DiagnosticDynamicLoop's diagnostics (a second group)
 DIAGNOSTIC_PARTS = (("theta_bar", "n+p"),)
-#: the rows of the per-joint gains matrix ``G`` of the compiled tick
+#: the rows of the per-joint gains matrix ``G`` of the compiled tick (the gains parameter of
+#: DynamicLoop: these rows, then Gamma_d)
 K_C, LAMBDA, LAMBDA_I, LAMBDA_P = range(4)
+GAIN_ROWS = ("K_c", "Lambda", "Lambda_I", "Lambda_P")
 #: the tick's scalar constants, one numba record: adding an option is a field here and the line
 #: of :meth:`DynamicLoop._constants_record` that sets it
 CONSTANTS = np.dtype([
@@ -387,6 +394,13 @@ class DynamicLoop(SampledBlock):
 
     ``tau_hat`` is the compensation of the last tick (for the sampled-data
     check T Lambda tau_hat^2 < 2 of docs/sampled_data.md).
+
+    Numeric parameter (in the Context): the gains K_c, Lambda, Lambda_I,
+    Lambda_P (per joint, ``GAIN_ROWS``) and Gamma_d (p x p), the
+    constructor's by default; :meth:`set_gains` / :meth:`gains` write and
+    read a context's, so one block serves several gains. The period, the
+    law and its settings, the vendor form and the initial estimates (the
+    default state) are the block's structure.
     ``controller_state`` is the whole state vector (evaluated in C++, the
     cheapest port to record); :meth:`unpack` / :meth:`log_parts` split it.
 
@@ -462,15 +476,15 @@ class DynamicLoop(SampledBlock):
                 raise ValueError("a pid_position dynamic loop needs K_c and Lambda_P")
             self._K_c = diagonal("K_c", K_c, n)
             self._Lambda_P = diagonal("Lambda_P", Lambda_P, n)
-            bound = k_c_bound(w_P0, w_I0)
-            if np.any(self._K_c < bound):
-                warnings.warn(f"K_c = {self._K_c.tolist()} violates condition (58) with the "
-                              f"estimated ratios w_P_hat(0), w_I_hat(0): needs K_c >= "
-                              f"{np.round(bound, 4).tolist()}", RuntimeWarning, stacklevel=2)
+            self._k_c_bound = k_c_bound(w_P0, w_I0)
+            self._check_k_c(self._K_c)
         # the compiled tick's arguments: the constants, the state layout, the per-joint gains
         self._constants = self._constants_record(regressor)
         self._layout, self._slices = state_layout(n, p)
         self._G = np.stack([self._K_c, self._Lambda, self._Lambda_I, self._Lambda_P])   # rows K_C ... LAMBDA_P
+        # the gains, a numeric parameter (GAIN_ROWS of G, then Gamma_d row by row): one block, any gains
+        self._gains_index = self.DeclareNumericParameter(BasicVector(np.concatenate([self._G.ravel(),
+                                                                                     self._Gamma_d.ravel()])))
         x0 = np.zeros(self._layout[0]["size"])
         for name, value in (("w_hat", w0), ("a_d_hat", a_d0), ("w_I_hat", w_I0), ("w_P_hat", w_P0),
                             ("T_outer", [period])):
@@ -517,6 +531,53 @@ class DynamicLoop(SampledBlock):
         else:
             c["w_floor"] = -np.inf
         return c
+
+    def _check_k_c(self, K_c):
+        """Warn if K_c violates condition (58) with the initial estimates."""
+        bound = self._k_c_bound
+        if np.any(K_c < bound):
+            warnings.warn(f"K_c = {K_c.tolist()} violates condition (58) with the "
+                          f"estimated ratios w_P_hat(0), w_I_hat(0): needs K_c >= "
+                          f"{np.round(bound, 4).tolist()}", GainConditionWarning, stacklevel=3)
+
+    def _gain_arrays(self, context):
+        """(G, Gamma_d) of the compiled tick from the gains parameter of ``context``."""
+        g = np.array(context.get_numeric_parameter(self._gains_index).value())    # writable: one compiled layout
+        k = len(GAIN_ROWS) * self.n
+        return g[:k].reshape(len(GAIN_ROWS), self.n), g[k:].reshape(self.p, self.p)
+
+    def gains(self, context):
+        """The gains in this block's ``context``: {K_c, Lambda, Lambda_I,
+        Lambda_P (per joint; K_c, Lambda_P 0 over a PI vendor), Gamma_d (p x p)}."""
+        G, Gamma_d = self._gain_arrays(context)
+        return dict(zip(GAIN_ROWS, G), Gamma_d=Gamma_d)
+
+    def set_gains(self, context, **gains):
+        """Set some of the gains (``GAIN_ROWS`` and ``Gamma_d``, as the
+        constructor takes them: scalar or one per joint; Gamma_d scalar,
+        diagonal or SPD p x p) in this block's ``context``; the others keep
+        their value there. The gains are a numeric parameter of the Context
+        (the constructor's by default), so that one diagram serves a study
+        over them with a context per cell. K_c and Lambda_P exist over a PID
+        vendor only; composite adaptation's gains are states of their own
+        (its initial gains are the constructor's) and are not set here."""
+        unknown = sorted(set(gains) - set(GAIN_ROWS) - {"Gamma_d"})
+        if unknown:
+            raise ValueError(f"unknown dynamic-loop gains {unknown}; valid: {list(GAIN_ROWS) + ['Gamma_d']}")
+        if self._composite is not None and gains:
+            raise ValueError("composite adaptation's gains are states (set_gains is for the other laws)")
+        if not self._pid and ({"K_c", "Lambda_P"} & set(gains)):
+            raise ValueError("K_c and Lambda_P are gains of the PID position form (vendor='pid_position')")
+        now = self.gains(context)
+        for name in GAIN_ROWS:
+            if name in gains:
+                now[name] = diagonal(name, gains[name], self.n)
+        if "Gamma_d" in gains:
+            now["Gamma_d"] = spd_matrix("Gamma_d", gains["Gamma_d"], self.p)
+        if self._pid:
+            self._check_k_c(now["K_c"])
+        value = np.concatenate([np.stack([now[name] for name in GAIN_ROWS]).ravel(), now["Gamma_d"].ravel()])
+        context.get_mutable_numeric_parameter(self._gains_index).SetFromVector(value)
 
     def _declare_composite(self, composite):
         """The second state group of composite adaptation: the filters Z_p = F[Y_p],
@@ -613,7 +674,8 @@ class DynamicLoop(SampledBlock):
         x, qv, q_r_dot, q_r_ddot, tau_extra = self._sample(context)
         T_law = self._law_step(T)
         if self._kernel is not None:      # the numerics in one compiled call
-            new, status = _update(self._constants, self._layout, self._G, self._Gamma_d, self._kernel, x, qv,
+            G, Gamma_d = self._gain_arrays(context)
+            new, status = _update(self._constants, self._layout, G, Gamma_d, self._kernel, x, qv,
                                   q_r_dot, q_r_ddot, tau_extra, T, T_law, outer)
             self._store(context, discrete_state, new, status)
             return
@@ -631,7 +693,7 @@ class DynamicLoop(SampledBlock):
         Y_p, Y_r, Y_f, Y_f a_d_hat)) with the (CF: time-varying) gains."""
         Y = self._Y(q, v, q_r_dot, q_r_ddot)
         if self._composite is None:
-            return Y, self._G, self._Gamma_d, None
+            return (Y,) + self._gain_arrays(context) + (None,)
         n, p = self.n, self.p
         with np.errstate(over="ignore", invalid="ignore"):
             xc = context.get_discrete_state(self._xc).value()

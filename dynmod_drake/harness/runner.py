@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from ..validation import DivergedError
+from ..control.dynamic import GainConditionWarning
+from ..validation import DivergedError, per_joint
 from ..models import velocity_units
 from .metrics import compute_metrics, limit_metrics, saturation_metrics
 from .recipes import ERROR_KIND, apply_payload, build
@@ -58,14 +59,101 @@ def set_initial_state(scn, built, context):
     built.robot.set_initial_state(robot_context, scn.q0, holding=scn.robot.start_holding)
 
 
-def make_simulator(scn, built, *, initialize=True, on_sample=None):
+#: the gains of the dynamic loop a built diagram takes per Context (and over a PID position vendor PID_GAINS)
+OUTER_GAINS, PID_GAINS = ("Lambda", "Gamma_d", "Lambda_I"), ("K_c", "Lambda_P")
+BUILT_CACHE_SIZE = 4       # the built diagrams a process keeps (built_for)
+_built = {}                # structure_key -> (Built, the warnings its building raised)
+
+
+def parameter_fields(scn):
+    """The fields of ``scn`` (dotted paths) that a built diagram takes per
+    Context, numeric parameters of its blocks: the dynamic loop's gains
+    (OUTER_GAINS, and PID_GAINS over a PID position vendor;
+    ``DynamicLoop.set_gains``) unless the controller is the kinematic one
+    or composite adaptation (whose gains are states), and the simulated
+    robot's hidden vendor gains and motor gain
+    (``ClosedArchitectureRobot.set_hidden_gains``) unless they are sized
+    from the model (``bandwidth``) or the robot is the flexible or the ideal
+    one. Every other field is the diagram's structure."""
+    pid = scn.robot.vendor.type == "pid_position"
+    fields = []
+    if not scn.kinematic_baseline and scn.controller not in ("joint_composite", "joint_composite_cf"):
+        fields += [f"gains.{name}" for name in OUTER_GAINS + (PID_GAINS if pid else ())]
+    r = scn.robot
+    if not (r.ideal_inner_loop or r.flexible.stiffness or r.vendor.bandwidth):
+        fields += [f"robot.vendor.{name}" for name in ("K_D", "K_P", "K_I")[0 if pid else 1:]] + ["robot.motor_gain"]
+    return fields
+
+
+def structure_key(scn):
+    """The identity of what :func:`~dynmod_drake.harness.recipes.build`
+    builds for ``scn``: ``scenarios.config_hash`` with the
+    :func:`parameter_fields` left out (two scenarios with one key differ
+    only in values a context takes)."""
+    import copy
+    from .scenarios import config_hash
+    bare = copy.deepcopy(scn)
+    for path in parameter_fields(scn):
+        *parents, name = path.split(".")
+        obj = bare
+        for part in parents:
+            obj = getattr(obj, part)
+        setattr(obj, name, [])
+    return config_hash(bare, context="structure")
+
+
+def built_for(scn):
+    """The built diagram of ``scn``'s structure (:func:`structure_key`):
+    built once per process and kept (the last BUILT_CACHE_SIZE), so that a
+    study whose cells differ only in :func:`parameter_fields` builds one
+    diagram and gives each cell a context (:func:`run` with ``reuse``). The
+    warnings its building raised are raised again at each use."""
+    key = structure_key(scn)
+    if key not in _built:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            built = build(scn)
+        while len(_built) >= BUILT_CACHE_SIZE:
+            _built.pop(next(iter(_built)))
+        # a gain's own condition is warned again where the context gets its gains
+        _built[key] = (built, [w for w in caught if not issubclass(w.category, GainConditionWarning)])
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        return built
+    built, caught = _built[key]
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return built
+
+
+def set_parameters(scn, built, context):
+    """Give the root ``context`` of ``built`` (a diagram of ``scn``'s
+    structure) ``scn``'s :func:`parameter_fields`: the dynamic loop's gains
+    and the robot's hidden vendor and motor gains (checked as the
+    constructors check them)."""
+    fields = parameter_fields(scn)
+    if any(f.startswith("gains.") for f in fields):
+        built.controller.set_gains(context, scn.gains)
+    if "robot.motor_gain" in fields:
+        n, v = built.robot.n, scn.robot.vendor
+        vendor = {f.rsplit(".", 1)[1]: per_joint(f, getattr(v, f.rsplit(".", 1)[1]), n)
+                  for f in fields if f.startswith("robot.vendor.")}
+        built.robot.set_hidden_gains(built.robot.GetMyMutableContextFromRoot(context), vendor=vendor,
+                                     motor_gain=per_joint("robot.motor_gain", scn.robot.motor_gain, n))
+
+
+def make_simulator(scn, built, *, initialize=True, on_sample=None, parameters=False):
     """A Simulator for a built scenario, initial state set, initialized
     (unless ``initialize`` is False: ``Initialize`` takes the first sample,
     which may already stop the run). ``on_sample(t, samples)``, if given, is
     called after each sample of the logged signals (a Simulator monitor,
-    ``recording.sample_monitor``; e.g. a live view)."""
+    ``recording.sample_monitor``; e.g. a live view). With ``parameters``
+    the context gets ``scn``'s :func:`parameter_fields` first (``built``
+    from :func:`built_for`, of another scenario of the same structure)."""
     sim = Simulator(built.diagram)
     ApplySimulatorConfig(scn.simulator, sim)
+    if parameters:
+        set_parameters(scn, built, sim.get_mutable_context())
     set_initial_state(scn, built, sim.get_mutable_context())
     if on_sample is not None:
         sim.set_monitor(sample_monitor(built.signals, on_sample))
@@ -117,14 +205,16 @@ def collect_logs(built, sim):
     return built.signals.log(sim.get_context())
 
 
-def run(scn, on_sample=None):
+def run(scn, on_sample=None, *, reuse=False):
     """Simulate a scenario for ``scn.duration`` seconds and return a RunResult
-    (``on_sample``: see :func:`make_simulator`).
-    Warnings raised while building or simulating (e.g. a violated sampled-data
-    condition) are recorded in the metrics, not raised."""
+    (``on_sample``: see :func:`make_simulator`). With ``reuse`` the diagram
+    is this process's of the same structure (:func:`built_for`), the
+    scenario's gains set in a context of its own: the same run to the last
+    bit. Warnings raised while building or simulating (e.g. a violated
+    sampled-data condition) are recorded in the metrics, not raised."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = _run(scn, on_sample)
+        result = _run(scn, on_sample, built_for(scn) if reuse else None)
     result.metrics["warnings"] = sorted({str(w.message) for w in caught})
     return result
 
@@ -185,9 +275,10 @@ def _flag_physics(scn, plant, period, log, metrics, units):
                           "controller, limit the tracking")
 
 
-def _run(scn, on_sample=None):
-    built = build(scn)
-    sim = make_simulator(scn, built, initialize=False, on_sample=on_sample)
+def _run(scn, on_sample=None, built=None):
+    reused = built is not None
+    built = built or build(scn)
+    sim = make_simulator(scn, built, initialize=False, on_sample=on_sample, parameters=reused)
     diverged, diverged_at, reason = False, None, ""
     start = None
     try:
@@ -222,7 +313,8 @@ def _run(scn, on_sample=None):
         tau = log["tau_hat"][1:]
         tau = tau[np.all(np.isfinite(tau), axis=1)]
         if tau.size:
-            metrics["sampled_data_index"] = float(np.max(dyn.period * dyn._Lambda * tau ** 2))
+            Lambda = dyn.gains(dyn.GetMyContextFromRoot(sim.get_context()))["Lambda"]
+            metrics["sampled_data_index"] = float(np.max(dyn.period * Lambda * tau ** 2))
     if built.controller.sampled_data_index is not None:
         # observer: T (beta + gamma) lambda_max (< 2); filter: max |1 + T s| (< 1)
         metrics["kinematic_sampled_data_index"] = built.controller.sampled_data_index

@@ -280,7 +280,8 @@ class ClosedArchitectureRobot(Diagram):
         diagram's or a root context; :meth:`set_hidden_gains`)."""
         truth = dict(type=self.vendor_type, motor_gain=self._K.copy(), coulomb=self._coulomb, **self._vendor_args)
         if context is not None:
-            truth.update(self._vendor.gains(self._own(context)), motor_gain=self.motor_gain(context))
+            truth.update(self._vendor.gains(self.GetSubsystemContext(self._vendor, self._own(context))),
+                         motor_gain=self.motor_gain(context))
         return truth
 
     def _own(self, context):
@@ -310,13 +311,14 @@ class ClosedArchitectureRobot(Diagram):
         K = self.motor_gain(context) if motor_gain is None else np.asarray(motor_gain, float)
         if K.shape != (self.n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
             raise ValueError(f"motor_gain must be {self.n} positive numbers, got {motor_gain!r}")
-        args = dict(self._vendor_args, type=self.vendor_type, **self._vendor.gains(context))
+        vendor_context = self.GetMutableSubsystemContext(self._vendor, context)
+        args = dict(self._vendor_args, type=self.vendor_type, **self._vendor.gains(vendor_context))
         args.update({name: np.asarray(value, float) for name, value in (vendor or {}).items()})
         sized_vendor(self._plant, args, K, self._check_at)
         if vendor:
-            self._vendor.set_gains(context, **vendor)
+            self._vendor.set_gains(vendor_context, **vendor)
         if motor_gain is not None:
-            self._vendor.set_output_gain(context, np.linalg.solve(self._B_u, np.diag(K)))
+            self._vendor.set_output_gain(vendor_context, np.linalg.solve(self._B_u, np.diag(K)))
             ctx = self.GetMutableSubsystemContext(self._motor_gain, context)
             self._motor_gain.get_mutable_source_value(ctx).SetFromVector(K)
 

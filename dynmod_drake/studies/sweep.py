@@ -16,7 +16,9 @@ and the overrides to apply to that variant::
 ``run_cell`` (the task every worker runs) rebuilds the Scenario from the YAML,
 applies ``set`` (dotted field paths, values as in the YAML) and then
 ``scale`` (a factor, or one factor per entry, on a number or a list of
-numbers) as one change of ``scenarios.override`` (:func:`cell_scenario`), runs :func:`dynmod_drake.harness.runner.run` and returns one flat row of
+numbers) as one change of ``scenarios.override`` (:func:`cell_scenario`), runs :func:`dynmod_drake.harness.runner.run` (with ``reuse``:
+cells that differ only in the gains a context takes, ``runner.parameter_fields``,
+share one built diagram per worker process) and returns one flat row of
 plain numbers and strings. It never raises: an exception is a row with
 ``status: failed`` and the message; a run that diverges is a row with
 ``status: diverged`` and its reason.
@@ -166,7 +168,7 @@ def run_cell(cell):
     try:
         from ..harness.runner import run
         scn = cell_scenario(cell)
-        result = run(scn)
+        result = run(scn, reuse=True)     # one diagram per structure and process, a context per cell
         m = result.metrics
         row.update(
             status="diverged" if m["diverged"] else "converged", diverged=bool(m["diverged"]),
