@@ -126,12 +126,15 @@ def scenario(name="joint_direct", **changes):
 
 
 def test_one_diagram_two_contexts_give_the_runs_of_two_diagrams():
-    """Two cells that differ in the vendor's and the motor gains and the
-    dynamic loop's Lambda, Gamma_d: one built diagram, two contexts advanced
-    in turn, give the logs of two separately built runs bit for bit."""
-    cells = [scenario(), scenario(scale={"robot.vendor.K_P": [1.5, 0.6, 0.9], "robot.vendor.K_I": [0.7, 1.8, 1.1],
-                                         "robot.motor_gain": [0.6, 1.4, 1.9], "gains.Lambda": 0.4,
-                                         "gains.Gamma_d": 2.0})]
+    """Two cells that differ in the vendor's and the motor gains, the
+    dynamic loop's Lambda, Gamma_d and the jitter seed: one built diagram,
+    two contexts advanced in turn, give the logs of two separately built
+    runs bit for bit."""
+    jittered = {"schedule.jitter": 0.2}
+    cells = [scenario(set=jittered),
+             scenario(set=dict(jittered, **{"schedule.jitter_seed": 7}),
+                      scale={"robot.vendor.K_P": [1.5, 0.6, 0.9], "robot.vendor.K_I": [0.7, 1.8, 1.1],
+                             "robot.motor_gain": [0.6, 1.4, 1.9], "gains.Lambda": 0.4, "gains.Gamma_d": 2.0})]
     assert runner.structure_key(cells[0]) == runner.structure_key(cells[1])
     built = runner.built_for(cells[0])
     assert runner.built_for(cells[1]) is built

@@ -61,7 +61,7 @@ def set_initial_state(scn, built, context):
 
 #: the gains of the dynamic loop a built diagram takes per Context (and over a PID position vendor PID_GAINS)
 OUTER_GAINS, PID_GAINS = ("Lambda", "Gamma_d", "Lambda_I"), ("K_c", "Lambda_P")
-BUILT_CACHE_SIZE = 4       # the built diagrams a process keeps (built_for)
+BUILT_CACHE_SIZE = 16      # the built diagrams a process keeps (built_for)
 _built = {}                # structure_key -> (Built, the warnings its building raised)
 
 
@@ -74,9 +74,11 @@ def parameter_fields(scn):
     robot's hidden vendor gains and motor gain
     (``ClosedArchitectureRobot.set_hidden_gains``) unless they are sized
     from the model (``bandwidth``) or the robot is the flexible or the ideal
-    one. Every other field is the diagram's structure."""
+    one; and the jitter seed (the initial discrete state of the jittered
+    blocks, ``OuterLoop.set_jitter_seed``; unused by a periodic schedule).
+    Every other field is the diagram's structure."""
     pid = scn.robot.vendor.type == "pid_position"
-    fields = []
+    fields = ["schedule.jitter_seed"]
     if not scn.kinematic_baseline and scn.controller not in ("joint_composite", "joint_composite_cf"):
         fields += [f"gains.{name}" for name in OUTER_GAINS + (PID_GAINS if pid else ())]
     r = scn.robot
@@ -98,7 +100,7 @@ def structure_key(scn):
         obj = bare
         for part in parents:
             obj = getattr(obj, part)
-        setattr(obj, name, [])
+        setattr(obj, name, 0 if name == "jitter_seed" else [])
     return config_hash(bare, context="structure")
 
 
@@ -128,10 +130,12 @@ def built_for(scn):
 
 def set_parameters(scn, built, context):
     """Give the root ``context`` of ``built`` (a diagram of ``scn``'s
-    structure) ``scn``'s :func:`parameter_fields`: the dynamic loop's gains
-    and the robot's hidden vendor and motor gains (checked as the
-    constructors check them)."""
+    structure) ``scn``'s :func:`parameter_fields`: the jitter seed, the
+    dynamic loop's gains and the robot's hidden vendor and motor gains
+    (checked as the constructors check them)."""
     fields = parameter_fields(scn)
+    if not built.controller.schedule.periodic:
+        built.controller.set_jitter_seed(context, scn.schedule.jitter_seed)
     if any(f.startswith("gains.") for f in fields):
         built.controller.set_gains(context, scn.gains)
     if "robot.motor_gain" in fields:
