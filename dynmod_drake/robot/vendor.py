@@ -83,53 +83,46 @@ def _own_context(system, context):
         return system.GetMyMutableContextFromRoot(context)
 
 
-def _gain_product(builder, name, matrix, *, inputs):
-    """y = W w with the numeric parameter W: a ``ConstantVectorSource``
-    ``name + "_gains"`` holding W (column-major; its source value is a
-    numeric parameter of the Context, the constructor's value by default)
-    feeding the ``A`` input of a ``LinearTransformDensity`` ``name`` (y = A w,
-    evaluated in C++; its density output is not used), whose input ``w`` is a
-    Multiplexer ``name + "_input"`` of ``inputs`` (port sizes). Eigen sums
-    W w column by column, as a LinearSystem sums A x + B u: with the columns
-    in the order of those sums the result is the same to the last bit.
-    Returns (the multiplexer, the source, the product)."""
+def _gain_product(builder, name, matrix, source):
+    """y = W w, W a numeric parameter: a ``ConstantVectorSource`` ``name +
+    "_gains"`` holding W (column-major; its source value is a numeric
+    parameter of the Context, the constructor's value by default) feeding
+    the ``A`` input of a ``LinearTransformDensity`` ``name`` (y = A w in
+    C++; its density output is not used) whose input w is the output port
+    ``source``. Eigen sums W w column by column, as a LinearSystem sums
+    A x + B u: with the columns in the order of those sums the result is the
+    same to the last bit. Returns (the source of W, the product)."""
     rows, cols = matrix.shape
-    if sum(inputs) != cols:
-        raise ValueError(f"{name}: {cols} columns for inputs of {sum(inputs)}")
-    mux = builder.AddNamedSystem(name + "_input", Multiplexer(input_sizes=list(inputs)))
-    source = builder.AddNamedSystem(name + "_gains", ConstantVectorSource(matrix.ravel(order="F")))
+    gains = builder.AddNamedSystem(name + "_gains", ConstantVectorSource(matrix.ravel(order="F")))
     product = builder.AddNamedSystem(name, LinearTransformDensity(
         distribution=RandomDistribution.kGaussian, input_size=cols, output_size=rows))
-    builder.Connect(mux.get_output_port(), product.get_input_port_w_in())
-    builder.Connect(source.get_output_port(), product.get_input_port_A())
-    return mux, source, product
+    builder.Connect(source, product.get_input_port_w_in())
+    builder.Connect(gains.get_output_port(), product.get_input_port_A())
+    return gains, product
 
 
-def _held_law(builder, name, *, n, h, integral_inputs):
-    """The law's state [u; z] (u the held voltage, z the vendor's integral)
-    as a discrete ``LinearSystem`` ``name`` with input [v; w_z]: u_{k+1} = v
-    (the gain product of this tick) and z_{k+1} = z_k + h w_z[:n] (the other
-    entries of w_z, ``integral_inputs`` - n of them, are not used); its
-    output [u; z] is split by a Demultiplexer ``name + "_state"``. Returns
-    (the law, the multiplexer of its input [v; w_z], the split)."""
+def _held_law(builder, name, *, n, h, gains, matrix, mux):
+    """The law: its state [u; z] (u the held voltage, z the vendor's
+    integral) a discrete ``LinearSystem`` ``name`` (period h) whose output is
+    the state and whose update is u_{k+1} = v_k, z_{k+1} = z_k + d_k with
+    [v_k; d_k] = W w_k (:func:`_gain_product` ``gains``, W = ``matrix``: the
+    law's gains in its first n rows, the integral's step in the others),
+    w_k the output of ``mux``, whose last input is the law's state. Returns
+    (the law, the source of W)."""
     I, Z = np.eye(n), np.zeros((n, n))
-    m = integral_inputs
-    A = np.block([[Z, Z], [Z, I]])
-    B = np.block([[I, np.zeros((n, m))], [Z, np.hstack([h * I, np.zeros((n, m - n))])]])
-    law = builder.AddNamedSystem(name, LinearSystem(A=A, B=B, C=np.eye(2 * n), D=np.zeros((2 * n, n + m)),
-                                                    time_period=h))
-    update = builder.AddNamedSystem(name + "_update", Multiplexer(input_sizes=[n, m]))
-    builder.Connect(update.get_output_port(), law.get_input_port())
-    split = builder.AddNamedSystem(name + "_state", Demultiplexer([n, n]))
-    builder.Connect(law.get_output_port(), split.get_input_port())
-    return law, update, split
+    law = builder.AddNamedSystem(name, LinearSystem(A=np.block([[Z, Z], [Z, I]]), B=np.eye(2 * n), C=np.eye(2 * n),
+                                                    D=np.zeros((2 * n, 2 * n)), time_period=h))
+    source, product = _gain_product(builder, gains, matrix, mux.get_output_port())
+    builder.Connect(product.get_output_port_w_out(), law.get_input_port())
+    builder.Connect(law.get_output_port(), mux.get_input_port(mux.num_input_ports() - 1))
+    return law, source
 
 
-def _finish_vendor(builder, *, voltage, mux, n, command_sink, voltage_limit, output_gain=None):
+def _finish_vendor(builder, *, law, mux, n, command_sink, voltage_limit, output_gain=None):
     """Export the three vendor ports. ``command_sink`` is the list of input
     ports that receive the (raw) command; the measured state goes to the
-    multiplexer's port 1; the output is ``voltage`` (the output port
-    ``voltage``, the held u), or with ``output_gain`` M ``torque`` = M
+    multiplexer's port 1; the output is ``voltage`` (u, the first half of the
+    ``law``'s output [u; z]), or with ``output_gain`` M ``torque`` = M
     (saturated) voltage, M a numeric parameter (:func:`_gain_product`
     ``"motor_map"``; with a limit ``voltage`` is exported too). Returns (the
     Saturation block or None, the source of M or None)."""
@@ -137,20 +130,23 @@ def _finish_vendor(builder, *, voltage, mux, n, command_sink, voltage_limit, out
     for port in command_sink[1:]:
         builder.ConnectInput(index, port)  # one exported port, several sinks
     builder.ExportInput(mux.get_input_port(1), "measured_state")
-    saturation = None
-    output = voltage
+    if voltage_limit is None and output_gain is not None:      # torque = [M 0] [u; z]: no system more
+        source, product = _gain_product(builder, "motor_map", np.hstack([output_gain, np.zeros((n, n))]),
+                                        law.get_output_port())
+        builder.ExportOutput(product.get_output_port_w_out(), "torque")
+        return None, source
+    split = builder.AddNamedSystem("law_state", Demultiplexer([n, n]))
+    builder.Connect(law.get_output_port(), split.get_input_port())
+    saturation, source, output = None, None, split.get_output_port(0)
     if voltage_limit is not None:
         saturation = builder.AddNamedSystem(
             "voltage_saturation", Saturation(min_value=-voltage_limit, max_value=voltage_limit)
         )
         builder.Connect(output, saturation.get_input_port())
         output = saturation.get_output_port()
-        if output_gain is not None:
-            builder.ExportOutput(output, "voltage")      # the saturated voltage, for the metrics
-    source = None
     if output_gain is not None:
-        motor, source, product = _gain_product(builder, "motor_map", output_gain, inputs=[n])
-        builder.Connect(output, motor.get_input_port(0))
+        builder.ExportOutput(output, "voltage")      # the saturated voltage, for the metrics
+        source, product = _gain_product(builder, "motor_map", output_gain, output)
         output = product.get_output_port_w_out()
     builder.ExportOutput(output, "voltage" if output_gain is None else "torque")
     return saturation, source
@@ -220,7 +216,7 @@ class _Vendor(Diagram):
     # -- the gains, numeric parameters of the Context ----------------------
     def _gain_matrix(self, context):
         ctx = self.GetSubsystemContext(self._gain_source, _own_context(self, context))
-        return self._gain_source.get_source_value(ctx).value().reshape((self._n, -1), order="F")
+        return self._gain_source.get_source_value(ctx).value().reshape((2 * self._n, -1), order="F")
 
     def set_gains(self, context, **gains):
         """Set some of the gains (``gain_names``: K_P, K_I, and K_D of the PID
@@ -241,7 +237,8 @@ class _Vendor(Diagram):
         if self._output_gain_source is None:
             return None
         ctx = self.GetSubsystemContext(self._output_gain_source, _own_context(self, context))
-        return self._output_gain_source.get_source_value(ctx).value().reshape((self._n, self._n), order="F")
+        # [M 0] on the law's state [u; z] without a voltage limit, M on the saturated u with one
+        return self._output_gain_source.get_source_value(ctx).value().reshape((self._n, -1), order="F")[:, :self._n]
 
     def set_output_gain(self, context, output_gain):
         """Set M of ``torque`` = M u (a finite n x n matrix) in ``context``
@@ -249,6 +246,8 @@ class _Vendor(Diagram):
         if self._output_gain_source is None:
             raise ValueError("this vendor has no output gain (built without output_gain)")
         M = finite_matrix("output_gain", output_gain, self._n)
+        if self._voltage_limit is None:
+            M = np.hstack([M, np.zeros((self._n, self._n))])
         ctx = self.GetMutableSubsystemContext(self._output_gain_source, _own_context(self, context))
         self._output_gain_source.get_mutable_source_value(ctx).SetFromVector(M.ravel(order="F"))
 
@@ -337,26 +336,23 @@ class PIVelocityVendor(_Vendor):
         self._command_delay_steps = count("command_delay_steps", command_delay_steps)
         self._voltage_limit = limit_vector("voltage_limit", voltage_limit, n)
 
-        # eq. (6): u_k = K_P qc'_k - K_I q_k - K_P q'_k + K_I q_c,k, the gains a numeric parameter
-        # (_gain_product "pi_gains"); vendor integral: q_c,k+1 = q_c,k + h qc'_k ("pi_law", state [u; q_c])
+        # eq. (6): u_k = K_P qc'_k - K_I q_k - K_P q'_k + K_I q_c,k and the vendor integral
+        # q_c,k+1 = q_c,k + h qc'_k: "pi_law" (state [u; q_c]) on [qc'; q; q'; u; q_c] ("input_mux")
         builder = DiagramBuilder()
-        core, update, split = _held_law(builder, "pi_law", n=n, h=h, integral_inputs=n)
-        mux, self._gain_source, product = _gain_product(
-            builder, "pi_gains", self._law_matrix(K_P=self._K_P, K_I=self._K_I), inputs=[n, 2 * n, n])
-        builder.Connect(split.get_output_port(1), mux.get_input_port(2))
-        builder.Connect(product.get_output_port_w_out(), update.get_input_port(0))
+        mux = builder.AddNamedSystem("input_mux", Multiplexer(input_sizes=[n, 2 * n, 2 * n]))
+        core, self._gain_source = _held_law(builder, "pi_law", n=n, h=h, gains="pi_gains", mux=mux,
+                                            matrix=self._law_matrix(K_P=self._K_P, K_I=self._K_I))
         self._command_delay = None
         if self._command_delay_steps > 0:
             self._command_delay = _delay_block(
                 builder, "command_delay", period=h, ticks=self._command_delay_steps, n=n
             )
             builder.Connect(self._command_delay.get_output_port(), mux.get_input_port(0))
-            builder.Connect(self._command_delay.get_output_port(), update.get_input_port(1))
             sinks = [self._command_delay.get_input_port()]
         else:
-            sinks = [mux.get_input_port(0), update.get_input_port(1)]
+            sinks = [mux.get_input_port(0)]
         self._saturation, self._output_gain_source = _finish_vendor(
-            builder, voltage=split.get_output_port(0), mux=mux, n=n, command_sink=sinks,
+            builder, law=core, mux=mux, n=n, command_sink=sinks,
             voltage_limit=self._voltage_limit, output_gain=output_gain,
         )
         self._core = core
@@ -391,15 +387,16 @@ class PIVelocityVendor(_Vendor):
     gain_names = ("K_P", "K_I")
 
     def _law_matrix(self, *, K_P, K_I):
-        """W of eq. (6) on [qc'; q; q'; q_c]: the columns of the
-        LinearSystem's B and then A."""
-        KP, KI = np.diag(K_P), np.diag(K_I)
-        return np.hstack([KP, -KI, -KP, KI])
+        """W of eq. (6) on [qc'; q; q'; u; q_c]: the gains (rows of u) and
+        the integral's step h qc' (rows of q_c)."""
+        n, h = self._n, self._period
+        KP, KI, Z = np.diag(K_P), np.diag(K_I), np.zeros((n, n))
+        return np.block([[KP, -KI, -KP, Z, KI], [h * np.eye(n), Z, Z, Z, Z]])
 
     def gains(self, context):
         """{K_P, K_I} in ``context`` (this diagram's or a root context)."""
         W, n = self._gain_matrix(context), self._n
-        return {"K_P": W[:, :n].diagonal().copy(), "K_I": W[:, 3 * n:].diagonal().copy()}
+        return {"K_P": W[:n, :n].diagonal().copy(), "K_I": W[:n, 4 * n:].diagonal().copy()}
 
     def get_command_position(self, context):
         """The vendor's current integral q_c (the position it servos to)."""
@@ -613,20 +610,17 @@ class PIDPositionVendor(_Vendor):
             builder.Connect(errors.get_output_port(), self._interpolator.get_input_port())
             builder.Connect(self._interpolator.get_output_port(), mux.get_input_port(3))
 
-        # (3) the PID law: eq. (42) u_k = -K_D (q' - r') - K_P (q - r) - K_I S_k, r' = g dc, the gains a
-        # numeric parameter ("pid_gains" on [w; S]); S_{k+1} = S_k + h (q - r) ("pid_law", state [u; S])
+        # (3) the PID law: eq. (42) u_k = -K_D (q' - r') - K_P (q - r) - K_I S_k, r' = g dc, and
+        # S_{k+1} = S_k + h (q - r): "pid_law" (state [u; S]) on [w; u; S] ("law_input")
         self._g = g
-        core, update, split = _held_law(builder, "pid_law", n=n, h=h, integral_inputs=w_size)
-        law_in, self._gain_source, product = _gain_product(
-            builder, "pid_gains", self._law_matrix(K_D=self._K_D, K_P=self._K_P, K_I=self._K_I),
-            inputs=[w_size, n])
+        law_in = builder.AddNamedSystem("law_input", Multiplexer(input_sizes=[w_size, 2 * n]))
         builder.Connect(errors.get_output_port(), law_in.get_input_port(0))
-        builder.Connect(split.get_output_port(1), law_in.get_input_port(1))
-        builder.Connect(product.get_output_port_w_out(), update.get_input_port(0))
-        builder.Connect(errors.get_output_port(), update.get_input_port(1))
+        core, self._gain_source = _held_law(
+            builder, "pid_law", n=n, h=h, gains="pid_gains", mux=law_in,
+            matrix=self._law_matrix(K_D=self._K_D, K_P=self._K_P, K_I=self._K_I))
 
         self._saturation, self._output_gain_source = _finish_vendor(
-            builder, voltage=split.get_output_port(0), mux=mux, n=n, command_sink=command_sinks,
+            builder, law=core, mux=mux, n=n, command_sink=command_sinks,
             voltage_limit=self._voltage_limit, output_gain=output_gain,
         )
         self._core = core
@@ -653,17 +647,20 @@ class PIDPositionVendor(_Vendor):
     gain_names = ("K_D", "K_P", "K_I")
 
     def _law_matrix(self, *, K_D, K_P, K_I):
-        """W of eq. (42) on [q - r; dc; q'; S] (no dc in "zero" mode): the
-        columns of the LinearSystem's B and then A, with r' = g dc."""
-        KD, KP, KI = np.diag(K_D), np.diag(K_P), np.diag(K_I)
-        return np.hstack([-KP, -KD, -KI] if self._g is None else [-KP, self._g * KD, -KD, -KI])
+        """W of eq. (42) on [q - r; dc; q'; u; S] (no dc in "zero" mode),
+        r' = g dc: the gains (rows of u) and the integral's step h (q - r)
+        (rows of S)."""
+        n, h = self._n, self._period
+        KD, KP, KI, Z = np.diag(K_D), np.diag(K_P), np.diag(K_I), np.zeros((n, n))
+        top = [-KP, -KD, Z, -KI] if self._g is None else [-KP, self._g * KD, -KD, Z, -KI]
+        return np.vstack([np.hstack(top), np.hstack([h * np.eye(n)] + [Z] * (len(top) - 1))])
 
     def gains(self, context):
         """{K_D, K_P, K_I} in ``context`` (this diagram's or a root context)."""
         W, n = self._gain_matrix(context), self._n
         kd = n if self._g is None else 2 * n
-        return {"K_D": -W[:, kd:kd + n].diagonal().copy(), "K_P": -W[:, :n].diagonal().copy(),
-                "K_I": -W[:, -n:].diagonal().copy()}
+        return {"K_D": -W[:n, kd:kd + n].diagonal().copy(), "K_P": -W[:n, :n].diagonal().copy(),
+                "K_I": -W[:n, -n:].diagonal().copy()}
 
     # -- state access --------------------------------------------------------
     def set_initial_command_position(self, context, q0, holding_voltage=None):
