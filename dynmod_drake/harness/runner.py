@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ..control.dynamic import GainConditionWarning
-from ..validation import DivergedError, per_joint
+from ..validation import DivergedError
 from ..models import velocity_units
 from .metrics import compute_metrics, limit_metrics, saturation_metrics
 from .recipes import ERROR_KIND, apply_payload, build
@@ -67,23 +67,20 @@ _built = {}                # structure_key -> (Built, the warnings its building 
 
 def parameter_fields(scn):
     """The fields of ``scn`` (dotted paths) that a built diagram takes per
-    Context, numeric parameters of its blocks: the dynamic loop's gains
-    (OUTER_GAINS, and PID_GAINS over a PID position vendor;
-    ``DynamicLoop.set_gains``) unless the controller is the kinematic one
-    or composite adaptation (whose gains are states), and the simulated
-    robot's hidden vendor gains and motor gain
-    (``ClosedArchitectureRobot.set_hidden_gains``) unless they are sized
-    from the model (``bandwidth``) or the robot is the flexible or the ideal
-    one; and the jitter seed (the initial discrete state of the jittered
-    blocks, ``OuterLoop.set_jitter_seed``; unused by a periodic schedule).
-    Every other field is the diagram's structure."""
-    pid = scn.robot.vendor.type == "pid_position"
+    Context: the dynamic loop's gains (OUTER_GAINS, and PID_GAINS over a PID
+    position vendor; a numeric parameter, ``DynamicLoop.set_gains``) unless
+    the controller is the kinematic one or composite adaptation (whose gains
+    are states), and the jitter seed (the initial discrete state of the
+    jittered blocks, ``OuterLoop.set_jitter_seed``; unused by a periodic
+    schedule). Every other field is the diagram's structure, the simulated
+    robot's hidden vendor and motor gains too: they are the matrices of the
+    vendor's C++ ``LinearSystem``, and the same law with its gains in the
+    Context costs more per simulated second than a new diagram costs to
+    build (docs/drake_notes.md, "Gains in the Context")."""
     fields = ["schedule.jitter_seed"]
     if not scn.kinematic_baseline and scn.controller not in ("joint_composite", "joint_composite_cf"):
+        pid = scn.robot.vendor.type == "pid_position"
         fields += [f"gains.{name}" for name in OUTER_GAINS + (PID_GAINS if pid else ())]
-    r = scn.robot
-    if not (r.ideal_inner_loop or r.flexible.stiffness or r.vendor.bandwidth):
-        fields += [f"robot.vendor.{name}" for name in ("K_D", "K_P", "K_I")[0 if pid else 1:]] + ["robot.motor_gain"]
     return fields
 
 
@@ -100,7 +97,7 @@ def structure_key(scn):
         obj = bare
         for part in parents:
             obj = getattr(obj, part)
-        setattr(obj, name, 0 if name == "jitter_seed" else [])
+        setattr(obj, name, 0 if name == "jitter_seed" else [])     # the gains: lists
     return config_hash(bare, context="structure")
 
 
@@ -130,20 +127,12 @@ def built_for(scn):
 
 def set_parameters(scn, built, context):
     """Give the root ``context`` of ``built`` (a diagram of ``scn``'s
-    structure) ``scn``'s :func:`parameter_fields`: the jitter seed, the
-    dynamic loop's gains and the robot's hidden vendor and motor gains
-    (checked as the constructors check them)."""
-    fields = parameter_fields(scn)
+    structure) ``scn``'s :func:`parameter_fields`: the jitter seed and the
+    dynamic loop's gains (checked as its constructor checks them)."""
     if not built.controller.schedule.periodic:
         built.controller.set_jitter_seed(context, scn.schedule.jitter_seed)
-    if any(f.startswith("gains.") for f in fields):
+    if any(f.startswith("gains.") for f in parameter_fields(scn)):
         built.controller.set_gains(context, scn.gains)
-    if "robot.motor_gain" in fields:
-        n, v = built.robot.n, scn.robot.vendor
-        vendor = {f.rsplit(".", 1)[1]: per_joint(f, getattr(v, f.rsplit(".", 1)[1]), n)
-                  for f in fields if f.startswith("robot.vendor.")}
-        built.robot.set_hidden_gains(built.robot.GetMyMutableContextFromRoot(context), vendor=vendor,
-                                     motor_gain=per_joint("robot.motor_gain", scn.robot.motor_gain, n))
 
 
 def make_simulator(scn, built, *, initialize=True, on_sample=None, parameters=False):

@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.symbolic import Variable, tanh
-from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation,
+from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
@@ -197,17 +197,13 @@ class ClosedArchitectureRobot(Diagram):
         kind, vendor_system, self._vendor_args = make_vendor(vendor, output_gain=np.linalg.solve(B_u, np.diag(K)))
         self.vendor_type = kind
         self.n = n
-        self._K, self._B_u = K, B_u
-        self._check_at = check_at
+        self._K = K
 
         builder = DiagramBuilder()
         builder.AddSystem(plant)
         plant.set_name("plant")
         self._plant = plant
         self._vendor = builder.AddNamedSystem("vendor", vendor_system)
-        # K, a numeric parameter of the Context (the vendor's motor map B_u^-1 diag(K) is the other
-        # one): the holding voltage reads it; the source's output is not connected
-        self._motor_gain = builder.AddNamedSystem("motor_gain", ConstantVectorSource(K))
         effort, velocity = plant_limits(plant) if limits else (np.full(n, np.inf), np.full(n, np.inf))
         torque = self._vendor.GetOutputPort("torque")
         if np.any(np.isfinite(effort)):        # the drive's torque limit, per actuator
@@ -264,7 +260,7 @@ class ClosedArchitectureRobot(Diagram):
         u0 = None
         if holding:
             # Gravity enters the plant as the generalized force tau_g = -g(q).
-            u0 = -self._plant.CalcGravityGeneralizedForces(plant_context) / self.motor_gain(context)
+            u0 = -self._plant.CalcGravityGeneralizedForces(plant_context) / self._K
             limit = self._vendor.voltage_limit
             if limit is not None and np.any(np.abs(u0) > limit):
                 joints = np.nonzero(np.abs(u0) > limit)[0].tolist()
@@ -274,53 +270,10 @@ class ClosedArchitectureRobot(Diagram):
         self._vendor.set_initial_command_position(
             self.GetMutableSubsystemContext(self._vendor, context), q0, holding_voltage=u0)
 
-    def hidden_truth(self, context=None):
-        """The vendor gains and motor gain, for tests and Lyapunov checks
-        only: those given to the constructor, or those of ``context`` (this
-        diagram's or a root context; :meth:`set_hidden_gains`)."""
-        truth = dict(type=self.vendor_type, motor_gain=self._K.copy(), coulomb=self._coulomb, **self._vendor_args)
-        if context is not None:
-            truth.update(self._vendor.gains(self.GetSubsystemContext(self._vendor, self._own(context))),
-                         motor_gain=self.motor_gain(context))
-        return truth
-
-    def _own(self, context):
-        """This diagram's (mutable) context from its own or a root context."""
-        try:
-            self.ValidateContext(context)
-            return context
-        except RuntimeError:
-            return self.GetMyMutableContextFromRoot(context)
-
-    def motor_gain(self, context):
-        """K in ``context`` (this diagram's or a root context)."""
-        ctx = self.GetSubsystemContext(self._motor_gain, self._own(context))
-        return self._motor_gain.get_source_value(ctx).value().copy()
-
-    def set_hidden_gains(self, context, *, vendor=None, motor_gain=None):
-        """Give the robot of ``context`` (this diagram's or a root context)
-        other hidden gains: ``vendor`` {K_P, K_I[, K_D]: one per joint} (the
-        others keep their value) and the motor gain K (one per joint). They
-        are numeric parameters of the Context, so that one robot serves a
-        study over the vendor's gains with a context per cell. The gains are
-        checked on the plant as the constructor checks hand-given ones (a
-        ValueError naming the joints whose gains make the discrete loop
-        unstable); call it before :meth:`set_initial_state` (the holding
-        voltage uses K and K_I)."""
-        context = self._own(context)
-        K = self.motor_gain(context) if motor_gain is None else np.asarray(motor_gain, float)
-        if K.shape != (self.n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
-            raise ValueError(f"motor_gain must be {self.n} positive numbers, got {motor_gain!r}")
-        vendor_context = self.GetMutableSubsystemContext(self._vendor, context)
-        args = dict(self._vendor_args, type=self.vendor_type, **self._vendor.gains(vendor_context))
-        args.update({name: np.asarray(value, float) for name, value in (vendor or {}).items()})
-        sized_vendor(self._plant, args, K, self._check_at)
-        if vendor:
-            self._vendor.set_gains(vendor_context, **vendor)
-        if motor_gain is not None:
-            self._vendor.set_output_gain(vendor_context, np.linalg.solve(self._B_u, np.diag(K)))
-            ctx = self.GetMutableSubsystemContext(self._motor_gain, context)
-            self._motor_gain.get_mutable_source_value(ctx).SetFromVector(K)
+    def hidden_truth(self):
+        """The vendor gains and motor gain, for tests and Lyapunov checks only."""
+        return dict(type=self.vendor_type, motor_gain=self._K.copy(), coulomb=self._coulomb,
+                    **self._vendor_args)
 
 
 class IdealInnerLoopRobot(Diagram):

@@ -47,20 +47,15 @@ from pydrake.systems.framework import (
     DiagramBuilder,
     LeafSystem,
 )
-from pydrake.common import RandomDistribution
 from pydrake.systems.primitives import (
-    ConstantVectorSource,
-    Demultiplexer,
     DiscreteTimeDelay,
-    LinearTransformDensity,
     LinearSystem,
     MatrixGain,
     Multiplexer,
     Saturation,
 )
 
-from ..validation import (count, finite_matrix, finite_vector, gain_vector, gains_of_one_length, limit_vector,
-                          positive_scalar)
+from ..validation import count, finite_matrix, finite_vector, gains_of_one_length, limit_vector, positive_scalar
 
 __all__ = [
     "PIVelocityVendor",
@@ -83,73 +78,43 @@ def _own_context(system, context):
         return system.GetMyMutableContextFromRoot(context)
 
 
-def _gain_product(builder, name, matrix, source):
-    """y = W w, W a numeric parameter: a ``ConstantVectorSource`` ``name +
-    "_gains"`` holding W (column-major; its source value is a numeric
-    parameter of the Context, the constructor's value by default) feeding
-    the ``A`` input of a ``LinearTransformDensity`` ``name`` (y = A w in
-    C++; its density output is not used) whose input w is the output port
-    ``source``. Eigen sums W w column by column, as a LinearSystem sums
-    A x + B u: with the columns in the order of those sums the result is the
-    same to the last bit. Returns (the source of W, the product)."""
-    rows, cols = matrix.shape
-    gains = builder.AddNamedSystem(name + "_gains", ConstantVectorSource(matrix.ravel(order="F")))
-    product = builder.AddNamedSystem(name, LinearTransformDensity(
-        distribution=RandomDistribution.kGaussian, input_size=cols, output_size=rows))
-    builder.Connect(source, product.get_input_port_w_in())
-    builder.Connect(gains.get_output_port(), product.get_input_port_A())
-    return gains, product
+def _law_output(C, D, output_gain, voltage_limit):
+    """The output matrices of the law's LinearSystem: (C, D), or (M C, M D)
+    with ``output_gain`` M and no voltage limit (the output is then the
+    torque M u itself: a MatrixGain after the law would be one system more at
+    every integrator step; with the selection C = [I 0], D = 0 and a diagonal
+    M both give M u to the last bit)."""
+    if output_gain is None or voltage_limit is not None:
+        return C, D
+    return output_gain @ C, output_gain @ D
 
 
-def _held_law(builder, name, *, n, h, gains, matrix, mux):
-    """The law: its state [u; z] (u the held voltage, z the vendor's
-    integral) a discrete ``LinearSystem`` ``name`` (period h) whose output is
-    the state and whose update is u_{k+1} = v_k, z_{k+1} = z_k + d_k with
-    [v_k; d_k] = W w_k (:func:`_gain_product` ``gains``, W = ``matrix``: the
-    law's gains in its first n rows, the integral's step in the others),
-    w_k the output of ``mux``, whose last input is the law's state. Returns
-    (the law, the source of W)."""
-    I, Z = np.eye(n), np.zeros((n, n))
-    law = builder.AddNamedSystem(name, LinearSystem(A=np.block([[Z, Z], [Z, I]]), B=np.eye(2 * n), C=np.eye(2 * n),
-                                                    D=np.zeros((2 * n, 2 * n)), time_period=h))
-    source, product = _gain_product(builder, gains, matrix, mux.get_output_port())
-    builder.Connect(product.get_output_port_w_out(), law.get_input_port())
-    builder.Connect(law.get_output_port(), mux.get_input_port(mux.num_input_ports() - 1))
-    return law, source
-
-
-def _finish_vendor(builder, *, law, mux, n, command_sink, voltage_limit, output_gain=None):
+def _finish_vendor(builder, *, core, mux, n, command_sink, voltage_limit, output_gain=None):
     """Export the three vendor ports. ``command_sink`` is the list of input
     ports that receive the (raw) command; the measured state goes to the
-    multiplexer's port 1; the output is ``voltage`` (u, the first half of the
-    ``law``'s output [u; z]), or with ``output_gain`` M ``torque`` = M
-    (saturated) voltage, M a numeric parameter (:func:`_gain_product`
-    ``"motor_map"``; with a limit ``voltage`` is exported too). Returns (the
-    Saturation block or None, the source of M or None)."""
+    multiplexer's port 1; the output is ``voltage``, or with ``output_gain``
+    M ``torque`` = M (saturated) voltage (folded into the law's output
+    matrices by :func:`_law_output` when there is no voltage limit; with a
+    limit ``voltage`` is exported too). Returns the Saturation block (or None)."""
     index = builder.ExportInput(command_sink[0], "command")
     for port in command_sink[1:]:
         builder.ConnectInput(index, port)  # one exported port, several sinks
     builder.ExportInput(mux.get_input_port(1), "measured_state")
-    if voltage_limit is None and output_gain is not None:      # torque = [M 0] [u; z]: no system more
-        source, product = _gain_product(builder, "motor_map", np.hstack([output_gain, np.zeros((n, n))]),
-                                        law.get_output_port())
-        builder.ExportOutput(product.get_output_port_w_out(), "torque")
-        return None, source
-    split = builder.AddNamedSystem("law_state", Demultiplexer([n, n]))
-    builder.Connect(law.get_output_port(), split.get_input_port())
-    saturation, source, output = None, None, split.get_output_port(0)
+    saturation = None
+    output = core.get_output_port()
     if voltage_limit is not None:
         saturation = builder.AddNamedSystem(
             "voltage_saturation", Saturation(min_value=-voltage_limit, max_value=voltage_limit)
         )
         builder.Connect(output, saturation.get_input_port())
         output = saturation.get_output_port()
-    if output_gain is not None:
-        builder.ExportOutput(output, "voltage")      # the saturated voltage, for the metrics
-        source, product = _gain_product(builder, "motor_map", output_gain, output)
-        output = product.get_output_port_w_out()
+        if output_gain is not None:
+            builder.ExportOutput(output, "voltage")      # the saturated voltage, for the metrics
+            gain = builder.AddNamedSystem("output_gain", MatrixGain(output_gain))
+            builder.Connect(output, gain.get_input_port())
+            output = gain.get_output_port()
     builder.ExportOutput(output, "voltage" if output_gain is None else "torque")
-    return saturation, source
+    return saturation
 
 
 def fill_delays(diagram, context, delays, q0):
@@ -193,14 +158,12 @@ class _Vendor(Diagram):
 
     @property
     def K_P(self):
-        """Copy of the proportional gains given to the constructor (a
-        context's: :meth:`gains`)."""
+        """Copy of the proportional gains."""
         return self._K_P.copy()
 
     @property
     def K_I(self):
-        """Copy of the integral gains given to the constructor (a context's:
-        :meth:`gains`)."""
+        """Copy of the integral gains."""
         return self._K_I.copy()
 
     @property
@@ -212,44 +175,6 @@ class _Vendor(Diagram):
     def voltage_limit(self):
         """Per-joint voltage limit, or None."""
         return None if self._voltage_limit is None else self._voltage_limit.copy()
-
-    # -- the gains, numeric parameters of the Context ----------------------
-    def _gain_matrix(self, context):
-        ctx = self.GetSubsystemContext(self._gain_source, _own_context(self, context))
-        return self._gain_source.get_source_value(ctx).value().reshape((2 * self._n, -1), order="F")
-
-    def set_gains(self, context, **gains):
-        """Set some of the gains (``gain_names``: K_P, K_I, and K_D of the PID
-        loop; positive, one per joint) in ``context`` (this
-        diagram's or a root context); the others keep their value there. The
-        vendor's gains are a numeric parameter of the Context (the
-        constructor's gains by default), so one diagram serves any gains."""
-        unknown = sorted(set(gains) - set(self.gain_names))
-        if unknown:
-            raise ValueError(f"unknown vendor gains {unknown}; this vendor has {list(self.gain_names)}")
-        current = self.gains(context)
-        current.update({name: gain_vector(name, value, self._n) for name, value in gains.items()})
-        ctx = self.GetMutableSubsystemContext(self._gain_source, _own_context(self, context))
-        self._gain_source.get_mutable_source_value(ctx).SetFromVector(self._law_matrix(**current).ravel(order="F"))
-
-    def output_gain(self, context):
-        """The matrix M of ``torque`` = M u in ``context`` (None without an output gain)."""
-        if self._output_gain_source is None:
-            return None
-        ctx = self.GetSubsystemContext(self._output_gain_source, _own_context(self, context))
-        # [M 0] on the law's state [u; z] without a voltage limit, M on the saturated u with one
-        return self._output_gain_source.get_source_value(ctx).value().reshape((self._n, -1), order="F")[:, :self._n]
-
-    def set_output_gain(self, context, output_gain):
-        """Set M of ``torque`` = M u (a finite n x n matrix) in ``context``
-        (a numeric parameter, as the gains)."""
-        if self._output_gain_source is None:
-            raise ValueError("this vendor has no output gain (built without output_gain)")
-        M = finite_matrix("output_gain", output_gain, self._n)
-        if self._voltage_limit is None:
-            M = np.hstack([M, np.zeros((self._n, self._n))])
-        ctx = self.GetMutableSubsystemContext(self._output_gain_source, _own_context(self, context))
-        self._output_gain_source.get_mutable_source_value(ctx).SetFromVector(M.ravel(order="F"))
 
     def get_held_voltage(self, context):
         """The held (unsaturated) voltage u (the first n entries of the law's state)."""
@@ -336,12 +261,21 @@ class PIVelocityVendor(_Vendor):
         self._command_delay_steps = count("command_delay_steps", command_delay_steps)
         self._voltage_limit = limit_vector("voltage_limit", voltage_limit, n)
 
-        # eq. (6): u_k = K_P qc'_k - K_I q_k - K_P q'_k + K_I q_c,k and the vendor integral
-        # q_c,k+1 = q_c,k + h qc'_k: "pi_law" (state [u; q_c]) on [qc'; q; q'; u; q_c] ("input_mux")
+        I, Z = np.eye(n), np.zeros((n, n))
+        KP, KI = np.diag(self._K_P), np.diag(self._K_I)
+        # state x = [u; q_c], input w = [qc'; q; q']
+        # eq. (6): u_k = K_P qc'_k - K_I q_k - K_P q'_k + K_I q_c,k
+        # vendor integral: q_c,k+1 = q_c,k + h qc'_k
+        A = np.block([[Z, KI], [Z, I]])
+        B = np.block([[KP, -KI, -KP], [h * I, Z, Z]])
+        C = np.block([[I, Z]])
+        D = np.zeros((n, 3 * n))
+
         builder = DiagramBuilder()
-        mux = builder.AddNamedSystem("input_mux", Multiplexer(input_sizes=[n, 2 * n, 2 * n]))
-        core, self._gain_source = _held_law(builder, "pi_law", n=n, h=h, gains="pi_gains", mux=mux,
-                                            matrix=self._law_matrix(K_P=self._K_P, K_I=self._K_I))
+        C, D = _law_output(C, D, output_gain, self._voltage_limit)
+        core = builder.AddNamedSystem("pi_law", LinearSystem(A=A, B=B, C=C, D=D, time_period=h))
+        mux = builder.AddNamedSystem("input_mux", Multiplexer(input_sizes=[n, 2 * n]))
+        builder.Connect(mux.get_output_port(), core.get_input_port())
         self._command_delay = None
         if self._command_delay_steps > 0:
             self._command_delay = _delay_block(
@@ -351,9 +285,9 @@ class PIVelocityVendor(_Vendor):
             sinks = [self._command_delay.get_input_port()]
         else:
             sinks = [mux.get_input_port(0)]
-        self._saturation, self._output_gain_source = _finish_vendor(
-            builder, law=core, mux=mux, n=n, command_sink=sinks,
-            voltage_limit=self._voltage_limit, output_gain=output_gain,
+        self._saturation = _finish_vendor(
+            builder, core=core, mux=mux, n=n, command_sink=sinks, voltage_limit=self._voltage_limit,
+            output_gain=output_gain,
         )
         self._core = core
         builder.BuildInto(self)
@@ -380,23 +314,8 @@ class PIVelocityVendor(_Vendor):
         q0 = finite_vector("q0", q0, self._n)
         u0 = np.zeros(self._n) if holding_voltage is None else finite_vector("holding_voltage", holding_voltage,
                                                                               self._n)
-        context = _own_context(self, context)
-        K_I = self.gains(context)["K_I"]
-        self.GetMutableSubsystemContext(self._core, context).SetDiscreteState(np.concatenate([u0, q0 + u0 / K_I]))
-
-    gain_names = ("K_P", "K_I")
-
-    def _law_matrix(self, *, K_P, K_I):
-        """W of eq. (6) on [qc'; q; q'; u; q_c]: the gains (rows of u) and
-        the integral's step h qc' (rows of q_c)."""
-        n, h = self._n, self._period
-        KP, KI, Z = np.diag(K_P), np.diag(K_I), np.zeros((n, n))
-        return np.block([[KP, -KI, -KP, Z, KI], [h * np.eye(n), Z, Z, Z, Z]])
-
-    def gains(self, context):
-        """{K_P, K_I} in ``context`` (this diagram's or a root context)."""
-        W, n = self._gain_matrix(context), self._n
-        return {"K_P": W[:n, :n].diagonal().copy(), "K_I": W[:n, 4 * n:].diagonal().copy()}
+        ctx = self.GetMutableSubsystemContext(self._core, _own_context(self, context))
+        ctx.SetDiscreteState(np.concatenate([u0, q0 + u0 / self._K_I]))
 
     def get_command_position(self, context):
         """The vendor's current integral q_c (the position it servos to)."""
@@ -542,6 +461,7 @@ class PIDPositionVendor(_Vendor):
             self._command_period = Tc
 
         I, Z = np.eye(n), np.zeros((n, n))
+        KD, KP, KI = np.diag(self._K_D), np.diag(self._K_P), np.diag(self._K_I)
         mode = self._mode
         builder = DiagramBuilder()
 
@@ -610,18 +530,23 @@ class PIDPositionVendor(_Vendor):
             builder.Connect(errors.get_output_port(), self._interpolator.get_input_port())
             builder.Connect(self._interpolator.get_output_port(), mux.get_input_port(3))
 
-        # (3) the PID law: eq. (42) u_k = -K_D (q' - r') - K_P (q - r) - K_I S_k, r' = g dc, and
-        # S_{k+1} = S_k + h (q - r): "pid_law" (state [u; S]) on [w; u; S] ("law_input")
-        self._g = g
-        law_in = builder.AddNamedSystem("law_input", Multiplexer(input_sizes=[w_size, 2 * n]))
-        builder.Connect(errors.get_output_port(), law_in.get_input_port(0))
-        core, self._gain_source = _held_law(
-            builder, "pid_law", n=n, h=h, gains="pid_gains", mux=law_in,
-            matrix=self._law_matrix(K_D=self._K_D, K_P=self._K_P, K_I=self._K_I))
+        # (3) the PID law, state x = [u; S], input w
+        # eq. (42): u_k = -K_D (q' - r') - K_P (q - r) - K_I S_k,  r' = g dc
+        #           S_{k+1} = S_k + h (q - r)
+        A = np.block([[Z, -KI], [Z, I]])
+        if g is None:
+            B = np.block([[-KP, -KD], [h * I, Z]])
+        else:
+            B = np.block([[-KP, g * KD, -KD], [h * I, Z, Z]])
+        C, D = _law_output(np.hstack([I, Z]), np.zeros((n, w_size)), output_gain, self._voltage_limit)
+        core = builder.AddNamedSystem(
+            "pid_law", LinearSystem(A=A, B=B, C=C, D=D, time_period=h)
+        )
+        builder.Connect(errors.get_output_port(), core.get_input_port())
 
-        self._saturation, self._output_gain_source = _finish_vendor(
-            builder, law=core, mux=mux, n=n, command_sink=command_sinks,
-            voltage_limit=self._voltage_limit, output_gain=output_gain,
+        self._saturation = _finish_vendor(
+            builder, core=core, mux=mux, n=n, command_sink=command_sinks, voltage_limit=self._voltage_limit,
+            output_gain=output_gain,
         )
         self._core = core
         builder.BuildInto(self)
@@ -640,27 +565,8 @@ class PIDPositionVendor(_Vendor):
 
     @property
     def K_D(self):
-        """Copy of the derivative gains given to the constructor (a
-        context's: :meth:`gains`)."""
+        """Copy of the derivative gains."""
         return self._K_D.copy()
-
-    gain_names = ("K_D", "K_P", "K_I")
-
-    def _law_matrix(self, *, K_D, K_P, K_I):
-        """W of eq. (42) on [q - r; dc; q'; u; S] (no dc in "zero" mode),
-        r' = g dc: the gains (rows of u) and the integral's step h (q - r)
-        (rows of S)."""
-        n, h = self._n, self._period
-        KD, KP, KI, Z = np.diag(K_D), np.diag(K_P), np.diag(K_I), np.zeros((n, n))
-        top = [-KP, -KD, Z, -KI] if self._g is None else [-KP, self._g * KD, -KD, Z, -KI]
-        return np.vstack([np.hstack(top), np.hstack([h * np.eye(n)] + [Z] * (len(top) - 1))])
-
-    def gains(self, context):
-        """{K_D, K_P, K_I} in ``context`` (this diagram's or a root context)."""
-        W, n = self._gain_matrix(context), self._n
-        kd = n if self._g is None else 2 * n
-        return {"K_D": -W[:n, kd:kd + n].diagonal().copy(), "K_P": -W[:n, :n].diagonal().copy(),
-                "K_I": -W[:n, -n:].diagonal().copy()}
 
     # -- state access --------------------------------------------------------
     def set_initial_command_position(self, context, q0, holding_voltage=None):
@@ -686,7 +592,7 @@ class PIDPositionVendor(_Vendor):
         u0 = np.zeros(n) if holding_voltage is None else finite_vector("holding_voltage", holding_voltage, n)
         ctx = _own_context(self, context)
         self.GetMutableSubsystemContext(self._core, ctx).SetDiscreteState(
-            np.concatenate([u0, -u0 / self.gains(ctx)["K_I"]]))
+            np.concatenate([u0, -u0 / self._K_I]))
         if self._interpolator is not None:
             self.GetMutableSubsystemContext(self._interpolator, ctx).SetDiscreteState(q0)
         fill_delays(self, ctx, (self._command_delay, self._previous_command, self._interp_delay), q0)

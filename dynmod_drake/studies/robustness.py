@@ -79,9 +79,7 @@ def _scenario_of(name, gains, jitter, seed, duration):
 def _role(name, gains, jitter, seed, duration):
     """One run of a pair (a task): the numbers the row needs."""
     from ..harness.runner import run
-    # the pairs of one run name and jitter level differ in the hidden gains and the seed only: one
-    # diagram per worker process, a context per pair
-    r = run(_scenario_of(name, gains, jitter, seed, duration), reuse=True)
+    r = run(_scenario_of(name, gains, jitter, seed, duration))
     return {"rms": r.metrics["rms_error_after_first_period"],      # t > 2 pi, None if diverged
             "late": late_rms(r), "diverged": r.metrics["diverged"]}
 
