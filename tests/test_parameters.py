@@ -122,3 +122,16 @@ def test_what_a_context_takes_and_what_is_structure():
     assert runner.structure_key(scenario(scale={"robot.vendor.K_I": 2.0})) != key   # the vendor's matrices
     assert runner.structure_key(scenario(scale={"gains.w_I0": 2.0})) != key       # an initial estimate: the state
     assert runner.parameter_fields(scenario("joint_direct_kinematic")) == ["schedule.jitter_seed"]
+
+
+def test_the_nested_controller_takes_the_gains_of_a_context_too():
+    scn, other = scenario(), scenario(scale={"gains.Lambda": 0.5, "gains.Gamma_d": 3.0})
+    built = build(scn, nested=True)
+    sims = [runner.make_simulator(s, built, initialize=False, parameters=True) for s in (scn, other)]
+    dyn = built.controller.dynamic_loop
+    gains = [dyn.gains(dyn.GetMyContextFromRoot(sim.get_context())) for sim in sims]
+    np.testing.assert_array_equal(gains[1]["Lambda"], 0.5 * gains[0]["Lambda"])
+    np.testing.assert_array_equal(gains[1]["Gamma_d"], 3.0 * gains[0]["Gamma_d"])
+    with pytest.raises(ValueError, match="structure"):
+        built.controller.set_gains(sims[0].get_mutable_context(),
+                                   scenario(scale={"gains.w_I0": 2.0}).gains)

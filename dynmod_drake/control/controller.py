@@ -115,7 +115,8 @@ class OuterLoop:
     OuterLoopController, and ``builder``, ``prefix``. The attributes of
     OuterLoopController (``dynamic_loop``, ``regressor``, ``kinematics``,
     ``schedule``, ``n``, ``sampled_data_index``, ``log_splitters``) and its
-    seed setters are here too; ``systems`` lists what was added.
+    seed and gain setters (``set_gains``: the dynamic loop's gains in a
+    context) are here too; ``systems`` lists what was added.
     """
 
     def __init__(self, *, controller, model, desired, gains=None, law=None, schedule=None, diagnostics=None,
@@ -554,6 +555,11 @@ class OuterLoopController(Diagram):
     def log_outputs(self):
         """The names of the output ports a run records (all but ``command``)."""
         return self._parts.log_outputs()
+
+    def set_gains(self, context, gains):
+        """Use the dynamic loop's gains of the ``config.Gains`` ``gains`` in
+        the root context ``context`` (:meth:`OuterLoop.set_gains`)."""
+        self._parts.set_gains(context, gains)
 
     def set_missed_seed(self, context, seed):
         """Use missed-tick seed ``seed`` in the root context ``context`` for

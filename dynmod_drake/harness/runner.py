@@ -125,6 +125,11 @@ def built_for(scn):
     return built
 
 
+def clear_built():
+    """Forget the built diagrams :func:`built_for` keeps."""
+    _built.clear()
+
+
 def set_parameters(scn, built, context):
     """Give the root ``context`` of ``built`` (a diagram of ``scn``'s
     structure) ``scn``'s :func:`parameter_fields`: the jitter seed and the

@@ -39,6 +39,13 @@ the report gets a "Maps" section (:func:`dynmod_drake.app.report.write_maps_sect
 ``quick`` shrinks every map to a coarse grid and 10 simulated seconds (all
 three together take about 25 s on two idle cores, 40 cells).
 
+Each worker builds one diagram per structure (``harness.runner.built_for``:
+the cells that differ only in the dynamic loop's gains, the outer_rate map's
+gain scales at one period and law, share it, each with a context of its own;
+the vendor's gains are structure, so every vendor_uncertainty and
+inner_bandwidth cell builds its own; docs/drake_notes.md, "Gains in the
+Context").
+
 ``dynmod map speedup`` (:func:`measure_speedup`) runs one small sweep on a
 LocalCluster of 1 and of 2 workers in the same invocation and writes
 ``DIR/maps/speedup.json``.
