@@ -1,0 +1,137 @@
+"""The dynamic loop's gains as a numeric parameter of the Context and the
+jitter seed per context: one diagram, a context per study cell."""
+import numpy as np
+import pytest
+from conftest import started_context
+
+from dynmod_drake.control.regressors import DynamicRegressor
+from dynmod_drake.control.dynamic import DynamicLoop, GainConditionWarning
+from dynmod_drake.harness import runner
+from dynmod_drake.harness.recipes import build
+from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
+from dynmod_drake.studies.sweep import apply_overrides
+
+
+
+def tick(system, context):
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+
+
+def test_the_dynamic_loops_gains_in_a_context_follow_the_hand_written_laws(arm3, rng):
+    """Two contexts of one block, the second with other Lambda, Gamma_d,
+    Lambda_I: each tick is eqs. (25), (16), (17) with that context's gains."""
+    Y = DynamicRegressor(arm3)
+    p = Y.num_params
+    loop = DynamicLoop(regressor=Y, period=0.02, Lambda=[0.5, 0.4, 0.3], Gamma_d=0.5, Lambda_I=[100.0, 90.0, 80.0],
+                       w0=[0.01, 0.02, 0.03], a_d0=np.linspace(-1, 1, p))
+    q0 = np.array([0.1, 0.2, 0.3])
+    contexts = [started_context(loop, q0), started_context(loop, q0)]
+    other = dict(Lambda=np.array([2.0, 0.1, 0.7]), Gamma_d=np.linspace(0.2, 3.0, p), Lambda_I=np.array([5.0, 50.0, 500.0]))
+    loop.set_gains(contexts[1], **other)
+    gains = [dict(Lambda=np.array([0.5, 0.4, 0.3]), Gamma_d=np.full(p, 0.5), Lambda_I=np.array([100.0, 90.0, 80.0])),
+             other]
+    np.testing.assert_array_equal(loop.gains(contexts[0])["Lambda"], gains[0]["Lambda"])
+    np.testing.assert_array_equal(loop.gains(contexts[1])["Gamma_d"], np.diag(other["Gamma_d"]))
+    inputs = rng.normal(size=(2, 4, 3))
+    for ctx, g in zip(contexts, gains):
+        q_r = q_c = q0
+        w, a, wI = np.array([0.01, 0.02, 0.03]), np.linspace(-1, 1, p), np.ones(3)
+        for q, v, qrd, qrdd in inputs:
+            for port, value in (("state", np.r_[q, v]), ("q_r_dot", qrd), ("q_r_ddot", qrdd)):
+                loop.GetInputPort(port).FixValue(ctx, value)
+            tick(loop, ctx)
+            Yd, s = Y(q, v, qrd, qrdd), v - qrd
+            tau = Yd @ a
+            q_c_dot = qrd + wI * (q_r - q_c) + w * tau
+            q_r, q_c, w, a, wI = (q_r + 0.02 * qrd, q_c + 0.02 * q_c_dot, w - 0.02 * g["Lambda"] * tau * s,
+                                  a - 0.02 * g["Gamma_d"] * (Yd.T @ s),
+                                  np.maximum(wI + 0.02 * g["Lambda_I"] * (q_c - q_r) * s, 1e-3))
+        for name, value in (("w_hat", w), ("a_d_hat", a), ("w_I_hat", wI)):
+            np.testing.assert_allclose(loop.GetOutputPort(name).Eval(ctx), value, rtol=1e-12, atol=1e-14)
+    assert not np.allclose(loop.GetOutputPort("w_I_hat").Eval(contexts[0]),
+                           loop.GetOutputPort("w_I_hat").Eval(contexts[1]))
+    with pytest.raises(ValueError, match="PID position form"):
+        loop.set_gains(contexts[0], K_c=1.0)
+    with pytest.raises(ValueError, match="unknown dynamic-loop gains"):
+        loop.set_gains(contexts[0], Gamma=1.0)
+
+
+def test_k_c_in_a_context_moves_q_r_as_eq_45_predicts(arm3, rng):
+    """Over a PID position vendor: K_c set in a context gives
+    q_r(T) = q_r(0) + T (q_r*' + K_c (q - q_r(0))) (eq. (45)); the default
+    context keeps the constructor's K_c; a K_c below condition (58) is warned."""
+    Y = DynamicRegressor(arm3)
+    loop = DynamicLoop(regressor=Y, period=0.02, Lambda=0.5, Gamma_d=0.5, Lambda_I=100.0, vendor="pid_position",
+                       K_c=[0.8, 0.9, 1.0], Lambda_P=100.0)
+    q0 = np.array([0.1, -0.2, 0.3])
+    q, v, qrd, qrdd = rng.normal(size=(4, 3))
+    for K_c in (None, np.array([2.0, 3.5, 5.0])):
+        ctx = started_context(loop, q0)
+        if K_c is not None:
+            loop.set_gains(ctx, K_c=K_c)
+        for port, value in (("state", np.r_[q, v]), ("q_r_dot", qrd), ("q_r_ddot", qrdd)):
+            loop.GetInputPort(port).FixValue(ctx, value)
+        tick(loop, ctx)
+        k = np.array([0.8, 0.9, 1.0]) if K_c is None else K_c
+        np.testing.assert_allclose(loop.GetOutputPort("q_r").Eval(ctx), q0 + 0.02 * (qrd + k * (q - q0)), rtol=1e-13)
+    with pytest.warns(GainConditionWarning, match=r"condition \(58\)"):
+        loop.set_gains(started_context(loop, q0), K_c=0.01)
+
+
+def scenario(name="joint_direct", **changes):
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))[name]
+    return apply_overrides(scn, dict({"duration": 1.0}, **changes.get("set", {})), changes.get("scale"))
+
+
+def test_one_diagram_two_contexts_give_the_runs_of_two_diagrams():
+    """Two cells that differ in the dynamic loop's Lambda, Gamma_d,
+    Lambda_I and the jitter seed: one built diagram, two contexts advanced
+    in turn, give the logs of two separately built runs bit for bit."""
+    jittered = {"schedule.jitter": 0.2}
+    cells = [scenario(set=jittered),
+             scenario(set=dict(jittered, **{"schedule.jitter_seed": 7}),
+                      scale={"gains.Lambda": [1.5, 0.4, 0.9], "gains.Gamma_d": 2.0, "gains.Lambda_I": 0.3})]
+    assert runner.structure_key(cells[0]) == runner.structure_key(cells[1])
+    built = runner.built_for(cells[0])
+    assert runner.built_for(cells[1]) is built
+    shared = [runner.make_simulator(scn, built, parameters=True) for scn in cells]
+    separate = [(b, runner.make_simulator(scn, b)) for scn, b in ((scn, build(scn)) for scn in cells)]
+    for t in (0.3, 0.7, 1.0):      # the two contexts of one diagram advanced in turn
+        for sim in shared + [sim for _, sim in separate]:
+            runner.simulate(sim, built, t)
+    logs = [runner.collect_logs(built, sim) for sim in shared]
+    for log, (b, sim) in zip(logs, separate):
+        own = runner.collect_logs(b, sim)
+        assert sorted(log) == sorted(own)
+        for name in log:
+            np.testing.assert_array_equal(log[name], own[name])
+    assert not np.array_equal(logs[0]["state"], logs[1]["state"])
+    fresh, again = runner.run(cells[1]), runner.run(cells[1], reuse=True)
+    assert {k: v for k, v in again.metrics.items() if "wall" not in k} == \
+        {k: v for k, v in fresh.metrics.items() if "wall" not in k}
+    for name in fresh.log:
+        np.testing.assert_array_equal(again.log[name], fresh.log[name])
+
+
+def test_what_a_context_takes_and_what_is_structure():
+    base = scenario()
+    key = runner.structure_key(base)
+    assert runner.structure_key(scenario(scale={"gains.Lambda_I": 3.0, "gains.Lambda": 0.2},
+                                         set={"schedule.jitter_seed": 4})) == key
+    assert runner.structure_key(scenario(set={"schedule.period": 0.01})) != key
+    assert runner.structure_key(scenario(scale={"robot.vendor.K_I": 2.0})) != key   # the vendor's matrices
+    assert runner.structure_key(scenario(scale={"gains.w_I0": 2.0})) != key       # an initial estimate: the state
+    assert runner.parameter_fields(scenario("joint_direct_kinematic")) == ["schedule.jitter_seed"]
+
+
+def test_the_nested_controller_takes_the_gains_of_a_context_too():
+    scn, other = scenario(), scenario(scale={"gains.Lambda": 0.5, "gains.Gamma_d": 3.0})
+    built = build(scn, nested=True)
+    sims = [runner.make_simulator(s, built, initialize=False, parameters=True) for s in (scn, other)]
+    dyn = built.controller.dynamic_loop
+    gains = [dyn.gains(dyn.GetMyContextFromRoot(sim.get_context())) for sim in sims]
+    np.testing.assert_array_equal(gains[1]["Lambda"], 0.5 * gains[0]["Lambda"])
+    np.testing.assert_array_equal(gains[1]["Gamma_d"], 3.0 * gains[0]["Gamma_d"])
+    with pytest.raises(ValueError, match="structure"):
+        built.controller.set_gains(sims[0].get_mutable_context(),
+                                   scenario(scale={"gains.w_I0": 2.0}).gains)
