@@ -135,3 +135,23 @@ def test_the_nested_controller_takes_the_gains_of_a_context_too():
     with pytest.raises(ValueError, match="structure"):
         built.controller.set_gains(sims[0].get_mutable_context(),
                                    scenario(scale={"gains.w_I0": 2.0}).gains)
+
+
+def test_the_lyapunov_function_of_a_shared_diagram_takes_its_contexts_gains():
+    """V* along a run on a diagram built for other gains, with the gains of
+    the run's context, is V* of the run on its own diagram."""
+    from dynmod_drake.harness.lyapunov import V_star
+    scn, other = scenario(), scenario(scale={"gains.Lambda": 0.5, "gains.Gamma_d": 3.0, "gains.Lambda_I": 2.0})
+    shared, own = build(scn), build(other)
+    V, logs = [], []
+    for built, parameters in ((shared, True), (own, False)):
+        sim = runner.make_simulator(other, built, parameters=parameters)
+        runner.simulate(sim, built, 1.0)
+        dyn = built.dynamic_loop
+        gains = dyn.gains(dyn.GetMyContextFromRoot(sim.get_context()))
+        logs.append(runner.collect_logs(built, sim))
+        V.append(V_star(logs[-1], built, alpha_bar=other.gains.alpha_bar, trajectory=other.desired, gains=gains))
+    np.testing.assert_array_equal(V[0], V[1])
+    log = logs[0]                 # without the context's gains: the block's own, the wrong ones here
+    assert not np.array_equal(V_star(log, own, alpha_bar=other.gains.alpha_bar, trajectory=other.desired),
+                              V_star(log, shared, alpha_bar=other.gains.alpha_bar, trajectory=other.desired))

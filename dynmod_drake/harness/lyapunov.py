@@ -16,20 +16,24 @@ def _truth(built):
     return K * K_P, K * K_I, K_I / K_P           # K*, K K_I, w_I = K_P^-1 K_I
 
 
-def dynamic_terms(log, built, s):
+def dynamic_terms(log, built, s, gains=None):
     """The dynamic-loop part shared by the proofs (V* of Thm 2, eq. before (35)):
 
     1/2 s^T M(q) s + 1/2 (q - q_r)^T K K_I (q - q_r) + 1/2 Dw^T Lambda^-1 K* Dw
     + 1/2 Da^T Gamma_d^-1 Da + 1/2 Dw_I^T Lambda_I^-1 K* Dw_I
 
     with int s + delta_0 = q - q_r, Dw = w_hat - 1/k*, Da = a_d_hat - a_d,
-    Dw_I = w_I_hat - K_P^-1 K_I; ``s`` has one row per logged tick."""
+    Dw_I = w_I_hat - K_P^-1 K_I; ``s`` has one row per logged tick. ``gains``:
+    the run's Lambda, Gamma_d, Lambda_I (``DynamicLoop.gains`` of its
+    context); default the block's own, those of a context it made."""
     k_star, KK_I, w_I_true = _truth(built)
     dyn, reg = built.dynamic_loop, built.controller.regressor
     plant = built.robot.plant()
     ctx = plant.CreateDefaultContext()
     n = dyn.n
-    Gamma_inv = np.linalg.inv(dyn._Gamma_d)
+    gains = dyn.gains(dyn.CreateDefaultContext()) if gains is None else gains
+    Lambda, Lambda_I = gains["Lambda"], gains["Lambda_I"]
+    Gamma_inv = np.linalg.inv(gains["Gamma_d"])
     out = np.empty(len(log["t"]))
     for k in range(len(out)):
         q = log["state"][k, :n]
@@ -44,8 +48,8 @@ def dynamic_terms(log, built, s):
         dwI = log["w_I_hat"][k] - w_I_true
         with np.errstate(over="ignore", invalid="ignore"):     # a diverged run gives inf
             out[k] = 0.5 * (s[k] @ M @ s[k] + e_int @ (KK_I * e_int)
-                            + dw @ (k_star / dyn._Lambda * dw) + da @ Gamma_inv @ da
-                            + dwI @ (k_star / dyn._Lambda_I * dwI))
+                            + dw @ (k_star / Lambda * dw) + da @ Gamma_inv @ da
+                            + dwI @ (k_star / Lambda_I * dwI))
     return out
 
 
@@ -79,18 +83,19 @@ def joint_s(log, n, *, alpha_bar, trajectory):
     return s
 
 
-def V_star(log, built, *, alpha_bar, trajectory):
-    """V* of the proof of Thm 2 in the joint-space form of Sec. IV-A."""
+def V_star(log, built, *, alpha_bar, trajectory, gains=None):
+    """V* of the proof of Thm 2 in the joint-space form of Sec. IV-A
+    (``gains``: :func:`dynamic_terms`)."""
     return dynamic_terms(log, built, joint_s(log, built.controller.n, alpha_bar=alpha_bar,
-                                             trajectory=trajectory))
+                                             trajectory=trajectory), gains)
 
 
-def V_theorem1(log, built, *, K1, K2, alpha, Gamma_k):
+def V_theorem1(log, built, *, K1, K2, alpha, Gamma_k, gains=None):
     """V of the proof of Thm 1 (filter-based regulation):
 
     alpha (1/2 |Dx|^2 + 1/2 y^T K2 K1^-1 y + 1/2 Da_k^T Gamma_k^-1 Da_k) + dynamic terms
 
-    with s = q' + K2 y (eqs. (8), (9))."""
+    with s = q' + K2 y (eqs. (8), (9)); ``gains``: :func:`dynamic_terms`."""
     n = built.controller.n
     K1, K2, Gk = (np.broadcast_to(np.asarray(g, float), (m,)) for g, m in
                   ((K1, n), (K2, n), (Gamma_k, built.controller.kinematics.num_params)))
@@ -99,7 +104,7 @@ def V_theorem1(log, built, *, K1, K2, alpha, Gamma_k):
     dx = log["error"]
     da_k = log["a_k_hat"] - built.controller.kinematics.a_true
     kin = 0.5 * (np.sum(dx ** 2, 1) + np.sum(y * (K2 / K1) * y, 1) + np.sum(da_k ** 2 / Gk, 1))
-    return alpha * kin + dynamic_terms(log, built, s)
+    return alpha * kin + dynamic_terms(log, built, s, gains)
 
 
 def observer_s(log, built, *, gamma, trajectory):
