@@ -504,7 +504,7 @@ def cmd_run(args):
     from .plotting import plot_run
     from ..hardware.loop import StartRefused
     from ..hardware.session import compare_with_lockstep, prepare, run_session, write_metrics, write_outputs
-    from ..hardware.ur import ConnectionFailed
+    from ..hardware.ur import ConnectionFailed, outlive_the_driver
     from ..harness.recipes import ERROR_KIND
     from ..harness.scenarios import validate
     if args.robot == "ur" and not args.host:
@@ -536,6 +536,8 @@ def cmd_run(args):
     except (StartRefused, ConnectionFailed) as e:
         print(f"dynmod: {e}", file=sys.stderr)
         return 1
+    if result.silent and args.robot == "ur":
+        outlive_the_driver()       # the outputs written where the wheel's threads cannot crash the writing
     final = out / name
 
     def fill(folder):
@@ -570,7 +572,8 @@ def cmd_run(args):
         code = 0 if result.reason == "completed" else 1
     if result.silent and args.robot == "ur":
         # the robot went silent: ur_rtde's interfaces were left connected (their disconnect and
-        # destructors can crash after the client's own reconnects, docs/hardware.md): end here
+        # destructors can crash after the client's own reconnects, docs/hardware.md): the child of
+        # outlive_the_driver ends here, without them
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

@@ -111,3 +111,37 @@ def disconnect(control, receive, *, silent=False):
                 interface.disconnect()
             except Exception:                      # noqa: BLE001
                 pass
+
+
+# The waiter a command becomes after the robot went silent (outlive_the_driver): the child's exit status
+_WAIT_FOR = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+             "_, status = os.waitpid(int(sys.argv[1]), 0); code = os.waitstatus_to_exitcode(status); "
+             "sys.exit(code if code >= 0 else 128 - code)")
+
+
+def outlive_the_driver():
+    """For a command whose robot went silent (its interfaces abandoned, see
+    :func:`disconnect`): ur_rtde 1.6.5's threads keep reconnecting, and once
+    the robot answers again they can crash the process (SIGSEGV) at any
+    moment, the outputs half written. Fork: the child (the calling thread
+    alone, none of the wheel's threads) returns and carries on, and ends
+    with ``os._exit``; this process becomes (exec, which ends the wheel's
+    threads at once) a waiter that exits with the child's status, so the
+    command's exit code is the child's. Only for a command's own process
+    (``dynmod run``), never in a library caller's; where there is no fork
+    (not POSIX) it returns and nothing changes."""
+    import os
+    import sys
+    if not hasattr(os, "fork"):
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:
+        return
+    try:
+        os.execv(sys.executable, [sys.executable, "-I", "-S", "-c", _WAIT_FOR, str(pid)])
+    except OSError:
+        _, status = os.waitpid(pid, 0)
+        code = os.waitstatus_to_exitcode(status)
+        os._exit(code if code >= 0 else 128 - code)
