@@ -148,24 +148,6 @@ def loopback_ur_ports():
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def pytest_configure(config):
-    """With an empty numba cache (a fresh clone), compile the kernels once,
-    before the test workers start (tests/warm_compile.py): each worker, and
-    each command a test starts, would otherwise compile them again, several
-    at once on the same cores."""
-    if os.environ.get("PYTEST_XDIST_WORKER") or os.environ.get("NUMBA_CACHE_DIR") \
-            or config.getoption("collectonly", False):
-        return
-    import subprocess
-    import sys
-    from pathlib import Path
-    cache = Path(dynamic.__file__).parent / "__pycache__"
-    if any(cache.glob("dynamic._update-*.nbi")):
-        return
-    subprocess.run([sys.executable, str(Path(__file__).parent / "warm_compile.py"), "0", "1"], timeout=900,
-                   check=False)
-
-
 # The files whose simulations take longest (measured with --durations), first: with
 # --no-loadscope-reorder pytest-xdist hands the files to its workers in the collection's order,
 # so the long ones start at once and the short ones fill in; the workers end together. Only the

@@ -41,7 +41,7 @@ def test_console_script_exit_code(tmp_path):
 @pytest.mark.slow
 def test_reproduce_writes_the_contract_outputs(tmp_path):
     out = tmp_path / "res"
-    assert main(["reproduce", "joint_direct", "--out", str(out), "--jobs", "2",
+    assert main(["reproduce", "joint_direct", "--out", str(out), "--jobs", "1",
                  "--duration", "1.0"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     runs = ["joint_direct", "joint_direct_kinematic", "joint_direct_paper_gains", "joint_direct_fast",

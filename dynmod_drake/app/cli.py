@@ -38,7 +38,7 @@ import numpy as np
 
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import config_hash, default_runs, experiment_files, load_scenario, variants
+from ..harness.scenarios import config_hash, default_runs, experiment_files, load_scenario, scenario_runs
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
                       replace_run_folder, run_hash, run_state, writable_file)
@@ -68,7 +68,7 @@ def _resolve(names):
     valid, loaded = {}, {}
     for exp, path in files.items():
         scn = loaded[path] = load_scenario(path)
-        names_here = [(run_name, run_name) for run_name in variants(scn)] + list(scn.aliases.items())
+        names_here = [(run_name, run_name) for run_name in scenario_runs(path)] + list(scn.aliases.items())
         for name, run_name in names_here:
             if name in valid:
                 raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
@@ -93,8 +93,9 @@ def _resolve(names):
     resolved = []
     for path, (whole, named) in plan.items():
         if whole and named:
-            defaults = default_runs(loaded[path])
-            named = defaults + [r for r in variants(loaded[path]) if r in named and r not in defaults]
+            made = scenario_runs(path)
+            defaults = default_runs(loaded[path], made)
+            named = defaults + [r for r in made if r in named and r not in defaults]
         resolved.append((path, named if named else None))
     return resolved
 
@@ -107,7 +108,7 @@ def _run_one(path, run_name, out, duration, expected_hash=None, live=False):
     Meshcat during the run (``--meshcat``)."""
     from .plotting import plot_run
     from ..harness.runner import run
-    scn = variants(load_scenario(path))[run_name]
+    scn = scenario_runs(path)[run_name]
     if duration is not None:
         scn.duration = duration
     digest = config_hash(scn)
@@ -154,8 +155,8 @@ def _run_line(result):
     return line
 
 
-def _run_task(path, scn, run_name, out, duration, live=False):
-    run = variants(scn)[run_name]
+def _run_task(path, run, run_name, out, duration, live=False):
+    """The task of one run (``run``: the run's scenario, changed here)."""
     if duration is not None:
         run.duration = duration
     return Task(run_name, _run_one, (str(path), run_name, str(out), duration, config_hash(run), live),
@@ -249,10 +250,11 @@ def cmd_list(_args):
           "the robust law) and the UR10 robustness pairs; 'by name only': diagnostics and long "
           "characterizations, run with dynmod reproduce RUN_NAME.")
     for name, path in experiment_files().items():
-        scn = load_scenario(path)
+        scn, runs = load_scenario(path), scenario_runs(path)
+        defaults = default_runs(scn, runs)
         print(f"{name:24s} {scn.figures:14s} {scn.description}")
-        print(f"{'':24s} runs: " + ", ".join(default_runs(scn)))
-        named_only = [r for r in variants(scn) if r not in default_runs(scn)]
+        print(f"{'':24s} runs: " + ", ".join(defaults))
+        named_only = [r for r in runs if r not in defaults]
         if named_only:
             print(f"{'':24s} by name only: " + ", ".join(named_only))
         if scn.aliases:
@@ -291,9 +293,9 @@ def cmd_reproduce(args):
     out = claim(args.out, files=REPORT_FILES, folders=(robustness.RUNS_FOLDER,))
     tasks, experiments = [], []
     for path, runs in plan:
-        scn = load_scenario(path)
-        tasks += [_run_task(path, scn, run_name, out, args.duration, live=args.meshcat)
-                  for run_name in runs or default_runs(scn)]
+        scn, made = load_scenario(path), scenario_runs(path)
+        tasks += [_run_task(path, made[run_name], run_name, out, args.duration, live=args.meshcat)
+                  for run_name in runs or default_runs(scn, made)]
         experiments.append((path, scn))
     _check_names(out, experiments, tasks)
     check_reuse(out, tasks, args.force)
@@ -332,7 +334,7 @@ def cmd_reproduce(args):
     metrics = {}
     by_name = {r.name: r for r in results}
     for path, scn in experiments:
-        runs = [by_name[n] for n in variants(scn) if n in by_name]
+        runs = [by_name[n] for n in scenario_runs(path) if n in by_name]
         if len(runs) > 1:
             (out / scn.name).mkdir(parents=True, exist_ok=True)   # absent when only variants ran
             metrics.setdefault("_comparisons", {})[scn.name] = plot_comparison(
@@ -374,12 +376,14 @@ def _read_metrics(out):
 
 def _finish(failed, start_time, in_plant_units=False):
     """Print the total wall time (and the failures), with ``in_plant_units``
-    also in plant units measured now (``bench.plant_unit``); the exit code."""
+    also in plant units measured now (``bench.plant_unit``: the median of
+    three for a command of a minute or more, one for a shorter one, whose
+    measuring would otherwise cost a large part of it); the exit code."""
     wall = time.perf_counter() - start_time
     units = ""
     if in_plant_units:
         from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
-        unit = plant_unit()
+        unit = plant_unit(3 if wall >= 60.0 else 1)
         units = (f" = {wall / unit:.0f} plant units ({PLANT_UNIT_SECONDS:g} s of the bare 3-DOF plant, "
                  f"RK3 at 0.5 ms, no controller: {unit:.3f} s now)")
     print(f"total wall time {wall:.1f} s{units}"
@@ -491,7 +495,7 @@ def _scenario_run(args):
     """(path, name, scenario) of ``args.scenario`` and ``args.name`` (default: the file's main run)."""
     path = Path(args.scenario)
     scn = load_scenario(path)
-    runs, name = variants(scn), args.name or scn.name
+    runs, name = scenario_runs(path), args.name or scn.name
     if name not in runs:
         raise UsageError(f"unknown run {name!r} of {path.name}; valid: {', '.join(sorted(runs))}")
     return path, name, runs[name]

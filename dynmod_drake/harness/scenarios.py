@@ -506,6 +506,28 @@ def load_scenario(path):
     the file's stem if the file gives none). The file must be UTF-8 text of
     at most :data:`MAX_SCENARIO_BYTES`; each file is read and checked once
     per process (again if it changes) and every call returns a copy of its own."""
+    return copy.deepcopy(_loaded(path)[1])
+
+
+def scenario_runs(path):
+    """``variants(load_scenario(path))``: the runs of a scenario file, made
+    once per process and version of the file (as the file is read once),
+    every call a copy of its own."""
+    key, template = _loaded(path)
+    made = _RUNS.get(key)
+    if made is None or made[0] is not template:
+        if len(_RUNS) >= 64:
+            _RUNS.clear()
+        made = _RUNS[key] = (template, variants(copy.deepcopy(template)))
+    return copy.deepcopy(made[1])
+
+
+_RUNS = {}      # the file's key -> (the loaded scenario they were made of, its runs)
+
+
+def _loaded(path):
+    """(the file's key, the scenario as loaded and kept): load_scenario's
+    reading and checks, once per version of the file."""
     path = Path(path)
     try:
         info = path.stat()
@@ -538,7 +560,7 @@ def load_scenario(path):
         if len(_LOADED) >= 64:
             _LOADED.clear()
         _LOADED[key] = _from_document(text, data, str(path), path.stem, path.parent)
-    return copy.deepcopy(_LOADED[key][0])
+    return key, _LOADED[key][0]
 
 
 def _unchanged(path, mtime_ns, size):
@@ -583,11 +605,12 @@ def override(scn, changes, *, where="override"):
     return yaml_load_typed(schema=type(scn), data=yaml.safe_dump(changes), defaults=scn)
 
 
-def default_runs(scn):
+def default_runs(scn, runs=None):
     """The names of the runs ``dynmod reproduce NAME`` makes: every variant
-    but the extra runs marked ``on_demand`` (long characterizations)."""
+    (``runs``: ``variants(scn)`` if already made) but the extra runs marked
+    ``on_demand`` (long characterizations)."""
     on_demand = {f"{scn.name}_{key}" for key, extra in scn.extra_runs.items() if extra.on_demand}
-    return [name for name in variants(scn) if name not in on_demand]
+    return [name for name in (variants(scn) if runs is None else runs) if name not in on_demand]
 
 
 def variants(scn):

@@ -31,7 +31,7 @@ import numpy as np
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.files import csv_text, write_text
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, config_hash, load_scenario, variants
+from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, config_hash, scenario_runs
 
 EXPERIMENTS = ("joint_direct", "observer_tracking", "ur10_tracking")
 DURATIONS = {"joint_direct": 8.0, "observer_tracking": 6.0, "ur10_tracking": 12.0}
@@ -86,7 +86,7 @@ def setting(fields):
 
 def scenario(experiment, controller, fields, duration):
     """The run of one (experiment, controller, fault level)."""
-    runs = variants(load_scenario(EXPERIMENTS_DIR / f"{experiment}.yaml"))
+    runs = scenario_runs(EXPERIMENTS_DIR / f"{experiment}.yaml")
     scn = copy.deepcopy(runs[experiment + CONTROLLERS[controller]])
     scn.duration = duration
     fields = dict(fields)
@@ -120,7 +120,7 @@ def _run(experiment, controller, fields, duration):
 
 def _cases(experiments, durations):
     for experiment in experiments:
-        base = variants(load_scenario(EXPERIMENTS_DIR / f"{experiment}.yaml"))[experiment]
+        base = scenario_runs(EXPERIMENTS_DIR / f"{experiment}.yaml")[experiment]
         yield experiment, "none", 0, {}
         for fault, levels in fault_levels(base).items():
             for level, fields in enumerate(levels, start=1):

@@ -23,7 +23,7 @@ import numpy as np
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.files import csv_text, write_text
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, config_hash, load_scenario, variants
+from ..harness.scenarios import EXPERIMENTS_DIR, config_hash, scenario_runs
 
 SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
 JITTERS = (0.0, 0.1, 0.2)
@@ -53,7 +53,7 @@ def gain_sets(count=5, seed=2024):
 
 
 def _scenario(name, kd, kp, ki, jitter, seed):
-    scn = variants(load_scenario(SCENARIO))[name]
+    scn = scenario_runs(SCENARIO)[name]
     v = scn.robot.vendor
     v.K_D, v.K_P, v.K_I = ([g * kd for g in v.K_D], [g * kp for g in v.K_P], [g * ki for g in v.K_I])
     scn.schedule.jitter, scn.schedule.jitter_seed = jitter, seed
