@@ -10,7 +10,8 @@ One thread, one loop: at each cycle it publishes the state of that cycle to
 the RTDE clients whose recipe is due, runs one pass of the emulated control
 script on the input registers received so far (a command sent during a
 cycle acts from the next, as on a controller), advances the arm one period,
-and serves the sockets until the next cycle. The arm rests where it starts
+computes the costly values of the state it leaves (published at the next
+cycle's start), and serves the sockets until the next cycle. The arm rests where it starts
 (held, not simulated) until the control script's first speedJ or servoJ
 (it is released one cycle before that command is read); from then on it runs
 until the server stops. What it emulates and what not: docs/hardware.md."""
@@ -50,6 +51,8 @@ CONSTANTS = {
     **{f"output_bit_register_{i}": False for i in range(64, 128)},
 }
 GRAVITY = np.array([0.0, 0.0, 9.81])
+# The values a cycle computes for the next one's publish (URSim._prepare): the costly ones
+PREPARED = ("_actual", "_target", "_torque")
 STALL = 0.25        # s: a cycle later than this drops the missed cycles instead of catching up
 
 
@@ -242,7 +245,7 @@ class URSim:
         self._target_q = _six(self.arm.q_full)
         self._target_qd = np.zeros(6)
         self._target_qdd = np.zeros(6)
-        self._k, self._cache = 0, {}
+        self._k, self._cache, self._prepared = 0, {}, {}
         self._computers = self._make_computers()
 
     # -- sockets ---------------------------------------------------------------------------
@@ -377,7 +380,7 @@ class URSim:
             self.close()
 
     def _cycle(self, k, now, publish=True):
-        self._k, self._cache = k, {}
+        self._k, self._cache = k, self._prepared
         for client in [c for c in self._connections if isinstance(c, _RTDEClient) and c.started and publish]:
             if client.pending:
                 continue                      # it has not read the last one: send the latest later
@@ -405,10 +408,22 @@ class URSim:
             self.log(f"arm at {event[0] * self.period:.3f} s: {event[1]}"
                      + "".join(f" ({x:.4f})" if isinstance(x, float) else f" ({x})" for x in event[2:]))
         self._events_logged = len(self.arm.events)
+        self._prepare()
         if self._reported is not self.script and self.script is not None and not self.script.playing:
             self._reported = self.script
             self.log("the control script ended; it processed " + (", ".join(
                 f"{command_name(c)} in {n} cycles" for c, n in sorted(self.script.processed.items())) or "nothing"))
+
+    def _prepare(self):
+        """The costly values of the state this cycle leaves (the kinematics,
+        the torques: PREPARED), those the clients asked for in this cycle,
+        computed now for the next cycle's publish (the state does not change
+        until its arm step), so that the publish at its start is prompt."""
+        asked = [name for name in PREPARED if name in self._cache]
+        self._cache = {}
+        for name in asked:
+            self._value(name)
+        self._prepared = self._cache
 
     def _advance_targets(self, q_before):
         """The controller's target joint positions, velocities and accelerations."""
