@@ -29,7 +29,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, Syste
 from .baselines import KinematicCommand
 from .composite import Composite
 from .config import DiagnosticsConfig, Gains, LawConfig, ScheduleConfig
-from .dynamic import DiagnosticDynamicLoop, DynamicLoop
+from .dynamic import OUTER_GAINS, PID_GAINS, DiagnosticDynamicLoop, DynamicLoop
 from .references import AdaptiveJacobian, FilterReference, KnownKinematics, ObserverReference
 from .kinematics import Arm3Kinematics
 from ..models import PlantKinematics, RobotModel, load_plant
@@ -402,11 +402,10 @@ class OuterLoop:
         from the ones it was built with."""
         if self.dynamic_loop is None:
             raise ValueError("this controller has no dynamic loop (the kinematic controller) and no gains to set")
-        names = ("Lambda", "Gamma_d", "Lambda_I") + (("K_c", "Lambda_P") if self._pid else ())
+        names = OUTER_GAINS + (PID_GAINS if self._pid else ())
         built, gains = self._gains, check_gains("gains", gains, self.n)
-        fixed = [f.name for f in dataclasses.fields(gains)
-                 if f.name not in names + (() if self._pid else ("K_c", "Lambda_P"))
-                 and getattr(gains, f.name) != getattr(built, f.name)]
+        fixed = [f.name for f in dataclasses.fields(gains)       # (PID_GAINS unused over a PI vendor)
+                 if f.name not in OUTER_GAINS + PID_GAINS and getattr(gains, f.name) != getattr(built, f.name)]
         if fixed:
             raise ValueError(f"gains {fixed} are the controller's structure (build it with them); "
                              f"a context takes {list(names)}")

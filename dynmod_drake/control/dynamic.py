@@ -74,6 +74,9 @@ DIAGNOSTIC_PARTS = (("theta_bar", "n+p"),)
 #: DynamicLoop: these rows, then Gamma_d)
 K_C, LAMBDA, LAMBDA_I, LAMBDA_P = range(4)
 GAIN_ROWS = ("K_c", "Lambda", "Lambda_I", "Lambda_P")
+#: the fields of ``config.Gains`` a context takes (:meth:`DynamicLoop.set_gains`): OUTER_GAINS, and
+#: over a PID position vendor PID_GAINS too; the others are the controller's structure
+OUTER_GAINS, PID_GAINS = ("Lambda", "Gamma_d", "Lambda_I"), ("K_c", "Lambda_P")
 #: the tick's scalar constants, one numba record: adding an option is a field here and the line
 #: of :meth:`DynamicLoop._constants_record` that sets it
 CONSTANTS = np.dtype([

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from ..control.dynamic import GainConditionWarning
+from ..control.dynamic import OUTER_GAINS, PID_GAINS, GainConditionWarning
 from ..validation import DivergedError
 from ..models import velocity_units
 from .metrics import compute_metrics, limit_metrics, saturation_metrics
@@ -59,8 +59,6 @@ def set_initial_state(scn, built, context):
     built.robot.set_initial_state(robot_context, scn.q0, holding=scn.robot.start_holding)
 
 
-#: the gains of the dynamic loop a built diagram takes per Context (and over a PID position vendor PID_GAINS)
-OUTER_GAINS, PID_GAINS = ("Lambda", "Gamma_d", "Lambda_I"), ("K_c", "Lambda_P")
 BUILT_CACHE_SIZE = 16      # the built diagrams a process keeps (built_for)
 _built = {}                # structure_key -> (Built, the warnings its building raised)
 
