@@ -57,6 +57,7 @@ def names(calls):
     return [c[1] for c in calls if c[1] != "server timing"]
 
 
+@pytest.mark.slow                     # seconds of real time
 def test_rehearsal_matches_lockstep():
     """3 s of joint_direct in real time against the lockstep run of the same
     scenario. The rehearsal applies each command one robot period (2 ms) after
@@ -98,6 +99,7 @@ def test_joint_map_of_the_ur10():
     assert np.all(np.isfinite(joints.velocity_limit)) and np.all(joints.velocity_limit > 0)
 
 
+@pytest.mark.slow                     # seconds of real time
 def test_cli_run_sim_writes_log_metrics_figures_and_timing(tmp_path):
     import json
 

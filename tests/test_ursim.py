@@ -148,6 +148,7 @@ def processed(log_text, name):
 
 # -- the scenario through the real client, against the lockstep simulation ---------------------------
 
+@pytest.mark.slow                     # seconds of real time
 @pytest.mark.parametrize("path, version", [(VELOCITY, "5.11"), (VELOCITY, "3.15"), (POSITION, "5.11"),
                                            (POSITION, "3.15")])
 def test_real_client_tracks_like_lockstep(path, version):
@@ -215,6 +216,7 @@ def watchdog_trip(log_text):
 
 # -- faults on the wire --------------------------------------------------------------------------------------
 
+@pytest.mark.slow                     # seconds of real time
 def test_a_stalled_driver_is_stopped_by_the_watchdog():
     """The driver stalls 0.6 s at t = 0.5 s; the controller's watchdog (4 Hz)
     ends the control script 0.25 s after the last command arrived (checked
@@ -249,6 +251,7 @@ def _dynmod_run(path, out, duration):
                             preexec_fn=_die_with_parent)
 
 
+@pytest.mark.slow                     # seconds of real time
 def test_a_second_controller_is_refused_and_a_killed_one_is_stopped_by_the_watchdog(tmp_path):
     """``dynmod run`` drives the arm (a process of its own); a second
     ``dynmod run`` is refused (the controller answers IN_USE to its input
@@ -285,6 +288,7 @@ def test_a_second_controller_is_refused_and_a_killed_one_is_stopped_by_the_watch
     assert stopped and runtime == 1
 
 
+@pytest.mark.slow                     # seconds of real time
 def test_a_silent_robot_ends_the_run_without_waiting_for_it(tmp_path):
     """The controller process stops (SIGSTOP) for 3 s, longer than the
     client's 2.5 s deadline, under ``dynmod run`` (a process of its own). The
@@ -324,6 +328,7 @@ def test_a_silent_robot_ends_the_run_without_waiting_for_it(tmp_path):
     assert stopped
 
 
+@pytest.mark.slow                     # seconds of real time
 @pytest.mark.parametrize("option, cause", [("--protective-stop-at=0.6", "injected at 0.6 s"),
                                            ("--joint-speed-limit=0.2", "exceeds its speed limit 0.2")])
 def test_a_protective_stop_ends_the_run(option, cause):
