@@ -13,6 +13,11 @@ Two cases:
 import numpy as np
 
 
+# Y_k's dphi = [psi_1, psi_1 + psi_2, psi_1 + psi_2] and psi_0 at psi = e_0, e_1, e_2 (rows).
+_DPHI = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0]])
+_PSI0 = np.array([[1.0], [0.0], [0.0]])
+
+
 class Arm3Kinematics:
     """Kinematics of the 3-DOF arm with tool, linear in a_k = [l2, l3, lE].
 
@@ -53,8 +58,18 @@ class Arm3Kinematics:
         return None
 
     def jacobian(self, q, a_k, scratch=None):
-        """J(q; a_k), 3 x 3 (with a_k = a_k_hat this is J_hat)."""
-        return np.column_stack([self.Y_k(q, e) @ a_k for e in np.eye(3)])
+        """J(q; a_k), 3 x 3 (with a_k = a_k_hat this is J_hat): column j is
+        Y_k(q, e_j) a_k, the three regressors built at once with the same
+        operations as :meth:`Y_k` (so the same numbers, bit for bit)."""
+        q, phi = self._angles(q)
+        s1, c1 = np.sin(q[0]), np.cos(q[0])
+        sp, cp = np.sin(phi), np.cos(phi)
+        dr = -sp * _DPHI                                   # row j: Y_k's dr at psi = e_j
+        Y = np.empty((3, 3, 3))                            # Y[j] = Y_k(q, e_j)
+        Y[:, 0] = -dr * s1 - cp * c1 * _PSI0
+        Y[:, 1] = dr * c1 - cp * s1 * _PSI0
+        Y[:, 2] = cp * _DPHI
+        return np.ascontiguousarray((Y @ np.asarray(a_k, float)).T)
 
     def position(self, q, a_k, scratch=None):
         """x(q; a_k) (with a_k = a_k_hat this is x_hat)."""
