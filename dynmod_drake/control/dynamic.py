@@ -32,7 +32,8 @@ record of the block, the offsets of its state layout STATE_PARTS (a
 record too), the per-joint gains and Gamma_d, so that one compiled kernel
 serves every configuration of the paper's and the robust law. The
 diagnostics of :class:`DiagnosticDynamicLoop` have a kernel of their own,
-:func:`_diagnostic_step`, built from the same pieces.
+:func:`_diagnostic_step`, built from the same pieces, whose settings are
+one more record (DIAGNOSTIC_CONSTANTS).
 """
 import math
 import warnings
@@ -43,7 +44,7 @@ from pydrake.systems.framework import BasicVector
 
 from .composite import momentum_split
 from .config import DiagnosticsConfig, LawConfig
-from ..validation import DivergedError, diagonal, spd_matrix
+from ..validation import DivergedError, check_diagnostics, check_law, diagonal, spd_matrix
 from .laws import (_matvec, adaptation_rates, applied_index, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .references import JointReferencePorts
@@ -89,6 +90,16 @@ CONSTANTS = np.dtype([
     ("w_floor", np.float64),    # w_hat kept >= this (-inf with the paper's law)
     ("a_radius", np.float64),   # a_d_hat kept in this ball (0: none)
     ("e_mod", np.float64),      # e-modification -e_mod T |s_+| (w_hat, a_d_hat)
+])
+
+#: the constants of DiagnosticDynamicLoop's compiled step (:func:`_diagnostic_step`), one numba
+#: record set by :meth:`DiagnosticDynamicLoop._diagnostics_record`
+DIAGNOSTIC_CONSTANTS = np.dtype([
+    ("exact", np.bool_),                  # law_integration: exact (the T^2 / 2 terms, s held)
+    ("command_average", np.bool_),        # the command from theta_bar (robust law)
+    ("average_tau", np.float64),          # theta_bar's time constant (0: it holds)
+    ("normalize_law_period", np.bool_),   # robust_period: adaptation (the robust step for T_law)
+    ("freeze", np.bool_),                 # freeze_estimates: w_hat, a_d_hat, w_I_hat, w_P_hat keep their values
 ])
 
 
@@ -295,33 +306,34 @@ def _update(constants, layout, G, Gamma_d, kernel, x, qv, q_r_dot, q_r_ddot, tau
 
 
 @numba.njit(cache=True)
-def _diagnostic_step(constants, layout, G, Gamma_d, Y, x, bar, q, v, q_r_dot, q_r_ddot, tau_extra, T, T_law,
-                     outer, composite, exact, command_average, average_tau, law_weight, normalize_law_period):
-    """:func:`_step` with the diagnostics of :class:`DiagnosticDynamicLoop`:
-    (the next state, the next running average ``bar`` of (w_hat, a_d_hat),
-    status). ``command_average``: the command uses ``bar`` in place of the
+def _diagnostic_step(constants, diagnostics, layout, G, Gamma_d, Y, x, bar, q, v, q_r_dot, q_r_ddot, tau_extra,
+                     T, T_law, outer, composite, law_weight):
+    """:func:`_step` with the diagnostics of :class:`DiagnosticDynamicLoop`
+    (``diagnostics``: a DIAGNOSTIC_CONSTANTS record): (the next state, the
+    next running average ``bar`` of (w_hat, a_d_hat), status).
+    ``command_average``: the command uses ``bar`` in place of the
     estimates; ``exact``: the paper's laws integrated exactly over the
     law's step with the sampled s held (the T^2 / 2 terms of w_hat and
-    w_I_hat); ``law_weight`` multiplies the laws' step (0: the estimates
-    hold); ``average_tau``: the running average's time constant (0: it
-    holds; it steps at the outer ticks); ``normalize_law_period``: the
-    robust step normalized for T_law in place of the outer interval."""
+    w_I_hat); ``law_weight`` (this tick's) multiplies the laws' step (0: the
+    estimates hold); ``average_tau``: the running average's time constant
+    (0: it holds; it steps at the outer ticks); ``normalize_law_period``:
+    the robust step normalized for T_law in place of the outer interval."""
     if not _inputs_finite(q, v, q_r_dot, q_r_ddot, tau_extra):
         return x.copy(), bar.copy(), TICK_BAD_INPUT
-    c, L = constants[0], layout[0]
+    c, L, d = constants[0], layout[0], diagnostics[0]
     n, p = q.shape[0], Y.shape[1]
     if not outer:
         T = x[L.T_outer]
     Ya = _matvec(Y, x[L.a_d_hat:L.a_d_hat + p])
     w_cmd, Ya_cmd = x[L.w_hat:L.w_hat + n], Ya
-    if command_average:
+    if d.command_average:
         w_cmd, Ya_cmd = bar[:n], _matvec(Y, bar[n:n + p])
     s, tau_hat, h, sigma, q_c_dot, q_r_rate = _signals(c, L, G, x, Ya, w_cmd, Ya_cmd, q, v, q_r_dot, tau_extra,
                                                       outer)
-    s_law, index = _law_signal(c, L, G, Gamma_d, Y, x, T_law if normalize_law_period else T, s, tau_hat, h,
+    s_law, index = _law_signal(c, L, G, Gamma_d, Y, x, T_law if d.normalize_law_period else T, s, tau_hat, h,
                                sigma, q_r_ddot, outer)
     w_dot, a_dot, wI_dot, wP_dot = _rates(c, G, Gamma_d, Y, tau_hat, s_law, h, sigma, composite)
-    if exact:    # the T^2 / 2 terms of the exact solution with s, Y held over the period
+    if d.exact:    # the T^2 / 2 terms of the exact solution with s, Y held over the period
         Ya_dot = _matvec(Y, a_dot)
         for i in range(n):
             w_dot[i] -= 0.5 * T_law * G[LAMBDA, i] * s[i] * Ya_dot[i]
@@ -332,8 +344,12 @@ def _diagnostic_step(constants, layout, G, Gamma_d, Y, x, bar, q, v, q_r_dot, q_
                 wI_dot[i] += 0.5 * T_law * G[LAMBDA_I, i] * s[i] * (q_c_dot[i] - q_r_rate[i])
     new, status = _advance(c, L, x, T, T_law, outer, (w_dot, a_dot, wI_dot, wP_dot), s_law, q_c_dot,
                            q_r_rate, h, tau_hat, index, law_weight)
+    if d.freeze:       # the estimates keep their values (no law, no projection moves them)
+        for start, size in ((L.w_hat, n), (L.a_d_hat, p), (L.w_I_hat, n), (L.w_P_hat, n)):
+            for i in range(start, start + size):
+                new[i] = x[i]
     # (w_hat, a_d_hat) are contiguous in the state
-    bar_new = running_average_step(bar, x[L.w_hat:L.w_hat + n + p], T, average_tau) if outer else bar.copy()
+    bar_new = running_average_step(bar, x[L.w_hat:L.w_hat + n + p], T, d.average_tau) if outer else bar.copy()
     if status == 0 and not _all_finite(bar_new):
         status = TICK_BAD_STATE
     return new, bar_new, status
@@ -439,20 +455,7 @@ class DynamicLoop(SampledBlock):
         super().__init__(schedule or TickSchedule(period=period), two_rate=True)
         if abs(self.period - period) > 1e-12 * period:
             raise ValueError(f"period {period!r} differs from the schedule's {self.period!r}")
-        self.law = law = law or LawConfig()
-        if law.type not in ("paper", "robust"):
-            raise ValueError(f"law must be 'paper' or 'robust', got {law.type!r}")
-        r = law.robust
-        if not (np.isfinite(r.kappa) and r.kappa >= 1.0):
-            raise ValueError(f"kappa must be a finite number >= 1, got {r.kappa!r}")
-        for name in ("dead_zone", "a_d_bound", "e_mod"):
-            value = getattr(r, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not (np.isfinite(r.w_floor) or r.w_floor == -np.inf):
-            raise ValueError(f"w_floor must be a number or -inf, got {r.w_floor!r}")
-        if int(r.step_order) != r.step_order or r.step_order < 1:
-            raise ValueError(f"step_order must be an integer >= 1, got {r.step_order!r}")
+        self.law = law = check_law("law", law or LawConfig())      # the scenario's rules (an InputError)
         self._robust = law.is_robust
         n, p = regressor.n, regressor.num_params
         if vendor not in ("pi_velocity", "pid_position"):
@@ -767,26 +770,27 @@ class DiagnosticDynamicLoop(DynamicLoop):
     """
 
     def __init__(self, *, diagnostics=None, **kwargs):
-        d = self.diagnostics = diagnostics or DiagnosticsConfig()
-        if d.law_integration not in ("euler", "exact"):
-            raise ValueError(f"integration must be 'euler' or 'exact', got {d.law_integration!r}")
-        if d.robust_period not in ("outer", "adaptation"):
-            raise ValueError(f"robust_period must be 'outer' or 'adaptation', got {d.robust_period!r}")
-        if not (np.isfinite(d.average_tau) and d.average_tau >= 0):
-            raise ValueError(f"average_tau must be a finite number >= 0, got {d.average_tau!r}")
+        d = self.diagnostics = check_diagnostics("diagnostics", diagnostics or DiagnosticsConfig())
         schedule = kwargs.get("schedule")
         if d.skip_late and schedule is not None and schedule.adaptation_ratio:
             raise ValueError("skip_late is a diagnostic of the one-rate loop (no schedule.adaptation_period)")
         super().__init__(**kwargs)
 
     def _declare_diagnostics(self, w0, a_d0):
-        d = self.diagnostics
-        self._exact = d.law_integration == "exact"
-        self._command_average = bool(d.command_average) and self._robust
-        self._skip_late = bool(d.skip_late) and self._robust
-        self._normalize_law_period = d.robust_period == "adaptation" and self._robust
+        self._skip_late = bool(self.diagnostics.skip_late) and self._robust
+        self._diagnostics = self._diagnostics_record()
         _, self._dslices = state_layout(self.n, self.p, DIAGNOSTIC_PARTS)
         self._xdiag = self.DeclareDiscreteState(BasicVector(np.concatenate([w0, a_d0])))
+
+    def _diagnostics_record(self):
+        """The DIAGNOSTIC_CONSTANTS record of this block (one entry)."""
+        d, r = self.diagnostics, np.zeros(1, DIAGNOSTIC_CONSTANTS)
+        r["exact"] = d.law_integration == "exact"
+        r["command_average"] = bool(d.command_average) and self._robust
+        r["average_tau"] = float(d.average_tau)
+        r["normalize_law_period"] = d.robust_period == "adaptation" and self._robust
+        r["freeze"] = bool(d.freeze_estimates)
+        return r
 
     def diagnostics_state(self, context, *, writable=False):
         """{theta_bar} in this block's ``context`` (a view; ``writable``:
@@ -806,11 +810,7 @@ class DiagnosticDynamicLoop(DynamicLoop):
         q, v = qv[:n], qv[n:]
         Y, G, Gamma_d, composite = self._model_terms(context, x, q, v, q_r_dot, q_r_ddot)
         new, bar_new, status = _diagnostic_step(
-            self._constants, self._layout, G, Gamma_d, Y, x, np.array(bar), q, v, q_r_dot, q_r_ddot, tau_extra,
-            T, T_law, outer, None if composite is None else composite[0], self._exact, self._command_average,
-            float(self.diagnostics.average_tau), law_weight, self._normalize_law_period)
-        if self.diagnostics.freeze_estimates:      # the estimates keep their values (no law, no projection)
-            for name in ("w_hat", "a_d_hat", "w_I_hat", "w_P_hat"):
-                new[self._slices[name]] = x[self._slices[name]]
+            self._constants, self._diagnostics, self._layout, G, Gamma_d, Y, x, np.array(bar), q, v, q_r_dot,
+            q_r_ddot, tau_extra, T, T_law, outer, None if composite is None else composite[0], law_weight)
         self._store(context, discrete_state, new, status, composite, x, q, v, T_law)
         discrete_state.get_mutable_vector(self._xdiag).SetFromVector(bar_new)
