@@ -1,7 +1,7 @@
 name: filter_regulation
 figures: "Figs 3-5"
 description: >-
-  Filter-based task-space regulation (Sec. III-A, Thm 1): task errors, w_hat, w_I_hat. Finding: the kinematic controller does as well here (the vendor's integral action removes the steady error, and with the paper's small Lambda and Gamma_d the compensation stays tiny).
+  Filter-based task-space regulation (Sec. III-A, Thm 1): task errors, w_hat, w_I_hat. What it shows: README, finding 2.
 controller: filter_regulation
 kinematics: arm3
 duration: 30.0

@@ -3,7 +3,7 @@
 name: joint_composite
 figures: "Figs 15-17"
 description: >-
-  Composite adaptation (Sec. IV-B, eqs. 61-67), gamma_0 = 0.3, lambda_f = 1: joint errors, w_hat, w_I_hat; the paper reports smoother errors and estimates than joint_direct. Finding: smoother and better than joint_direct at 2 ms (the _fast runs); equal at 20 ms with the retuned Lambda.
+  Composite adaptation (Sec. IV-B, eqs. 61-67), gamma_0 = 0.3, lambda_f = 1: joint errors, w_hat, w_I_hat; the paper reports smoother errors and estimates than joint_direct. What it shows: README, finding 5.
 controller: joint_composite
 duration: 20.0
 q0: [0.0, 0.0, 0.0]

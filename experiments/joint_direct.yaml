@@ -43,12 +43,8 @@ retuned:   # for the main run at the paper's 20 ms outer period
     well below 2. With w_hat(0) = a_d_hat(0) = 0 the runs depend on Lambda Gamma_d^2 only,
     so reducing Gamma_d instead is equivalent.
 fast_period: 0.002
-# Diagnostics of the gap to the paper (README finding 9, docs/robust_law.md): with the paper's
-# gains at 20 ms, the laws integrated at the vendor rate with fresh measurements converge
-# (paper_gains_substeps, 0.09 deg over the last 5 s), exact integration with s held diverges
-# like Euler (paper_gains_exact, 0.10 s), the linearly implicit step converges
-# (paper_gains_implicit, 0.42 deg), and the 15 rigid-body parameters diverge like our 19
-# (paper_gains_rigid_body, 0.12 s). joint_direct_robust: the recommended robust law.
+# Diagnostics of the gap to the paper, by name only (what each shows and its figures: README,
+# finding 9; docs/robust_law.md). joint_direct_robust: the recommended robust law.
 extra_runs:
   paper_gains_substeps:
     on_demand: true    # a diagnostic, by name only

@@ -1,7 +1,7 @@
 name: observer_regulation
 figures: "Figs 6-8"
 description: >-
-  Observer-based task-space regulation (Sec. III-B, Thm 2): task errors, w_hat, w_I_hat. Finding: the kinematic controller does as well here (see filter_regulation); the _no_box / _box runs show why a_k_hat must be projected.
+  Observer-based task-space regulation (Sec. III-B, Thm 2): task errors, w_hat, w_I_hat. The _no_box / _box runs: why a_k_hat is projected. What it shows: README, findings 2-3.
 controller: observer_regulation
 kinematics: arm3
 duration: 30.0

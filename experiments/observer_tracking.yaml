@@ -1,7 +1,7 @@
 name: observer_tracking
 figures: "Figs 9-11"
 description: >-
-  Observer-based task-space tracking (Sec. III-C, Thm 3, eq. 39): task errors, w_hat, w_I_hat. Finding: with adaptive kinematics the benefit is modest (the kinematic adaptation dominates); with known kinematics the error falls 4x against the kinematic controller.
+  Observer-based task-space tracking (Sec. III-C, Thm 3, eq. 39): task errors, w_hat, w_I_hat. The _known_kinematics runs: with J and x known. What it shows: README, finding 4.
 controller: observer_tracking
 kinematics: arm3
 duration: 30.0
@@ -43,11 +43,8 @@ retuned:   # for the main run at the paper's 20 ms
     T Lambda (Y_d a_d_hat)_i^2 < 2: the paper's Lambda = 6 allows |Y_d a_d_hat| < 4 N m, far below
     the gravity torques; Lambda = 0.01 keeps the index below 0.5. Gamma_k = 200 and Gamma_d = 27
     are the paper's.
-# Diagnostics of the gap to the paper (README finding 9, docs/robust_law.md): with the paper's
-# gains at 20 ms, the laws integrated at the vendor rate still diverge (paper_gains_substeps,
-# 0.23 s: with Lambda = 6 even 0.5 ms steps exceed the w_hat index), exact integration with s
-# held diverges (0.08 s), the linearly implicit step converges (paper_gains_implicit,
-# 0.0113 m), and the 15 rigid-body parameters diverge like our 19 (0.13 s).
+# Diagnostics of the gap to the paper, by name only (what each shows and its figures: README,
+# finding 9; docs/robust_law.md).
 extra_runs:
   paper_gains_substeps:
     on_demand: true    # a diagnostic, by name only

@@ -317,8 +317,9 @@ def joint_runs(cached_run):
 
 def test_the_paper_gains_converge_at_20ms_with_the_robust_law(joint_runs):
     """Where the paper's law diverges (its index passes 2), the robust law
-    with the same gains converges: the index of the step it applies stays
-    below 1 at every tick although that of the Euler laws exceeds 2."""
+    with the same gains converges although the index of the Euler laws
+    exceeds 2 along its run. (That the step it applies has an index below 1
+    whatever T P is, is a property of applied_index, checked above.)"""
     paper, robust = joint_runs["joint_direct_paper_gains"], joint_runs["joint_direct_robust"]
     assert paper.metrics["diverged"] and paper.metrics["sampled_data_index"] > 2.0
     m = robust.metrics
@@ -326,7 +327,6 @@ def test_the_paper_gains_converge_at_20ms_with_the_robust_law(joint_runs):
     assert m["max_error_last_5s"] < 0.15 * m["max_error_first_5s"]
     index = robust.log["index"][1:]                            # every tick after the first
     assert np.all(np.isfinite(index))
-    assert np.all(index[:, 1] < 1.0)                          # the guaranteed per-tick condition
     assert index[:, 0].max() > 2.0                             # ... where Euler would be out of its region
     assert np.all(robust.log["w_hat"] >= 0.0)
     t = robust.log["t"]

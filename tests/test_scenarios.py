@@ -60,7 +60,7 @@ extra_runs:
         "(docs/scenarios.md); move gains.period to schedule.period, gains.period_jitter to schedule.jitter, "
         "gains.tick_grid to schedule.grid, gains.law to law.type, gains.e_mod to law.robust.e_mod, "
         "retuned.Lambda to retuned.gains.Lambda, retuned.period to retuned.schedule.period, "
-        "extra_runs.x.gains.law_substeps to extra_runs.x.schedule.adaptation_period, "
+        "extra_runs.x.gains.law_substeps to extra_runs.x.schedule.adaptation_period (the period / N), "
         "extra_runs.x.ideal_inner_loop to extra_runs.x.robot.ideal_inner_loop")
 
 

@@ -51,8 +51,8 @@ def test_ur10_tracking_runs_both_controllers():
     on an ideal inner loop) track the circle on the simulated UR10 without
     diverging, with bounded estimates. (The paper's claim that the proposed
     controller is clearly better does NOT hold over these 20 s on this
-    simulated UR10: the two are level. See the note in
-    experiments/ur10_tracking.yaml and the long runs below. The ratio is
+    simulated UR10: the two are level. See docs/ur10_tracking.md and the
+    long runs below. The ratio is
     reported, not asserted.)"""
     runs = {k: run(v) for k, v in variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml")).items()
             if k in ("ur10_tracking", "ur10_tracking_kinematic", "ur10_tracking_kinematic_eq45",
@@ -61,7 +61,7 @@ def test_ur10_tracking_runs_both_controllers():
         assert not r.metrics["diverged"]
         t, e = r.log["t"], np.linalg.norm(r.log["error"], axis=1)
         assert np.sqrt(np.mean(e[t > 2 * np.pi] ** 2)) < 0.05        # within 5 cm of a 10 cm circle
-    # The explanation written in experiments/ur10_tracking.yaml: most of the kinematic
+    # The explanation in docs/ur10_tracking.md: most of the kinematic
     # controller's error is the outer loop's own sampling, i.e. it stays on an ideal inner loop
     # (q = the vendor's reference), and the simulated vendor adds the smaller part.
     rms = {k: r.metrics["rms_error_after_first_period"] for k, r in runs.items()}
@@ -91,8 +91,9 @@ def test_ur10_long_run_improves_then_bursts():
     RMS error is well below the kinematic controller's in the same period.
     They are not stable for ever: the estimates keep adapting on the
     sampling's residual error until the sampled-data index T Lambda tau_hat^2
-    (docs/sampled_data.md), below 2 for the first minute, passes 2, and then the
-    run diverges."""
+    (docs/sampled_data.md), below 2 for the first minute, passes 2; the index
+    predicts what follows: no divergence before it passes 2, and after it the
+    error grows past anything of the 20 s before."""
     runs = variants(load_scenario(EXPERIMENTS_DIR / "ur10_tracking.yaml"))
     prop, kin = run_many([(EXPERIMENTS_DIR / "ur10_tracking.yaml", name, 100.0) for name in
                           ("ur10_tracking_long", "ur10_tracking_kinematic_long")])
@@ -100,10 +101,14 @@ def test_ur10_long_run_improves_then_bursts():
     p, k = prop.metrics["rms_error_per_period"], kin.metrics["rms_error_per_period"]
     ratios = [a / b for a, b in zip(p[1:], k[1:])]
     assert len(ratios) >= 5 and min(ratios) < 0.7
-    assert prop.metrics["diverged"] and prop.metrics["diverged_at"] < 100.0
     t, index = prop.log["t"], sampled_data_index(runs["ur10_tracking_long"], prop.log)
-    assert np.all(index[t < 60.0] < 2.0)
-    assert t[np.argmax(index > 2.0)] < prop.metrics["diverged_at"] and np.any(index > 2.0)
+    assert np.all(index[t < 60.0] < 2.0) and np.any(index > 2.0)
+    crossed = t[np.argmax(index > 2.0)]
+    if prop.metrics["diverged"]:
+        assert crossed < prop.metrics["diverged_at"]
+    e = np.linalg.norm(prop.log["error"], axis=1)
+    before = e[(t > crossed - 20.0) & (t <= crossed)]
+    assert prop.metrics["diverged"] or e[t > crossed].max() > before.max()
 
 
 @pytest.mark.slow

@@ -14,12 +14,10 @@ the Simulator stops there (``AdvanceTo`` raises), and :meth:`SignalLog.stop`
 gives the time and the reason.
 
 Why one Python leaf and not a ``VectorLogSink`` per signal with a
-Simulator monitor (docs/drake_notes.md, "Logging and stopping"): every
-system costs time at each integrator step, about 0.7 us for a C++ leaf
-and 1.1 us for a Python one here, and a Python monitor, called after every
-step, 1.6 us doing nothing and 2.9 us reading the time; the four signals
-of joint_direct as four sinks and a monitor would cost about 5 us per step
-(0.15 of the robot's wall time), this leaf 1.1 us. A monitor is used where
+Simulator monitor: every system costs time at each integrator step, and a
+Python monitor is called after every step; the signals of joint_direct as
+sinks with a monitor cost several times what this one leaf costs (the
+measurements: docs/drake_notes.md, "Logging and stopping"). A monitor is used where
 its cost does not matter: the live view (:func:`sample_monitor`).
 """
 import math

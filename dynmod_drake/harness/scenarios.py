@@ -385,7 +385,7 @@ MOVED_GAINS = {"period": "schedule.period", "period_jitter": "schedule.jitter",
                "jitter_seed": "schedule.jitter_seed", "tick_grid": "schedule.grid", "law": "law.type",
                **{name: f"law.robust.{name}" for name in (f.name for f in dataclasses.fields(RobustLawConfig))},
                **{name: f"diagnostics.{name}" for name in (f.name for f in dataclasses.fields(DiagnosticsConfig))},
-               "law_substeps": "schedule.adaptation_period"}     # N laws per period: the period / N
+               "law_substeps": "schedule.adaptation_period (the period / N)"}     # N laws per period
 _GAIN_NAMES = {f.name for f in dataclasses.fields(Gains)}
 MOVES_SHOWN = 10          # the moves named in the message (the table is in docs/scenarios.md)
 
