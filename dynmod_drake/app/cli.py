@@ -379,11 +379,11 @@ def _finish(failed, start_time, in_plant_units=False):
     also in plant units measured now (``bench.plant_unit``: the median of
     three for a command of a minute or more, one for a shorter one, whose
     measuring would otherwise cost a large part of it); the exit code."""
-    wall = time.perf_counter() - start_time
+    wall = round(time.perf_counter() - start_time, 1)        # as printed: the line's numbers agree
     units = ""
     if in_plant_units:
         from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
-        unit = plant_unit(3 if wall >= 60.0 else 1)
+        unit = round(plant_unit(3 if wall >= 60.0 else 1), 3)
         units = (f" = {wall / unit:.0f} plant units ({PLANT_UNIT_SECONDS:g} s of the bare 3-DOF plant, "
                  f"RK3 at 0.5 ms, no controller: {unit:.3f} s now)")
     print(f"total wall time {wall:.1f} s{units}"
