@@ -173,7 +173,7 @@ def test_kinematic_regressor_against_plant_jacobian(arm3, rng):
         np.testing.assert_allclose(kin.jacobian(q, a) @ psi, kin.Y_k(q, psi) @ a, atol=1e-12)
         # Its column j is Y_k(q, e_j) a, the same operations: equal bit for bit.
         by_columns = np.column_stack([kin.Y_k(q, e) @ a for e in np.eye(3)])
-        assert kin.jacobian(q, a).tobytes() == by_columns.tobytes()
+        assert kin.jacobian(q, a).shape == (3, 3) and kin.jacobian(q, a).tobytes() == by_columns.tobytes()
     with pytest.raises(ValueError, match="size 3"):
         kin.Y_k(np.zeros(4), np.zeros(3))
     with pytest.raises(ValueError, match="no frame"):

@@ -107,8 +107,8 @@ def test_ur10_long_run_improves_then_bursts():
     if prop.metrics["diverged"]:
         assert crossed < prop.metrics["diverged_at"]
     e = np.linalg.norm(prop.log["error"], axis=1)
-    before = e[(t > crossed - 20.0) & (t <= crossed)]
-    assert prop.metrics["diverged"] or e[t > crossed].max() > before.max()
+    before, after = e[(t > crossed - 20.0) & (t <= crossed)], e[t > crossed]
+    assert after.size and after.max() > before.max()
 
 
 @pytest.mark.slow

@@ -246,9 +246,9 @@ REPORT_FILES = ("metrics.json", "report.md")
 
 
 def cmd_list(_args):
-    print("dynmod reproduce runs every experiment's 'runs' (each paper figure with its comparisons and "
-          "the robust law) and the UR10 robustness pairs; 'by name only': diagnostics and long "
-          "characterizations, run with dynmod reproduce RUN_NAME.")
+    print("dynmod reproduce runs every experiment's 'runs' (each paper figure with its comparisons, "
+          "the robust law, the two-rate loop and the extra runs a finding needs) and the UR10 robustness "
+          "pairs; 'by name only': diagnostics and long characterizations, run with dynmod reproduce RUN_NAME.")
     for name, path in experiment_files().items():
         scn, runs = load_scenario(path), scenario_runs(path)
         defaults = default_runs(scn, runs)

@@ -69,7 +69,7 @@ class Arm3Kinematics:
         Y[:, 0] = -dr * s1 - cp * c1 * _PSI0
         Y[:, 1] = dr * c1 - cp * s1 * _PSI0
         Y[:, 2] = cp * _DPHI
-        return np.ascontiguousarray((Y @ np.asarray(a_k, float)).T)
+        return np.ascontiguousarray((Y @ np.asarray(a_k, float).reshape(3)).T)
 
     def position(self, q, a_k, scratch=None):
         """x(q; a_k) (with a_k = a_k_hat this is x_hat)."""
