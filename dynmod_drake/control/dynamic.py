@@ -487,9 +487,10 @@ class DynamicLoop(SampledBlock):
         # the compiled tick's arguments: the constants, the state layout, the per-joint gains
         self._constants = self._constants_record(regressor)
         self._layout, self._slices = state_layout(n, p)
-        self._G = np.stack([self._K_c, self._Lambda, self._Lambda_I, self._Lambda_P])   # rows K_C ... LAMBDA_P
-        # the gains, a numeric parameter (GAIN_ROWS of G, then Gamma_d row by row): one block, any gains
-        self._gains_index = self.DeclareNumericParameter(BasicVector(np.concatenate([self._G.ravel(),
+        # the gains, a numeric parameter (the rows K_C ... LAMBDA_P of G, then Gamma_d row by row): one
+        # block, any gains (the compiled tick reads them from the context: _gain_arrays)
+        G = np.stack([self._K_c, self._Lambda, self._Lambda_I, self._Lambda_P])
+        self._gains_index = self.DeclareNumericParameter(BasicVector(np.concatenate([G.ravel(),
                                                                                      self._Gamma_d.ravel()])))
         x0 = np.zeros(self._layout[0]["size"])
         for name, value in (("w_hat", w0), ("a_d_hat", a_d0), ("w_I_hat", w_I0), ("w_P_hat", w_P0),
@@ -704,7 +705,7 @@ class DynamicLoop(SampledBlock):
         with np.errstate(over="ignore", invalid="ignore"):
             xc = context.get_discrete_state(self._xc).value()
             cs = {name: xc[sl] for name, sl in self._cslices.items()}
-            G = self._G.copy()
+            G, _ = self._gain_arrays(context)                    # (a copy) K_c, Lambda_P from the context
             G[LAMBDA], G[LAMBDA_I] = cs["Lambda"], cs["Lambda_I"]
             Gamma_d = cs["Gamma_d"].reshape(p, p)
             lam_f, gamma0 = self._composite.lambda_f, self._composite.gamma0

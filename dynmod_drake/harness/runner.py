@@ -104,7 +104,9 @@ def built_for(scn):
     built once per process and kept (the last BUILT_CACHE_SIZE), so that a
     study whose cells differ only in :func:`parameter_fields` builds one
     diagram and gives each cell a context (:func:`run` with ``reuse``). The
-    warnings its building raised are raised again at each use."""
+    warnings its building raised are raised again at each use (a gain's own
+    condition, GainConditionWarning, where the context gets its gains:
+    :func:`set_parameters`)."""
     key = structure_key(scn)
     if key not in _built:
         with warnings.catch_warnings(record=True) as caught:
@@ -112,11 +114,8 @@ def built_for(scn):
             built = build(scn)
         while len(_built) >= BUILT_CACHE_SIZE:
             _built.pop(next(iter(_built)))
-        # a gain's own condition is warned again where the context gets its gains
-        _built[key] = (built, [w for w in caught if not issubclass(w.category, GainConditionWarning)])
-        for w in caught:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        return built
+        rewarned = any(f.startswith("gains.") for f in parameter_fields(scn))     # by set_gains
+        _built[key] = (built, [w for w in caught if not (rewarned and issubclass(w.category, GainConditionWarning))])
     built, caught = _built[key]
     for w in caught:
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
