@@ -333,7 +333,10 @@ def numbers_of(*lengths, joints=None, optional=False, **limits):
 #: and field name: the paper's gains (``Gains``)
 GAIN_RULES = Rules("Gains", {
     **{name: numbers_of(joints="per_joint", **POSITIVE)
-       for name in ("Lambda", "Gamma_d", "Lambda_I", "Lambda_P", "K_c", "w_I0", "w_P0")},
+       for name in ("Lambda", "Lambda_I", "Lambda_P", "K_c", "w_I0", "w_P0")},
+    # the a_d_hat law's gain: 1 or one per base parameter of the model (their count is checked
+    # where it is known: the scenario loader's runs, the dynamic loop)
+    "Gamma_d": numbers_of(**POSITIVE),
     "w0": numbers_of(joints="per_joint"),
     "a_d0": numbers_of(optional=True),
     "w_I_floor": number(**POSITIVE), "coulomb_columns": flag(),

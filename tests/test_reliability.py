@@ -24,6 +24,8 @@ from dynmod_drake.validation import InputError
 ROOT = Path(__file__).resolve().parent.parent
 JOINT_DIRECT = (EXPERIMENTS_DIR / "joint_direct.yaml").read_text()
 OBSERVER_TRACKING = (EXPERIMENTS_DIR / "observer_tracking.yaml").read_text()
+JOINT_COMPOSITE = (EXPERIMENTS_DIR / "joint_composite.yaml").read_text()
+JOINT_COMPOSITE_CF = (EXPERIMENTS_DIR / "joint_composite_cf.yaml").read_text()
 SHORT = ["--jobs", "1", "--duration", "0.05"]
 
 
@@ -374,12 +376,41 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
                                                                          "vendor needs"),
     (_gains(JOINT_DIRECT, "a_d0: [1.0, 2.0]"), "gains.a_d0 must be 19 finite numbers"),
     (re.sub(r"(?ms)^desired:.*?^(?=gains:)", "", JOINT_DIRECT), "desired must give bias, amplitude or phase (3 entries"),
+    # what a block's constructor refuses is refused when the file is read, naming the run
+    (_schedule(JOINT_DIRECT, "adaptation_period: 0.002") + "diagnostics: {skip_late: true}\n",
+     "diagnostics.skip_late is a diagnostic of the one-rate loop (this run has schedule.adaptation_period "
+     "= 0.002 s) (in the run joint_direct)"),
+    (JOINT_DIRECT + "diagnostics: {skip_late: true}\n", "(in the run joint_direct_multirate)"),
+    (JOINT_COMPOSITE.replace("type: pi_velocity", "type: pid_position").replace("    K_I: [15.0]",
+                                                                                 "    K_I: [15.0]\n    K_D: [1.0]"),
+     "controller: joint_composite (composite adaptation, Sec. IV-B) needs a pi_velocity vendor"),
+    (_gains(JOINT_COMPOSITE_CF, "Lambda_bar: 0.1"),
+     "gains.Lambda (up to 0.5) must not exceed its CF upper bound gains.Lambda_bar = 0.1 "
+     "(in the run joint_composite_cf_paper_gains)"),
+    (_gains(JOINT_COMPOSITE_CF, "Gamma_bar: 0.2"), "gains.Gamma_d (up to 0.5) must not exceed its CF upper bound"),
+    (_gains(JOINT_DIRECT, "Gamma_d: [0.5, 0.5, 0.5]"),
+     "gains.Gamma_d must be 1 or 19 finite numbers > 0 (one per base parameter of models/arm3.sdf), got 3"),
+    (_gains(JOINT_DIRECT, f"Gamma_d: {[0.5] * 19}"),     # the rigid-body diagnostic has 15 base parameters
+     "gains.Gamma_d must be 1 or 15 finite numbers > 0 (one per base parameter of models/arm3.sdf), got 19 "
+     "(in the run joint_direct_paper_gains_rigid_body)"),
 ])
 def test_what_would_fail_every_run_is_refused_when_read(text, message):
     with pytest.raises(InputError) as e:
         loads_scenario(text, source="f.yaml")
     assert str(e.value).startswith("f.yaml: ") and message in str(e.value)
     assert "\n" not in str(e.value)
+
+
+def test_gamma_d_is_one_gain_per_base_parameter():
+    """Gamma_d, the a_d_hat law's gain, is 1 number or one per base parameter of the model
+    (19 for the 3-DOF arm), not one per joint; each run's dynamic loop takes it as loaded."""
+    from dynmod_drake.control.controller import OuterLoopController, controller_arguments
+    diagonal = [0.1 * (k + 1) for k in range(19)]
+    without_extra_runs = JOINT_DIRECT.split("\nextra_runs:")[0] + "\n"
+    scn = loads_scenario(_gains(without_extra_runs, f"Gamma_d: {diagonal}"), source="f.yaml")
+    run = variants(scn)["joint_direct"]
+    dyn = OuterLoopController(**controller_arguments(run)).dynamic_loop
+    assert np.array_equal(np.diag(dyn.gains(dyn.CreateDefaultContext())["Gamma_d"]), diagonal)
 
 
 def test_a_model_no_run_can_use_is_refused_when_read(tmp_path):

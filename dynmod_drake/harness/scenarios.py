@@ -1005,11 +1005,35 @@ def _check_run(run):
         if f.command_delay_max >= shortest:
             raise InputError(f"faults.command_delay_max ({f.command_delay_max:g} s) must be below the shortest "
                              f"outer period ({shortest:.4g} s)")
-    if g.a_d0:
+    if g.a_d0 or len(g.Gamma_d) != 1:
         p = _parameter_count(robot_model(run), bool(g.coulomb_columns), run.diagnostics.regressor_columns)
-        if len(g.a_d0) != p:
+        if g.a_d0 and len(g.a_d0) != p:
             raise InputError(f"gains.a_d0 must be {p} finite numbers (one per base parameter of "
                              f"{robot.model}), got {len(g.a_d0)}")
+        if len(g.Gamma_d) not in (1, p):
+            raise InputError(f"gains.Gamma_d must be 1 or {p} finite numbers > 0 (one per base parameter of "
+                             f"{robot.model}), got {len(g.Gamma_d)}")
+    if not run.kinematic_baseline:
+        _check_dynamic_loop(run)
+
+
+def _check_dynamic_loop(run):
+    """What the dynamic loop of a run (not the kinematic controller) needs
+    of its fields together, as its constructor (``control.dynamic``) does."""
+    g, sc = run.gains, run.schedule
+    if run.diagnostics.skip_late and sc.adaptation_period and abs(sc.adaptation_period - sc.period) > 1e-12 * sc.period:
+        raise InputError(f"diagnostics.skip_late is a diagnostic of the one-rate loop (this run has "
+                         f"schedule.adaptation_period = {sc.adaptation_period:g} s)")
+    if run.controller in ("joint_composite", "joint_composite_cf"):
+        if run.robot.vendor.type != "pi_velocity":
+            raise InputError(f"controller: {run.controller} (composite adaptation, Sec. IV-B) needs a pi_velocity "
+                             f"vendor, got robot.vendor.type {shown(run.robot.vendor.type)}")
+        if run.controller == "joint_composite_cf":
+            for gain, bar in (("Lambda", "Lambda_bar"), ("Lambda_I", "Lambda_I_bar"), ("Gamma_d", "Gamma_bar")):
+                start, bound = max(getattr(g, gain)), getattr(g, bar)
+                if start > bound:
+                    raise InputError(f"gains.{gain} (up to {start:g}) must not exceed its CF upper bound "
+                                     f"gains.{bar} = {bound:g}")
 
 
 @functools.lru_cache(maxsize=16)
