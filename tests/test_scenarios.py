@@ -64,6 +64,21 @@ extra_runs:
         "extra_runs.x.ideal_inner_loop to extra_runs.x.robot.ideal_inner_loop")
 
 
+def test_a_moved_field_among_the_retuned_gains_is_refused_saying_where_it_went():
+    """``retuned.gains`` holds what ``gains`` holds: a robust setting, the
+    schedule or a diagnostic there is named with its place, as under
+    ``gains`` and ``extra_runs.X.gains``."""
+    with pytest.raises(ValueError) as e:
+        loads_scenario("""
+name: moved
+retuned: {gains: {Lambda: [0.01], e_mod: 2.0, law_integration: exact}, reason: moved}
+""", source="moved.yaml")
+    assert str(e.value) == (
+        "moved.yaml: the controller's fields are in sections gains, law, schedule and diagnostics now "
+        "(docs/scenarios.md); move retuned.gains.e_mod to retuned.law.robust.e_mod, "
+        "retuned.gains.law_integration to retuned.diagnostics.law_integration")
+
+
 def test_an_extra_run_is_its_main_run_with_the_changes_it_names():
     """Every section can change in an extra run; unset fields keep the main
     run's values (the retuned gains too), and the source is untouched."""

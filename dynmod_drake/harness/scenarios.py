@@ -393,7 +393,8 @@ MOVES_SHOWN = 10          # the moves named in the message (the table is in docs
 def _earlier_layout(data):
     """The moves (old path, new path) that a scenario mapping of the earlier
     layout (one flat ``gains``; ``retuned`` and ``extra_runs.X.gains`` as
-    flat gains; ``extra_runs.X.ideal_inner_loop``) needs."""
+    flat gains; ``extra_runs.X.ideal_inner_loop``) needs, and those of a
+    field of another section put in ``retuned.gains``."""
     moves = []
 
     def flat_gains(where, gains, prefix):
@@ -409,6 +410,7 @@ def _earlier_layout(data):
                 moves.append((f"retuned.{key}", f"retuned.{MOVED_GAINS[key]}"))
             elif key in _GAIN_NAMES:
                 moves.append((f"retuned.{key}", f"retuned.gains.{key}"))
+        flat_gains("retuned.gains", retuned.get("gains"), "retuned.")
     extra_runs = data.get("extra_runs")
     for name, extra in (extra_runs.items() if isinstance(extra_runs, dict) else ()):
         if isinstance(extra, dict):
