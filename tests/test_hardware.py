@@ -208,3 +208,23 @@ def test_dry_run_sends_nothing():
     assert result.reason == "completed" and result.metrics["hardware"]["dry_run"]
     assert names(calls) == []                    # not even the watchdog: nothing reached the robot
     assert len(result.log["t"]) > 10 and np.all(np.isfinite(result.log["q_c"]))
+
+
+def test_prepare_gives_a_changed_copy_and_leaves_the_scenario_as_it_was():
+    """dynmod run's command line (--period, --duration, --speed-acceleration)
+    and the two-rate loop's adaptation period at the robot period reach the
+    run through the one override mechanism: a new scenario with those values
+    and a note for the derived change; the loaded scenario is not touched (so
+    that the lockstep comparison and a second session start from the file)."""
+    from dynmod_drake.hardware.session import prepare
+    from dynmod_drake.harness.scenarios import config_hash
+    scn = variants(load_scenario("experiments/ur10_tracking.yaml"))["ur10_tracking_multirate"]
+    assert scn.schedule.adaptation_period and scn.hardware.robot_period != 0.008
+    before = config_hash(scn)
+    new, notes = prepare(scn, period=0.008, duration=3.0, speed_acceleration=20.0)
+    assert config_hash(scn) == before and config_hash(new) != before
+    assert (new.hardware.robot_period, new.duration, new.hardware.speed_acceleration) == (0.008, 3.0, 20.0)
+    assert new.schedule.adaptation_period == 0.008
+    assert len(notes) == 1 and "schedule.adaptation_period" in notes[0]
+    same, notes = prepare(scn)
+    assert config_hash(same) == before and notes == []

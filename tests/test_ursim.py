@@ -115,7 +115,7 @@ def scenario(path, version, duration):
         scn.hardware.speed_acceleration = 40.0
         if version == "3.15":
             scn.schedule.period = 0.024              # 3 CB3 periods (20 ms is not a whole number of 8 ms)
-    prepare(scn, period=PERIOD[version], duration=duration)
+    scn, _ = prepare(scn, period=PERIOD[version], duration=duration)
     scn.hardware.watchdog_frequency = 2.0         # tests share loaded cores; the stall tests set their own
     return scn
 

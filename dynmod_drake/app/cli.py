@@ -38,7 +38,8 @@ import numpy as np
 
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import config_hash, default_runs, experiment_files, load_scenario, scenario_runs
+from ..harness.scenarios import (config_hash, default_runs, experiment_files, load_scenario, override,
+                                 scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
                       replace_run_folder, run_hash, run_state, writable_file)
@@ -110,7 +111,7 @@ def _run_one(path, run_name, out, duration, expected_hash=None, live=False):
     from ..harness.runner import run
     scn = scenario_runs(path)[run_name]
     if duration is not None:
-        scn.duration = duration
+        scn = override(scn, {"duration": duration}, where="")
     digest = config_hash(scn)
     if expected_hash is not None and digest != expected_hash:
         raise RuntimeError(f"{path} or a file it reads changed since the command started (its run {run_name} "
@@ -156,9 +157,9 @@ def _run_line(result):
 
 
 def _run_task(path, run, run_name, out, duration, live=False):
-    """The task of one run (``run``: the run's scenario, changed here)."""
+    """The task of one run (``run``: the run's scenario; ``duration``: --duration)."""
     if duration is not None:
-        run.duration = duration
+        run = override(run, {"duration": duration}, where="")
     return Task(run_name, _run_one, (str(path), run_name, str(out), duration, config_hash(run), live),
                 cost=scenario_cost(run), line=_run_line)
 
@@ -517,9 +518,7 @@ def cmd_run(args):
         raise UsageError("--host is the address of a real robot (--robot ur); the rehearsal (--robot sim) "
                          "runs on this machine")
     path, name, scn = _scenario_run(args)
-    notes = prepare(scn, period=args.period, duration=args.duration)
-    if args.speed_acceleration is not None:
-        scn.hardware.speed_acceleration = args.speed_acceleration
+    scn, notes = prepare(scn, period=args.period, duration=args.duration, speed_acceleration=args.speed_acceleration)
     options = " ".join(f"{flag} {value:g}" for flag, value in (
         ("--period", args.period), ("--duration", args.duration), ("--speed-acceleration", args.speed_acceleration))
         if value is not None)

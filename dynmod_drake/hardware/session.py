@@ -2,35 +2,40 @@
 ``sim``: the rehearsal against the simulated UR controller) in real time,
 and what it writes: the same log.npz and metrics.json as a lockstep run,
 plus the loop's timing (timing.npz, timing.png)."""
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from ..harness.files import write_json
+from ..harness.scenarios import override
 from ..models import RobotModel
 from ..validation import InputError
 from .loop import check_periods, run_on_robot
 
 
-def prepare(scn, *, period=None, duration=None):
-    """The scenario as it runs on the robot: its robot period (``period``
-    overrides hardware.robot_period); with a two-rate loop
-    (``schedule.adaptation_period``) the adaptation period set to the robot
-    period (every measurement feeds the laws); with a jittered outer loop
-    whose tick grid is not a whole number of robot periods, the tick grid
-    set to the robot period (each returned as a note; the lockstep
-    comparison must use the same scenario)."""
-    notes = []
+def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
+    """The scenario as it runs on the robot, and the notes on what was
+    changed: its robot period (``period`` overrides hardware.robot_period,
+    ``speed_acceleration`` hardware.speed_acceleration, ``duration`` the
+    file's); with a two-rate loop (``schedule.adaptation_period``) the
+    adaptation period set to the robot period (every measurement feeds the
+    laws); with a jittered outer loop whose tick grid is not a whole number
+    of robot periods, the tick grid set to the robot period (each a note;
+    the lockstep comparison must use the same scenario). Every change goes
+    through ``harness.scenarios.override``; ``scn`` is left as it was."""
+    notes, changes = [], {}
     if period:
-        scn.hardware.robot_period = float(period)
+        changes["hardware"] = {"robot_period": float(period)}
+    if speed_acceleration is not None:
+        changes.setdefault("hardware", {})["speed_acceleration"] = float(speed_acceleration)
     if duration is not None:
-        scn.duration = float(duration)
+        changes["duration"] = float(duration)
+    scn = override(scn, changes, where="")
     where = f"--period {period:g}" if period else "hardware.robot_period"
     dt, sc = scn.hardware.robot_period, scn.schedule
     if sc.adaptation_period and abs(sc.adaptation_period - sc.period) > 1e-12 * sc.period \
             and sc.adaptation_period != dt:
-        scn.schedule = dataclasses.replace(sc, adaptation_period=dt)
+        scn = override(scn, {"schedule": {"adaptation_period": dt}}, where="")
         notes.append(f"schedule.adaptation_period set to the robot period {dt:g} s (the laws adapt on every "
                      "measurement)")
     try:
@@ -38,14 +43,14 @@ def prepare(scn, *, period=None, duration=None):
     except InputError as e:
         if not scn.schedule.jitter:
             raise InputError(f"{where}: {e}") from None
-        scn.schedule = dataclasses.replace(scn.schedule, grid=scn.hardware.robot_period)
+        scn = override(scn, {"schedule": {"grid": scn.hardware.robot_period}}, where="")
         notes.append(f"schedule.grid set to the robot period {scn.hardware.robot_period:g} s "
                      "(the jittered ticks fall on robot periods)")
         try:
             check_periods(scn)
         except InputError as e:
             raise InputError(f"{where}: {e}") from None
-    return notes
+    return scn, notes
 
 
 def check_command_limits(scn):

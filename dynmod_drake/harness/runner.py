@@ -218,10 +218,10 @@ def run_named(path, name, duration=None):
     """Load the scenario file ``path`` and return the RunResult of its run
     ``name`` (``duration``: simulated seconds in place of the file's; a task
     of :mod:`dynmod_drake.harness.engine`)."""
-    from .scenarios import scenario_runs
+    from .scenarios import override, scenario_runs
     scn = scenario_runs(path)[name]
     if duration is not None:
-        scn.duration = duration
+        scn = override(scn, {"duration": duration}, where="")
     return run(scn)
 
 

@@ -98,7 +98,7 @@ from ..harness.recipes import add_robot
 from ..harness.files import write_text
 from ..control.regressors import DynamicRegressor
 from ..harness.runner import build, make_simulator, simulate
-from ..harness.scenarios import EXPERIMENTS_DIR, scenario_runs
+from ..harness.scenarios import EXPERIMENTS_DIR, override, scenario_runs
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
 BENCH_DURATION = 4.0      # simulated seconds per run
@@ -116,9 +116,7 @@ TARGETS = {
 
 def bench_scenario(duration):
     """The main joint_direct Scenario with its duration set to ``duration``."""
-    scn = scenario_runs(SCENARIO_FILE)[RUN_NAME]
-    scn.duration = float(duration)
-    return scn
+    return override(scenario_runs(SCENARIO_FILE)[RUN_NAME], {"duration": float(duration)}, where="")
 
 
 def _timed_advance(sim, duration):

@@ -21,7 +21,6 @@ the adaptation on the UR10 (README: it needs about a minute to change the
 error at all), so the UR10 rows say how the controllers *tolerate* a fault
 over 12 s, not what adaptation eventually makes of it.
 """
-import copy
 import csv
 import dataclasses
 from pathlib import Path
@@ -31,7 +30,7 @@ import numpy as np
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.files import csv_text, write_text
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, config_hash, scenario_runs
+from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, config_hash, override, scenario_runs
 
 EXPERIMENTS = ("joint_direct", "observer_tracking", "ur10_tracking")
 DURATIONS = {"joint_direct": 8.0, "observer_tracking": 6.0, "ur10_tracking": 12.0}
@@ -87,13 +86,12 @@ def setting(fields):
 def scenario(experiment, controller, fields, duration):
     """The run of one (experiment, controller, fault level)."""
     runs = scenario_runs(EXPERIMENTS_DIR / f"{experiment}.yaml")
-    scn = copy.deepcopy(runs[experiment + CONTROLLERS[controller]])
-    scn.duration = duration
     fields = dict(fields)
     if "payload_time" in fields:
         fields["payload_time"] = duration / 3.0       # the tool is picked up a third into the run
-    scn.faults = dataclasses.replace(FaultConfig(), seed=SEED, **fields)
-    return scn
+    faults = dataclasses.asdict(dataclasses.replace(FaultConfig(), seed=SEED, **fields))   # every field
+    return override(runs[experiment + CONTROLLERS[controller]], {"duration": duration, "faults": faults},
+                    where="")
 
 
 def _trace(result):

@@ -23,7 +23,7 @@ import numpy as np
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.files import csv_text, write_text
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, config_hash, scenario_runs
+from ..harness.scenarios import EXPERIMENTS_DIR, config_hash, override, scenario_runs
 
 SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
 JITTERS = (0.0, 0.1, 0.2)
@@ -52,12 +52,19 @@ def gain_sets(count=5, seed=2024):
     return sets
 
 
-def _scenario(name, kd, kp, ki, jitter, seed):
+def _scenario_of(name, gains, jitter, seed, duration):
+    """The run ``name`` with its hidden vendor gains scaled by ``gains`` (K_D,
+    K_P, K_I), the outer loop's jitter and seed (and ``duration`` if not None),
+    through the one override mechanism (``harness.scenarios.override``)."""
     scn = scenario_runs(SCENARIO)[name]
     v = scn.robot.vendor
-    v.K_D, v.K_P, v.K_I = ([g * kd for g in v.K_D], [g * kp for g in v.K_P], [g * ki for g in v.K_I])
-    scn.schedule.jitter, scn.schedule.jitter_seed = jitter, seed
-    return scn
+    kd, kp, ki = gains
+    changes = {"robot": {"vendor": {"K_D": [g * kd for g in v.K_D], "K_P": [g * kp for g in v.K_P],
+                                    "K_I": [g * ki for g in v.K_I]}},
+               "schedule": {"jitter": jitter, "jitter_seed": seed}}
+    if duration is not None:
+        changes["duration"] = duration
+    return override(scn, changes, where="robustness")
 
 
 def late_rms(result):
@@ -67,13 +74,6 @@ def late_rms(result):
     t, e = result.log["t"], np.linalg.norm(result.log["error"], axis=1)
     sel = t >= 0.5 * result.metrics["sim_seconds"]
     return float(np.sqrt(np.mean(e[sel] ** 2)))
-
-
-def _scenario_of(name, gains, jitter, seed, duration):
-    scn = _scenario(name, *gains, jitter, seed)
-    if duration is not None:
-        scn.duration = duration
-    return scn
 
 
 def _role(name, gains, jitter, seed, duration):
