@@ -229,3 +229,26 @@ def test_a_name_used_by_two_scenario_files_is_an_error(tmp_path, monkeypatch):
     monkeypatch.setattr(cli, "experiment_files", lambda: {"a": tmp_path / "a.yaml", "b": tmp_path / "b.yaml"})
     with pytest.raises(ValueError, match="b_kinematic"):
         cli._resolve(["a"])
+
+
+def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path, capsys):
+    """dynmod convert: the earlier layout refused by the loader (the line
+    names the command), converted into a new file that dynmod loads, the
+    moves on stderr; --out that exists, and a file of the current layout,
+    leave every file as it was."""
+    from pathlib import Path
+    from dynmod_drake.harness.scenarios import load_scenario
+    old = Path(__file__).parent / "data" / "earlier_layout_joint_direct.yaml"
+    assert main(["reproduce", str(old), "--duration", "0.1", "--out", str(tmp_path / "r")]) == 2
+    assert "(dynmod convert FILE makes every move)" in capsys.readouterr().err
+    new = tmp_path / "new.yaml"
+    assert main(["convert", str(old), "--out", str(new)]) == 0
+    err = capsys.readouterr().err
+    assert "moved 8 fields: gains.period to schedule.period" in err
+    assert load_scenario(new).schedule.period == 0.02
+    before = new.read_text()
+    assert main(["convert", str(old), "--out", str(new)]) == 2
+    assert "exists already" in capsys.readouterr().err and new.read_text() == before
+    assert main(["convert", str(new)]) == 0
+    captured = capsys.readouterr()
+    assert "is in the current layout: nothing to convert" in captured.err and captured.out == ""

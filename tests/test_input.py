@@ -50,7 +50,8 @@ BAD_VALUES = [
      "(18.1818 ticks) (in the run bad_multirate)"),
     ("\nextra_runs:\n", "\nextra_runs:\n  X: {gains: {law: robust}}\n",
      "the controller's fields are in sections gains, law, schedule and diagnostics now "
-     "(docs/scenarios.md); move extra_runs.X.gains.law to extra_runs.X.law.type"),
+     "(docs/scenarios.md); move extra_runs.X.gains.law to extra_runs.X.law.type (dynmod convert FILE makes every "
+     "move)"),
     ("fast_period: 0.002", "fast_period: 0.0011",
      "fast_period must be a whole multiple of robot.vendor.period = 0.0005 s, got 0.0011 s (2.2 ticks)"),
 ]

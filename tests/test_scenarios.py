@@ -1,11 +1,14 @@
 """Scenario files: typed loading, errors that name the field, the four runs."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
 
+from dynmod_drake.control.config import ScheduleConfig
 from dynmod_drake.harness.runner import build
-from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, experiment_files, load_scenario,
-                                    loads_scenario, override, variants)
+from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, config_hash, convert_earlier_layout, experiment_files,
+                                            load_scenario, loads_scenario, override, variants)
 
 DESIRED = "desired: {bias: [0.0, 0.0, 0.0]}\n"     # every run needs a target (the arm's 3 joints)
 
@@ -61,7 +64,8 @@ extra_runs:
         "gains.tick_grid to schedule.grid, gains.law to law.type, gains.e_mod to law.robust.e_mod, "
         "retuned.Lambda to retuned.gains.Lambda, retuned.period to retuned.schedule.period, "
         "extra_runs.x.gains.law_substeps to extra_runs.x.schedule.adaptation_period (the period / N), "
-        "extra_runs.x.ideal_inner_loop to extra_runs.x.robot.ideal_inner_loop")
+        "extra_runs.x.ideal_inner_loop to extra_runs.x.robot.ideal_inner_loop (dynmod convert FILE makes "
+        "every move)")
 
 
 def test_a_moved_field_among_the_retuned_gains_is_refused_saying_where_it_went():
@@ -76,7 +80,56 @@ retuned: {gains: {Lambda: [0.01], e_mod: 2.0, law_integration: exact}, reason: m
     assert str(e.value) == (
         "moved.yaml: the controller's fields are in sections gains, law, schedule and diagnostics now "
         "(docs/scenarios.md); move retuned.gains.e_mod to retuned.law.robust.e_mod, "
-        "retuned.gains.law_integration to retuned.diagnostics.law_integration")
+        "retuned.gains.law_integration to retuned.diagnostics.law_integration (dynmod convert FILE makes "
+        "every move)")
+
+
+EARLIER = Path(__file__).parent / "data" / "earlier_layout_joint_direct.yaml"
+
+
+def test_convert_gives_the_earlier_file_the_runs_of_its_hand_converted_successor():
+    """joint_direct.yaml as it was before the sections (a flat gains, a
+    retuned and four diagnostics with their fields among the gains, one of
+    them law_substeps) converted: every run of the result is the same
+    configuration as the same-named run of the shipped joint_direct.yaml,
+    which was converted by hand; the text fields are kept."""
+    text = EARLIER.read_text()
+    converted, moves = convert_earlier_layout(text, source=str(EARLIER))
+    assert len(moves) == 8 and ("gains.period", "schedule.period") in moves
+    runs = variants(loads_scenario(converted, source="converted.yaml"))
+    shipped = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))
+    assert set(runs) == set(shipped)
+    for name, run in runs.items():
+        assert config_hash(run) == config_hash(shipped[name]), name
+    assert runs["joint_direct_paper_gains_substeps"].schedule.adaptation_period == 0.02 / 40
+    assert loads_scenario(converted).retuned.reason == yaml.safe_load(text)["retuned"]["reason"]
+    assert convert_earlier_layout(converted) == (None, [])           # the current layout: nothing to do
+
+
+def test_convert_takes_law_substeps_from_the_period_of_its_run_and_renames_held_joints():
+    """law_substeps N becomes the period of its own run (the extra run's, the
+    retuned one's, the file's or the default 20 ms) over N; N = 1 is the
+    one-rate loop (no adaptation period); robot.held_joints is robot.hold;
+    a move onto a field given already is refused."""
+    converted, _ = convert_earlier_layout(DESIRED + """
+name: old
+robot: {held_joints: {j3: 0.5}}
+gains: {period: 0.01, law_substeps: 4, Lambda: [0.5]}
+extra_runs:
+  own: {gains: {period: 0.04, law_substeps: 8}}
+  main: {gains: {law_substeps: 2}}
+  one: {gains: {law_substeps: 1}}
+""")
+    data = yaml.safe_load(converted)
+    assert data["robot"] == {"hold": {"j3": 0.5}} and data["gains"] == {"Lambda": [0.5]}
+    assert data["schedule"] == {"period": 0.01, "adaptation_period": 0.01 / 4}
+    assert data["extra_runs"]["own"]["schedule"] == {"period": 0.04, "adaptation_period": 0.04 / 8}
+    assert data["extra_runs"]["main"]["schedule"] == {"adaptation_period": 0.01 / 2}
+    assert "schedule" not in data["extra_runs"]["one"]
+    converted, _ = convert_earlier_layout("name: old\ngains: {law_substeps: 4}\n")
+    assert yaml.safe_load(converted)["schedule"] == {"adaptation_period": ScheduleConfig().period / 4}
+    with pytest.raises(ValueError, match="old.yaml: cannot move a field to schedule.period: it is given already"):
+        convert_earlier_layout("name: old\ngains: {period: 0.01}\nschedule: {period: 0.02}\n", source="old.yaml")
 
 
 def test_an_extra_run_is_its_main_run_with_the_changes_it_names():

@@ -12,6 +12,7 @@
     dynmod run SCENARIO.yaml --robot sim|ur [--host ADDRESS] [--dry-run] [--out DIR] [--period S] [--duration S]
                [--speed-acceleration A] [--lockstep] [--force]
     dynmod ursim SCENARIO.yaml [--version 3.15|5.11] [--name RUN] [--protective-stop-at S] [--joint-speed-limit W]
+    dynmod convert SCENARIO.yaml [--out NEW.yaml]
 
 Runs go to the engine of :mod:`dynmod_drake.harness.engine`: one worker process per
 core by default (``--jobs``/``--workers``; 1: in this process), or the
@@ -260,6 +261,41 @@ def cmd_list(_args):
             print(f"{'':24s} by name only: " + ", ".join(named_only))
         if scn.aliases:
             print(f"{'':24s} also: " + ", ".join(f"{a} = {r}" for a, r in scn.aliases.items()))
+    return 0
+
+
+def cmd_convert(args):
+    """A scenario file of the earlier layout (one flat ``gains``) in the
+    current one (docs/scenarios.md, "The earlier layout"), on stdout or into
+    a new file; the moves on stderr; then the result is loaded as
+    ``dynmod reproduce`` would load it."""
+    from ..harness.files import write_text
+    from ..harness.scenarios import convert_earlier_layout, loads_scenario
+    path = Path(args.scenario)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read the scenario file ({getattr(e, 'strerror', None) or e})") from None
+    out = Path(args.out) if args.out else None
+    if out is not None and (out.exists() or out.is_symlink()):
+        raise InputError(f"--out {out}: exists already (give a new file: nothing is overwritten)")
+    converted, moves = convert_earlier_layout(text, source=str(path))
+    if converted is None:
+        print(f"dynmod: {path} is in the current layout: nothing to convert", file=sys.stderr)
+        return 0
+    converted = (f"# {path.name} in the sectioned layout (dynmod convert; its comments are not kept)\n"
+                 + converted)
+    if out is None:
+        sys.stdout.write(converted)
+    else:
+        write_text(out, converted)
+    print(f"dynmod: moved {len(moves)} field{'s' if len(moves) > 1 else ''}: "
+          + ", ".join(f"{old} to {new}" for old, new in moves), file=sys.stderr)
+    where = out or "the converted file"
+    try:
+        loads_scenario(converted, source=str(where), name=path.stem, folder=path.parent)
+    except InputError as e:
+        raise InputError(f"{e} (every move is made in {where}; this needs a change by hand)") from None
     return 0
 
 
@@ -745,6 +781,10 @@ def main(argv=None):
                      help="safety limit of every joint's speed, rad/s (default: the model file's velocity limits): "
                           "above it, a protective stop")
     urs.set_defaults(func=cmd_ursim)
+    cv = sub.add_parser("convert", help="a scenario file of the earlier layout (one flat gains) in the current one")
+    cv.add_argument("scenario", help="scenario .yaml file")
+    cv.add_argument("--out", default=None, help="a new file to write (default: stdout); comments are not kept")
+    cv.set_defaults(func=cmd_convert)
     args = parser.parse_args(argv)
     previous = _catch_signals()
     try:

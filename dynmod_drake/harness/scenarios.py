@@ -420,6 +420,96 @@ def _earlier_layout(data):
     return moves
 
 
+_SUBSTEPS = " (the period / N)"      # the move of law_substeps: a value computed from the period
+
+
+def _path_parts(path):
+    return path.split(".")
+
+
+def _pop_path(data, path):
+    *parents, last = _path_parts(path)
+    for key in parents:
+        data = data[key]
+    return data.pop(last)
+
+
+def _get_path(data, path, default=None):
+    for key in _path_parts(path):
+        if not isinstance(data, dict) or key not in data:
+            return default
+        data = data[key]
+    return data
+
+
+def _set_path(data, path, value, source):
+    *parents, last = _path_parts(path)
+    for key in parents:
+        if not isinstance(data.setdefault(key, {}), dict):
+            raise InputError(f"{source}: cannot move a field to {path}: {key} is not a mapping")
+        data = data[key]
+    if last in data:
+        raise InputError(f"{source}: cannot move a field to {path}: it is given already")
+    data[last] = value
+
+
+def _drop_emptied_gains(data, moves):
+    """Remove the ``gains`` mappings that the moves left empty (nothing else:
+    an extra run with no field is a run)."""
+    for old, _ in moves:
+        parent = old.rpartition(".")[0]
+        if parent.endswith("gains") and _get_path(data, parent) == {}:
+            *up, last = _path_parts(parent)
+            del (_get_path(data, ".".join(up)) if up else data)[last]
+
+
+class _FlowListDumper(yaml.SafeDumper):
+    """YAML output with the lists of numbers and names on one line ([0.5, 0.5])."""
+
+
+_FlowListDumper.add_representer(list, lambda dumper, data: dumper.represent_sequence(
+    "tag:yaml.org,2002:seq", data, flow_style=all(not isinstance(x, (dict, list)) for x in data)))
+
+
+def convert_earlier_layout(text, *, source="<string>"):
+    """A scenario file of the earlier layout (one flat ``gains``; see
+    :func:`_earlier_layout`) in the current one: (its YAML text, the moves
+    made as (old path, new path)); (None, []) for a file in the current
+    layout. Each move of the loader's refusal is made; ``law_substeps: N``
+    becomes ``schedule.adaptation_period`` = the run's period / N (none for
+    N = 1); ``robot.held_joints`` becomes ``robot.hold``. Comments and the
+    file's formatting are not kept; the text fields are."""
+    data = _parse(text, source)
+    moves = _earlier_layout(data) if isinstance(data, dict) else []
+    renamed = isinstance(data, dict) and isinstance(data.get("robot"), dict) and "held_joints" in data["robot"]
+    if not moves and not renamed:
+        return None, []
+    data = copy.deepcopy(data)
+    if renamed:
+        _set_path(data, "robot.hold", _pop_path(data, "robot.held_joints"), source)
+        moves.append(("robot.held_joints", "robot.hold"))
+    substeps = []
+    for old, target in moves:
+        if target.endswith(_SUBSTEPS):
+            substeps.append((old, target[: -len(_SUBSTEPS)], _pop_path(data, old)))
+        elif old != "robot.held_joints":
+            _set_path(data, target, _pop_path(data, old), source)
+    for old, target, count in substeps:
+        if not (isinstance(count, int) and count >= 1):
+            raise InputError(f"{source}: {old} must be a whole number >= 1, got {shown(count)}")
+        scope = target[: -len("schedule.adaptation_period")]       # "", "retuned." or "extra_runs.X."
+        period = next((value for value in (_get_path(data, scope + "schedule.period"),
+                                           _get_path(data, "retuned.schedule.period") if scope.startswith("extra_runs")
+                                           else None,
+                                           _get_path(data, "schedule.period")) if value is not None),
+                      ScheduleConfig().period)
+        if count > 1:
+            _set_path(data, target, float(period) / count, source)
+    _drop_emptied_gains(data, moves)
+    return yaml.dump(data, Dumper=_FlowListDumper, sort_keys=False, default_flow_style=False, width=100,
+                     allow_unicode=True), moves
+
+
 def _merged(base, changes):
     """``base`` (a mapping) with ``changes`` merged in, key by key."""
     out = dict(base)
@@ -471,11 +561,13 @@ def _from_document(text, data, source, name, folder=None):
         shown_moves = ", ".join(f"{old} to {new}" for old, new in moves[:MOVES_SHOWN])
         more = f", and {len(moves) - MOVES_SHOWN} more" if len(moves) > MOVES_SHOWN else ""
         raise InputError(f"{source}: the controller's fields are in sections gains, law, schedule and "
-                         f"diagnostics now (docs/scenarios.md); move {shown_moves}{more}")
+                         f"diagnostics now (docs/scenarios.md); move {shown_moves}{more} "
+                         "(dynmod convert FILE makes every move)")
     robot = data.get("robot") if isinstance(data, dict) else None
     if isinstance(robot, dict) and "held_joints" in robot:
         raise InputError(f"{source}: robot.held_joints: renamed robot.hold (the same {{joint: position}}; "
-                         "the other joints are driven unless robot.joints names them)")
+                         "the other joints are driven unless robot.joints names them; dynmod convert FILE "
+                         "renames it)")
     included = []
     extra_runs = data.get("extra_runs") if isinstance(data, dict) else None
     if isinstance(extra_runs, dict) and any(isinstance(e, dict) and "include" in e for e in extra_runs.values()):
