@@ -61,6 +61,30 @@ def test_initialize_twice_gives_identical_runs():
     _assert_same(log1, _run(scn, built, sim))
 
 
+def test_a_cloned_context_continues_the_run_with_its_initialization_events_suppressed():
+    """A Context cloned halfway (its log in it) and advanced in a Simulator of
+    its own gives the uninterrupted run bit for bit when its initialization
+    events are suppressed; with them the sampled blocks start again from the
+    measurement and the run is another one (docs/drake_notes.md)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, InitializeParams
+    scn = _scenario("joint_direct.yaml", "joint_direct", 1.0)
+    built = runner.build(scn)
+    sim = runner.make_simulator(scn, built)
+    runner.simulate(sim, built, 0.5)
+    halfway = sim.get_context().Clone()
+    whole = _run(scn, built, sim)
+    for suppress in (True, False):
+        continued = Simulator(built.diagram, halfway.Clone())
+        ApplySimulatorConfig(scn.simulator, continued)           # (sets the time to start_time)
+        continued.get_mutable_context().SetTime(0.5)
+        continued.Initialize(InitializeParams(suppress_initialization_events=suppress))
+        log = _run(scn, built, continued)
+        if suppress:
+            _assert_same(whole, log)
+        else:
+            assert not np.array_equal(whole["q_r"], log["q_r"])
+
+
 def test_the_controller_starts_wherever_the_robot_is():
     """q_r(0) = q_c(0) = the measured q, whatever the scenario's q0."""
     scn = _scenario("joint_direct.yaml", "joint_direct", 0.1)

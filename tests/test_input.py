@@ -57,6 +57,7 @@ BAD_VALUES = [
 ]
 APPENDED = [
     ("divergence_limit: -1.0", "divergence_limit must be a finite number > 0, got -1.0"),
+    ("law: robust", "law: expected a mapping of the fields robust, type (e.g. law: {type: ...}), got 'robust'"),
     ("simulator: {max_step_size: 0.0}", "simulator.max_step_size must be a finite number > 0, got 0.0"),
     ("simulator: {max_step_size: -0.001}", "simulator.max_step_size must be a finite number > 0, got -0.001"),
 ]

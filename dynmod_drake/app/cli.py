@@ -746,7 +746,8 @@ def main(argv=None):
                                  "(the same small sweep with 1 and 2 workers)")
     mp.add_argument("--out", default="results", help="output folder (default: results/)")
     mp.add_argument("--quick", action="store_true", help="coarse grids, 10 simulated seconds")
-    mp.add_argument("--resume", action="store_true", help="skip the cells already in the CSV")
+    mp.add_argument("--resume", action="store_true",
+                    help="skip the cells already in the CSV with the same configuration (config column)")
     _add_engine_options(mp, "--workers")
     mp.add_argument("--duration", type=_seconds, default=None, help="override the simulated seconds (> 0)")
     mp.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -255,9 +255,12 @@ def _check_fields(schema, data, where, n=None):
     dotted path of any unknown or ill-typed field. A field with a check of
     its own (:data:`FIELD_RULES`; ``n`` joints if known) is refused by it,
     with the message the Python API gives for the same value."""
-    if not isinstance(data, dict):
-        raise ValueError(f"{where or 'scenario'}: expected a mapping of fields, got {shown(data)}")
     fields = {f.name: f for f in dataclasses.fields(schema)}
+    if not isinstance(data, dict):
+        if not where:
+            raise ValueError(f"scenario: expected a mapping of fields, got {shown(data)}")
+        raise ValueError(f"{where}: expected a mapping of the fields {', '.join(sorted(fields))} (e.g. "
+                         f"{where}: {{{next(iter(fields))}: ...}}), got {shown(data)}")
     rules = FIELD_RULES.get(schema) or FIELD_RULES.get(_PARTIAL_OF.get(schema), {})
 
     def refuse(key, path, value, generic):
