@@ -1,7 +1,7 @@
 """The RTDE protocol (version 2) as a UR controller speaks it on port 30004:
 framing, the field names and types it knows, and recipes that pack and
 unpack data packages. Pure functions and small classes, no sockets (the
-server is :mod:`.ursim`); docs/hardware.md describes the protocol.
+server is :mod:`.ursim`); docs/ur_rtde_protocol.md describes the protocol.
 
 A message is ``uint16 size`` (the 3-byte header included), ``uint8 type``,
 then the payload; every number is big-endian. A recipe is a list of field
