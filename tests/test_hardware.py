@@ -210,6 +210,24 @@ def test_dry_run_sends_nothing():
     assert len(result.log["t"]) > 10 and np.all(np.isfinite(result.log["q_c"]))
 
 
+def test_a_tick_grid_off_the_robot_periods_is_refused_naming_the_field_that_sets_it():
+    """The outer ticks fall on robot periods: a periodic loop's grid is its
+    schedule.period, a jittered loop's its schedule.grid; the refusal names
+    that field (schedule.grid does nothing without jitter)."""
+    from dynmod_drake.hardware.loop import check_periods
+    from dynmod_drake.harness.scenarios import override
+    from dynmod_drake.validation import InputError
+    periodic = override(joint_direct(1.0), {"hardware": {"robot_period": 0.003}})       # 20 ms / 3 ms
+    with pytest.raises(InputError, match=r"tick grid \(0.02 s: schedule.period\) .* set schedule.period "):
+        check_periods(periodic)
+    ur10 = variants(load_scenario("experiments/ur10_tracking.yaml"))["ur10_tracking"]
+    assert ur10.schedule.jitter and not ur10.schedule.grid          # the grid: period / 40 = 5 ms
+    jittered = override(ur10, {"hardware": {"robot_period": 0.002}})                     # 5 ms / 2 ms
+    with pytest.raises(InputError, match=r"tick grid \(0.005 s: schedule.grid\) .* set schedule.grid "):
+        check_periods(jittered)
+    assert check_periods(override(ur10, {"hardware": {"robot_period": 0.0025}})) == 2
+
+
 def test_prepare_gives_a_changed_copy_and_leaves_the_scenario_as_it_was():
     """dynmod run's command line (--period, --duration, --speed-acceleration)
     and the two-rate loop's adaptation period at the robot period reach the

@@ -222,8 +222,10 @@ def check_periods(scn):
     grid = schedule.event_period
     ratio = grid / dt
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-        raise InputError(f"the controller's tick grid ({grid:g} s: schedule.period, or schedule.grid with "
-                         f"jitter) must be a whole number of robot periods ({dt:g} s); set schedule.grid")
+        # the field that sets the grid: the period of a periodic loop, schedule.grid with jitter
+        field = "schedule.period" if schedule.periodic else "schedule.grid"
+        raise InputError(f"the controller's tick grid ({grid:g} s: {field}) must be a whole number of robot "
+                         f"periods ({dt:g} s); set {field} or the robot period so that it is")
     if schedule.adaptation_ratio and abs(schedule.adaptation_period - dt) > 1e-9 * dt:
         raise InputError(f"schedule.adaptation_period ({schedule.adaptation_period:g} s) must be the robot period "
                          f"({dt:g} s): the two-rate loop adapts on every measurement")
