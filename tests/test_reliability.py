@@ -455,6 +455,11 @@ def test_dynmod_run_refuses_before_it_connects(tmp_path, capsys):
     # a real robot's commands are clamped to the model file's limits: the arm's file has no velocity limits
     _refused(capsys, ["run", jd, "--robot", "ur", "--host", "127.0.0.1", "--out", tmp_path],
              "robot.model: models/arm3.sdf gives no velocity limit")
+    # ur_rtde's speedJ takes at most 40 rad/s^2 (it would raise at the first command, the script uploaded);
+    # the rehearsal robot takes more (a lockstep comparison's acceleration that never binds)
+    velocity_ur10 = EXPERIMENTS_DIR / "examples" / "ur10_joint_direct.yaml"
+    _refused(capsys, ["run", velocity_ur10, "--robot", "ur", "--host", "127.0.0.1", "--speed-acceleration", "1000",
+                      "--dry-run", "--out", tmp_path], "--speed-acceleration) must be at most 40 rad/s^2 on a UR")
 
 
 #: (field, a value that switches its safety function off or is outside what ur_rtde takes)

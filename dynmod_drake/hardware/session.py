@@ -12,6 +12,9 @@ from ..models import RobotModel
 from ..validation import InputError
 from .loop import check_periods, run_on_robot
 
+#: rad/s^2: the largest speedJ acceleration ur_rtde takes (its wrapper raises above it, on the first command)
+UR_SPEED_ACCELERATION_MAX = 40.0
+
 
 def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
     """The scenario as it runs on the robot, and the notes on what was
@@ -55,7 +58,9 @@ def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
 
 def check_command_limits(scn):
     """A real robot's commands are clamped to the model file's joint limits:
-    every moving joint needs finite ones (an InputError otherwise)."""
+    every moving joint needs finite ones; and a velocity-commanded UR takes
+    a speedJ acceleration of at most :data:`UR_SPEED_ACCELERATION_MAX` (an
+    InputError otherwise, before anything connects)."""
     from .joints import JointMap
     joints = JointMap(RobotModel.from_config(scn.robot))
     for kind, values in (("velocity", joints.velocity_limit), ("position", joints.position_lower),
@@ -64,6 +69,10 @@ def check_command_limits(scn):
         if bad:
             raise InputError(f"robot.model: {scn.robot.model} gives no {kind} limit for the joints "
                              f"{', '.join(bad)}; the commands to a real robot are clamped to its limits")
+    a = scn.hardware.speed_acceleration
+    if scn.robot.vendor.type == "pi_velocity" and a > UR_SPEED_ACCELERATION_MAX:
+        raise InputError(f"hardware.speed_acceleration (or --speed-acceleration) must be at most "
+                         f"{UR_SPEED_ACCELERATION_MAX:g} rad/s^2 on a UR (ur_rtde's speedJ range), got {a:g}")
 
 
 def run_session(scn, *, robot, host=None, dry_run=False, sim_options=None):
