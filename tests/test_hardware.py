@@ -246,3 +246,51 @@ def test_prepare_gives_a_changed_copy_and_leaves_the_scenario_as_it_was():
     assert len(notes) == 1 and "schedule.adaptation_period" in notes[0]
     same, notes = prepare(scn)
     assert config_hash(same) == before and notes == []
+
+
+class _SixJoints:
+    """A simulated UR's interfaces seen as a real UR's: six joints, those past
+    the model's at fixed angles ``extra``; the commands' entries for them are
+    recorded (``sent``) and the model's entries go to the simulated robot."""
+
+    def __init__(self, ur, extra):
+        self._ur, self.extra, self.sent = ur, list(extra), []
+
+    def __getattr__(self, name):
+        return getattr(self._ur, name)
+
+    def getActualQ(self):
+        return self._ur.getActualQ() + self.extra
+
+    def getActualQd(self):
+        return self._ur.getActualQd() + [0.0] * len(self.extra)
+
+    def _forward(self, name, values, *args):
+        n = len(values) - len(self.extra)
+        self.sent.append((name, list(values[n:])))
+        return getattr(self._ur, name)(values[:n], *args)
+
+    def servoJ(self, q, *args):
+        return self._forward("servoJ", q, *args)
+
+    def speedJ(self, qd, *args):
+        return self._forward("speedJ", qd, *args)
+
+
+@pytest.mark.parametrize("file, kept", [("joint_pid.yaml", "angles"), ("joint_direct.yaml", "velocity 0")])
+def test_the_joints_past_a_smaller_model_keep_still(file, kept):
+    """On a UR (six joints) a three-joint model drives the first three; the
+    other three keep still: with position commands (servoJ) they are sent
+    their angles at the start, never 0 rad; with velocity commands (speedJ)
+    velocity 0."""
+    scn = variants(load_scenario(f"experiments/{file}"))[file[:-5]]
+    scn.duration, scn.hardware.robot_period, scn.hardware.watchdog_frequency = 0.2, 0.002, 2.0
+    scn.hardware.speed_acceleration = 1000.0
+    extra = [0.3, -0.2, 0.1]
+    with SimulatedUR(scn) as ur:
+        control, receive = _SixJoints(ur.control, extra), _SixJoints(ur.receive, extra)
+        result = run_on_robot(scn, control, receive)
+    assert result.reason == "completed"
+    commands = [values for name, values in control.sent if name in ("servoJ", "speedJ")]
+    assert len(commands) >= 50
+    assert all(values == (extra if kept == "angles" else [0.0, 0.0, 0.0]) for values in commands), commands[:3]

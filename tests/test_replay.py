@@ -142,10 +142,10 @@ def test_the_metrics_and_the_report_name_the_replay(results):
         assert f"({run}/replay.html)" in report
 
 
-def test_one_meshcat_per_process_on_localhost(results):
+def test_one_meshcat_per_process_on_the_loopback_address(results):
     mc = replay.meshcat()
     assert mc is replay.meshcat()
-    assert mc.web_url().startswith("http://localhost:")
+    assert mc.web_url().startswith("http://127.0.0.1:")
 
 
 def test_long_runs_are_sampled_at_a_halved_rate():

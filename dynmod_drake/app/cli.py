@@ -718,7 +718,7 @@ def main(argv=None):
     rep.add_argument("--no-robustness", action="store_true",
                      help="skip the UR10 robustness pairs (run by default with all experiments)")
     rep.add_argument("--meshcat", action="store_true",
-                     help="serve a live Meshcat on localhost and print its URL: each run's robot moves there while "
+                     help="serve a live Meshcat on 127.0.0.1 and print its URL: each run's robot moves there while "
                           "it is simulated (as fast as it is computed), then its replay is loaded; the runs "
                           "go one at a time in this process")
     rep.set_defaults(func=cmd_reproduce)

@@ -17,7 +17,7 @@ distance where that sphere fits Meshcat's 75 degree field of view
 
 Drake's Meshcat always serves its viewer (there is no way to make one
 without its server in Drake 1.51), so a replay makes a Meshcat of its own on
-localhost at a free port (port 0), writes the file and destroys it before
+127.0.0.1 at a free port (port 0), writes the file and destroys it before
 it returns, without the "Meshcat listening" line: nothing listens once the
 file is written. Only a live view (``dynmod reproduce --meshcat``,
 :func:`meshcat`) keeps a Meshcat for the whole command, and its replays are
@@ -52,11 +52,11 @@ _meshcat = None
 
 def meshcat():
     """This process's Meshcat for a live view (created on first use,
-    listening on localhost only)."""
+    listening on 127.0.0.1 only)."""
     global _meshcat
     if _meshcat is None:
         from pydrake.geometry import Meshcat, MeshcatParams
-        _meshcat = Meshcat(MeshcatParams(host="localhost"))
+        _meshcat = Meshcat(MeshcatParams(host="127.0.0.1"))
     return _meshcat
 
 
@@ -76,10 +76,10 @@ def _without_listening_line():
 
 
 def _recorder_meshcat():
-    """A Meshcat for writing one replay: localhost, a free port, no log line."""
+    """A Meshcat for writing one replay: 127.0.0.1, a free port, no log line."""
     from pydrake.geometry import Meshcat, MeshcatParams
     with _without_listening_line():
-        return Meshcat(MeshcatParams(host="localhost", port=0))
+        return Meshcat(MeshcatParams(host="127.0.0.1", port=0))
 
 
 def camera_pose(points, path):

@@ -250,11 +250,12 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     limits = CommandLimits(joints, hw, scn.schedule.period)
     position_mode = scn.robot.vendor.type == "pid_position"
     q_full, qd_full = np.array(receive.getActualQ()), np.array(receive.getActualQd())
-    # ur_rtde carries six joints: a model with fewer is the first of them (the others are sent 0)
+    # ur_rtde carries six joints: a model with fewer is the first of them, and the others keep
+    # still: velocity 0, or (position commands) their angles at the start, never 0 rad
     n_full = joints.n_full
     if len(q_full) < n_full:
         raise ValueError(f"the robot reports {len(q_full)} joints, the model {scn.robot.model} has {n_full}")
-    pad = [0.0] * (len(q_full) - n_full)
+    pad = [float(x) for x in q_full[n_full:]] if position_mode else [0.0] * (len(q_full) - n_full)
     q_full, qd_full = q_full[:n_full], qd_full[:n_full]
     check_start(joints, scn, q_full, qd_full)
     held_fill = q_full[joints.held]               # the held joints stay where they are
