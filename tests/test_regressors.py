@@ -88,13 +88,14 @@ def test_christoffel_C_makes_Mdot_minus_2C_skew(model, request, rng):
 
 
 def test_base_parameter_set(arm3, ur10, rng):
-    """Dropped columns are exactly combinations of kept ones, and the counts
-    are smaller than the full sets."""
-    for plant, full in ((arm3, 4 * 10 + 6), (ur10, None)):
+    """The full set is 10 inertial parameters of every body but the world
+    (mass, first moments, rotational inertia) and a rotor inertia and a
+    damping of every moving joint; the kept columns are independent and fewer."""
+    for plant in (arm3, ur10):
         Y = DynamicRegressor(plant)
-        assert Y.num_full == (full or Y.num_full)
-        assert Y.num_params < Y.num_full
         n = plant.num_velocities()
+        assert Y.num_full == 10 * (plant.num_bodies() - 1) + 2 * n        # arm3: 4 * 10 + 6
+        assert Y.num_params < Y.num_full
         Ys = np.vstack([Y(*(rng.uniform(-3, 3, n), *rng.normal(size=(3, n)))) for _ in range(30)])
         assert np.linalg.matrix_rank(Ys) == Y.num_params      # the kept columns are independent
         assert len(Y.names) == Y.num_params == Y.a_true.size
@@ -124,18 +125,39 @@ def test_base_regressor_is_the_folded_full_regressor(model, request, rng):
             previous = Yb
 
 
-def test_base_parameter_names(arm3, ur10):
-    """The base set is the same as found by the greedy SVD rank scan it
-    replaced: pinned for arm3; for the UR10, 46 parameters and none on the
-    massless hub / tool bodies or the world-welded base."""
-    assert DynamicRegressor(arm3).names == [
-        "link1.Izz*", "link2.mcy*", "link2.mcz", "link2.Ixx*", "link2.Ixy*", "link2.Ixz",
-        "link2.Iyy*", "link2.Iyz", "link3.mcy*", "link3.mcz*", "link3.Ixx*", "link3.Ixy*",
-        "link3.Ixz*", "link3.Iyy*", "link3.Iyz*", "joint3.rotor_inertia", "joint1.damping",
-        "joint2.damping", "joint3.damping"]
-    Y = DynamicRegressor(ur10)
-    assert Y.num_params == 46
-    owners = {name.split(".")[0] for name in Y.names}
+def svd_rank_scan(plant, rng, samples=40):
+    """The base set by a greedy rank scan with numpy's SVD: the full columns at
+    random states, those of bodies with mass first (a massless helper body is
+    folded into its link, not the other way round), each kept iff it raises
+    the rank of the kept ones (numerically zero columns never); a kept
+    parameter is marked * iff the least-squares fit of the dropped columns on
+    the kept ones gives it a nonzero coefficient."""
+    Y = DynamicRegressor(plant, base=False)
+    n = plant.num_velocities()
+    Ys = np.vstack([Y.full(rng.uniform(-np.pi, np.pi, n), *rng.normal(size=(3, n))) for _ in range(samples)])
+    norms = np.linalg.norm(Ys, axis=0)
+    owner = [name.split(".")[0] for name in Y.full_names]
+    massless = [plant.HasBodyNamed(o) and plant.GetBodyByName(o).default_mass() == 0.0 for o in owner]
+    kept = []
+    for j in sorted(range(Y.num_full), key=lambda j: massless[j]):          # (a stable sort)
+        if norms[j] > 1e-9 * norms.max() and np.linalg.matrix_rank(Ys[:, kept + [j]] / norms[kept + [j]]) > len(kept):
+            kept.append(j)
+    kept.sort()
+    dropped = [j for j in range(Y.num_full) if j not in kept]
+    beta = np.linalg.lstsq(Ys[:, kept], Ys[:, dropped], rcond=None)[0]
+    return [Y.full_names[j] + ("*" if np.any(np.abs(row) > 1e-9) else "") for j, row in zip(kept, beta)]
+
+
+def test_base_parameter_names(arm3, ur10, rng):
+    """The base set (names, order, the * of a parameter that absorbed others)
+    is the one a greedy SVD rank scan finds; arm3's first link, turning about
+    its fixed vertical axis, keeps only its inertia about that axis; the
+    UR10's has none on the massless hub / tool bodies or the world-welded
+    base."""
+    for plant in (arm3, ur10):
+        assert DynamicRegressor(plant).names == svd_rank_scan(plant, rng)
+    assert [name for name in DynamicRegressor(arm3).names if name.startswith("link1.")] == ["link1.Izz*"]
+    owners = {name.split(".")[0] for name in DynamicRegressor(ur10).names}
     assert not owners & {"base_link", "upper_arm_hub_link", "forearm_hub_link", "tool0"}
 
 
