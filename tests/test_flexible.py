@@ -277,14 +277,44 @@ def test_initial_velocity_moves_rotor_with_link():
 # ---------------------------------------------------------------------------
 # integration helpers
 # ---------------------------------------------------------------------------
-def test_fastest_mode_matches_the_linearization_at_q0():
-    """At q = 0 the series-inertia formula gives 3780 rad/s for case (a); the
-    eigenvalues of the linearized link/spring/rotor system give 3772."""
-    w0 = fastest_mode(1e6 * SHAPE, D_R, configurations=[np.zeros(3)])
-    assert 3750 < w0 < 3800
-    # max over configurations: the arm and tool nearly vertical (grid search: 8180)
-    assert fastest_mode(1e6 * SHAPE, D_R) >= 8180
-    assert fastest_mode(1e6 * SHAPE, D_R, configurations=[[0, 1.6231562, -0.20943951]]) > 8180
+def linearized_frequencies(robot):
+    """|eigenvalues| of the Jacobian of the robot's own time derivatives
+    (central differences) at q = 0 at rest, the spring preloaded: the natural
+    frequencies of the linearized link/spring/rotor system (the vendor's held
+    voltage does not depend on the continuous state)."""
+    ctx = robot.CreateDefaultContext()
+    robot.GetInputPort("command").FixValue(ctx, np.zeros(3))
+    robot.set_initial_state(ctx, np.zeros(3))
+    x0 = ctx.get_continuous_state_vector().CopyToVector()
+    eps = 1e-7
+    A = np.zeros((x0.size, x0.size))
+    for i in range(x0.size):
+        for sign in (1.0, -1.0):
+            ctx.SetContinuousState(x0 + sign * eps * np.eye(x0.size)[i])
+            A[:, i] += sign * robot.EvalTimeDerivatives(ctx).CopyToVector() / (2 * eps)
+    return np.abs(np.linalg.eigvals(A))
+
+
+@pytest.mark.parametrize("k, D_r", [(1e6, D_R), (1e4, D_R), (1e8, D_R / 2)])
+def test_fastest_mode_matches_the_linearization_at_q0(k, D_r):
+    """At q = 0 the series-inertia formula is the highest frequency of the
+    robot's own dynamics linearized there (case (a): 3772 rad/s; gravity's
+    stiffness, which the formula leaves out, moves it by 3e-8 relative)."""
+    w0 = fastest_mode(k * SHAPE, D_r, configurations=[np.zeros(3)])
+    assert w0 == pytest.approx(linearized_frequencies(flexible(k, D_r)).max(), rel=1e-5)
+
+
+def test_fastest_mode_is_a_max_over_configurations():
+    """By default an estimate of the max over configurations: at least the
+    best point of a 61 x 61 grid of (q2, q3) (arm3's link inertia does not
+    depend on q1, the vertical axis: checked at q1 = 1), which random samples
+    alone do not reach; omega scales as the square root of the spring scale."""
+    grid = np.linspace(-np.pi, np.pi, 61)
+    on_grid = [[0.0, a, b] for a in grid for b in grid]
+    best = fastest_mode(1e6 * SHAPE, D_R, configurations=on_grid)
+    turned = [[1.0, a, b] for _, a, b in on_grid]
+    assert fastest_mode(1e6 * SHAPE, D_R, configurations=turned) == pytest.approx(best)
+    assert fastest_mode(1e6 * SHAPE, D_R) >= best
     assert math.isclose(fastest_mode(1e8 * SHAPE, D_R / 2, configurations=[np.zeros(3)]),
                         math.sqrt(100) * fastest_mode(1e6 * SHAPE, D_R / 2, configurations=[np.zeros(3)]))
 
