@@ -358,7 +358,7 @@ PID_CASES = [
 @pytest.mark.parametrize("hold", [1, 4])
 def test_pid_matches_hand_loop(mode, Tc, delay, hold):
     K = 16
-    commands, states = random_inputs(K, seed=hash((mode, delay, hold)) % 1000, hold=hold)
+    commands, states = random_inputs(K, seed=100 + 10 * PID_CASES.index((mode, Tc, delay)) + hold, hold=hold)
     commands = commands * 0.1 + Q0  # positions near q0
     expected, refs = pid_reference(
         commands, states, mode=mode, K_D=KD_PID, K_P=KP_PID, K_I=KI_PID, h=H, q0=Q0, Tc=Tc, delay=delay
