@@ -198,8 +198,9 @@ def test_the_command_average_diagnostic_against_the_hand_written_step(arm3, rng)
     """command_average (docs/robust_law.md, section 5): the command uses the
     running average theta_bar of (w_hat, a_d_hat), theta_bar moving by the
     fraction (T/tau) / (1 + T/tau) toward the estimates at each tick, while
-    the laws still adapt the estimates themselves; a sign error in either
-    step moves theta_bar away from them."""
+    the laws still adapt the estimates themselves (three ticks against the
+    hand-written step); with the estimates held, the average step contracts
+    theta_bar toward them by 1 - f per tick."""
     tau, T = 0.1, 0.02
     Y, loop = _loop(arm3, robust=dict(e_mod=0.0), diagnostics=dict(command_average=True, average_tau=tau))
     ctx = started_context(loop, [0.1, 0.2, 0.3])
@@ -207,7 +208,6 @@ def test_the_command_average_diagnostic_against_the_hand_written_step(arm3, rng)
     w, wI, a = np.array([0.01, -0.02, 0.03]), np.array([1.0, 0.9, 0.8]), np.linspace(-1, 1, Y.num_params)
     w_bar, a_bar = w.copy(), a.copy()
     f = (T / tau) / (1.0 + T / tau)
-    gaps = []
     for _ in range(3):
         q, v, qrd, qrdd = rng.normal(size=(4, 3))
         step(loop, ctx, np.r_[q, v], qrd, qrdd)
@@ -225,7 +225,6 @@ def test_the_command_average_diagnostic_against_the_hand_written_step(arm3, rng)
         np.testing.assert_allclose(loop.GetOutputPort("a_d_hat").Eval(ctx), a, rtol=1e-10, atol=1e-13)
         bar = loop.diagnostics_state(ctx)["theta_bar"]
         np.testing.assert_allclose(bar, np.r_[w_bar, a_bar], rtol=1e-12, atol=1e-14)
-        gaps.append(np.abs(bar - np.r_[w, a]).max())
     # held estimates: theta_bar converges to them (contracts by 1 - f per tick)
     x = np.array(ctx.get_discrete_state(0).value())
     theta = np.r_[loop.unpack(x)["w_hat"], loop.unpack(x)["a_d_hat"]]
