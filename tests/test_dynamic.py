@@ -150,8 +150,13 @@ def test_pid_mode_update_against_eqs_45_48_to_52(arm3, rng):
 
 def test_k_c_condition_58(arm3):
     from dynmod_drake.control.dynamic import k_c_bound
-    # the paper's numbers: K_D = 30, K_P = 15, K_I = 10 -> 0.379
+    # the paper's gains K_D = 30, K_P = 15, K_I = 10: 2 * 10 / (15 + sqrt(15^2 + 4 * 10 * 30)) = 0.3791
     assert k_c_bound(15.0 / 30.0, 10.0 / 30.0) == pytest.approx(0.379, abs=5e-4)
+    # the right side of (58) is the positive root of k_D k_c^2 + k_P k_c - k_I = 0 (rationalized)
+    k_D, k_P, k_I = np.random.default_rng(58).uniform(0.1, 100.0, (3, 20))
+    k_c = k_c_bound(k_P / k_D, k_I / k_D)
+    assert np.all(k_c > 0)
+    np.testing.assert_allclose(k_D * k_c ** 2 + k_P * k_c, k_I, rtol=1e-12)
     # with k_P, k_D >= k_I the bound is at most (sqrt(5) - 1) / 2 (Remark 6)
     assert k_c_bound(1.0, 1.0) == pytest.approx((np.sqrt(5) - 1) / 2)
     with pytest.warns(RuntimeWarning, match=r"condition \(58\)"):
