@@ -87,13 +87,18 @@ def _peaks_per_period(r, period):
 
 
 def test_tracking_error_falls_period_after_period(tracking):
-    for name in ("observer_tracking", "observer_tracking_known_kinematics"):
+    """The largest task error of each period of x_d falls from one period to
+    the next, and the last is below half the first. With adaptive kinematics
+    from the second period on; with the kinematics known the error is near
+    its floor after one period (its second and third peaks are level, within
+    about 1 %), and it falls from the third period on."""
+    for name, start in (("observer_tracking", 1), ("observer_tracking_known_kinematics", 2)):
         r = tracking[name]
         assert not r.metrics["diverged"]
         peaks = _peaks_per_period(r, 6.0)                 # x_d has period 2 pi / (pi / 3) = 6 s
         assert len(peaks) == 5
-        assert np.all(np.diff(peaks[1:]) < 0) or name.endswith("known_kinematics")
-        assert peaks[-1] < 0.5 * peaks[0]
+        assert np.all(np.diff(peaks[start:]) < 0), (name, peaks)
+        assert peaks[-1] < 0.5 * peaks[0], (name, peaks)
         for key in ("w_hat", "w_I_hat", "a_d_hat"):
             assert np.all(np.isfinite(r.log[key]))
 
