@@ -68,10 +68,14 @@ def test_composite_is_smoother_and_converges_further_in_the_theorems_regime(join
     """The paper's claim (Figs 15-17 vs 12-14): smoother errors and estimates
     and better convergence. Checked at the 2 ms outer period (the near-
     continuous regime of the theorems, both with the paper's gains)."""
-    d, c = joint_runs["joint_direct_fast"].metrics, joint_runs["joint_composite_fast"].metrics
+    direct, composite = joint_runs["joint_direct_fast"], joint_runs["joint_composite_fast"]
+    d, c = direct.metrics, composite.metrics
     assert not c["diverged"]
     assert c["rms_error_last_10s"] < d["rms_error_last_10s"]
-    assert c["total_variation_a_d_hat"] < d["total_variation_a_d_hat"]
+    for name in ("w_hat", "w_I_hat", "a_d_hat"):                  # total variation: how much each wanders
+        assert c[f"total_variation_{name}"] < d[f"total_variation_{name}"], name
+    variation = lambda r: np.abs(np.diff(r.log["error"], axis=0)).sum()
+    assert variation(composite) < variation(direct)               # the joint errors too
 
 
 @pytest.mark.slow
