@@ -161,7 +161,7 @@ def test_jittered_outer_ticks_with_adaptation_on_every_measurement(arm3, rng):
     command, w, a = _simulated(loop, 0.2, {"state": np.r_[q, v], "q_r_dot": qrd, "q_r_ddot": np.zeros(3)})
     ticks = np.round(schedule.times(0.2) / 0.002).astype(int)        # event indices of the outer ticks
     changed = np.flatnonzero(np.any(np.diff(command, axis=0) != 0, axis=1)) + 1
-    assert len(ticks) > 5 and set(changed) <= set(ticks[1:]) and len(changed) >= len(ticks) - 2
+    assert len(ticks) > 5 and set(changed) == {k for k in ticks[1:] if k < len(command)}
     assert np.all(np.any(np.diff(w, axis=0) != 0, axis=1)) and np.all(np.any(np.diff(a, axis=0) != 0, axis=1))
     intervals = np.diff(ticks)
     assert len(set(intervals)) > 1                                  # jittered
