@@ -42,6 +42,7 @@ import numba
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
+from . import kernel_cache
 from .composite import momentum_split
 from .config import DiagnosticsConfig, LawConfig
 from ..validation import DivergedError, check_diagnostics, check_law, diagonal, spd_matrix
@@ -815,3 +816,6 @@ class DiagnosticDynamicLoop(DynamicLoop):
             q_r_ddot, tau_extra, T, T_law, outer, None if composite is None else composite[0], law_weight)
         self._store(context, discrete_state, new, status, composite, x, q, v, T_law)
         discrete_state.get_mutable_vector(self._xdiag).SetFromVector(bar_new)
+
+
+kernel_cache.check(_update)      # numba's cache holds the kernels of these sources (kernel_cache)

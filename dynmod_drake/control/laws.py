@@ -33,6 +33,8 @@ non-negative, a_d_hat kept in a ball, and an e-modification.
 import numba
 import numpy as np
 
+from . import kernel_cache
+
 
 @numba.njit(cache=True)
 def _matvec(A, x):
@@ -379,3 +381,6 @@ def cf_gain_step(T, c, bars, Lambda, Lambda_I, Gamma_d, Yf_a, h_f, Y_f):
     lam, V = np.linalg.eigh(Gamma_d)
     Gamma_d = (V * np.clip(lam, floor, np.linalg.eigvalsh(G_bar).max())) @ V.T
     return Lambda, Lambda_I, Gamma_d
+
+
+kernel_cache.check(_matvec)      # numba's cache holds the kernels of these sources (kernel_cache)

@@ -81,6 +81,8 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient
 from pydrake.multibody.tree import BodyIndex, MultibodyForces_, SpatialInertia_, UnitInertia_
 
+from . import kernel_cache
+
 _BODY_PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 
 # Levi-Civita symbol eps_ijk, and the unit inertia matrices E_p with
@@ -686,3 +688,6 @@ class DynamicRegressor:
     def __call__(self, q, v, zeta, zeta_dot):
         """Y_d(q, q', zeta, zeta') over the base parameters, n x num_params (eq. (5))."""
         return self._evaluate(self._base_cols, q, v, zeta, zeta_dot)
+
+
+kernel_cache.check(regressor_kernel)      # numba's cache holds the kernels of these sources (kernel_cache)

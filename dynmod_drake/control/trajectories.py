@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import Trajectory
 
+from . import kernel_cache
 from ..validation import check_sinusoid
 
 
@@ -190,3 +191,6 @@ def swing(q0, *, lower=None, upper=None, prismatic=None, amplitude=SWING_AMPLITU
     a = np.where(room_up >= a, a, np.where(room_down >= a, -a, np.where(room_up >= room_down, room_up, -room_down)))
     return Sinusoid(bias=(q0 + a).tolist(), amplitude=a.tolist(), omega=float(omega),
                     phase=[-math.pi / 2] * n)
+
+
+kernel_cache.check(_stacked_value)      # numba's cache holds the kernels of these sources (kernel_cache)

@@ -1,0 +1,43 @@
+"""numba's cache of the compiled kernels follows the sources of the whole
+control package: an edit of one file (laws.py) clears the cached kernels of
+the others (dynamic.py calls into it), which numba alone would keep."""
+from pathlib import Path
+
+from dynmod_drake.control import kernel_cache, laws
+
+
+def _files(folder, names):
+    for name in names:
+        (folder / name).write_text("x")
+
+
+def test_a_stamp_of_other_sources_clears_the_package_kernels_and_only_them(tmp_path):
+    ours = ["dynamic._update-279.py311.1.nbc", "dynamic._update-279.py311.nbi", "laws._matvec-37.py311.nbi",
+            "regressors.regressor_kernel-342.py311.1.nbc", "trajectories._stacked_value-132.py311.nbi"]
+    others = ["mymodule.f-3.py311.nbi", "dynamic.cpython-311.pyc", "notes.txt"]
+    _files(tmp_path, ours + others)
+    assert kernel_cache.clear_if_stale(tmp_path, "a" * 64) == len(ours)           # no stamp yet: stale
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(others + [kernel_cache.STAMP])
+    assert (tmp_path / kernel_cache.STAMP).read_text().strip() == "a" * 64
+    _files(tmp_path, ours)
+    assert kernel_cache.clear_if_stale(tmp_path, "a" * 64) is None                  # current: kept
+    assert all((tmp_path / name).exists() for name in ours)
+    assert kernel_cache.clear_if_stale(tmp_path, "b" * 64) == len(ours)             # other sources: cleared
+    assert not any((tmp_path / name).exists() for name in ours)
+
+
+def test_the_digest_covers_every_file_of_the_folder(tmp_path):
+    for name in ("dynamic.py", "laws.py"):
+        (tmp_path / name).write_text(f"# {name}\n")
+    before = kernel_cache.sources_digest(tmp_path)
+    (tmp_path / "laws.py").write_text("# laws.py, edited\n")
+    edited = kernel_cache.sources_digest(tmp_path)
+    (tmp_path / "new.py").write_text("")
+    assert len({before, edited, kernel_cache.sources_digest(tmp_path)}) == 3
+
+
+def test_the_cache_folder_of_the_kernels_holds_the_stamp_of_these_sources():
+    """Importing the compiled modules checked their cache folder: its stamp
+    is the digest of the control package as it is now."""
+    folder = Path(laws._matvec._cache.cache_path)
+    assert (folder / kernel_cache.STAMP).read_text().strip() == kernel_cache.sources_digest()
