@@ -264,9 +264,8 @@ def fastest_mode(K_s, D_r, plant=None, *, configurations=None, samples=256, seed
     inertia is ignored). ``configurations``: the q to take the max over
     (e.g. samples of the planned trajectory); by default q = 0, ``samples``
     uniformly random q in [-pi, pi]^n and a pattern-search refinement of the
-    four worst, i.e. an estimate of the max over all configurations (arm3,
-    case (a): 8180 rad/s at q = [0, 1.62, -0.21], the arm and tool nearly
-    vertical, where joint 1's link inertia is smallest).
+    four worst, i.e. an estimate of the max over all configurations (the
+    figures for arm3: docs/flexible_joints.md).
     """
     if plant is None:
         plant = load_plant(ARM3_SDF)
