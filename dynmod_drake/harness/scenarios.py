@@ -445,10 +445,21 @@ def _get_path(data, path, default=None):
     return data
 
 
+def _add_near_gains(data, key, value):
+    """data[key] = value, a new key placed right after ``gains`` if ``data`` has one
+    (the sections of the controller together in the converted file)."""
+    items = list(data.items())
+    at = next((i + 1 for i, (k, _) in enumerate(items) if k == "gains"), len(items))
+    data.clear()
+    data.update(items[:at] + [(key, value)] + items[at:])
+
+
 def _set_path(data, path, value, source):
     *parents, last = _path_parts(path)
     for key in parents:
-        if not isinstance(data.setdefault(key, {}), dict):
+        if key not in data:
+            _add_near_gains(data, key, {})
+        if not isinstance(data[key], dict):
             raise InputError(f"{source}: cannot move a field to {path}: {key} is not a mapping")
         data = data[key]
     if last in data:
