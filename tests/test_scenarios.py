@@ -119,6 +119,7 @@ extra_runs:
   own: {gains: {period: 0.04, law_substeps: 8}}
   main: {gains: {law_substeps: 2}}
   one: {gains: {law_substeps: 1}}
+  paper_gains: {ideal_inner_loop: true}
 """)
     data = yaml.safe_load(converted)
     assert data["robot"] == {"hold": {"j3": 0.5}} and data["gains"] == {"Lambda": [0.5]}
@@ -126,6 +127,7 @@ extra_runs:
     assert data["extra_runs"]["own"]["schedule"] == {"period": 0.04, "adaptation_period": 0.04 / 8}
     assert data["extra_runs"]["main"]["schedule"] == {"adaptation_period": 0.01 / 2}
     assert "schedule" not in data["extra_runs"]["one"]
+    assert data["extra_runs"]["paper_gains"] == {"robot": {"ideal_inner_loop": True}}      # its own move
     converted, _ = convert_earlier_layout("name: old\ngains: {law_substeps: 4}\n")
     assert yaml.safe_load(converted)["schedule"] == {"adaptation_period": ScheduleConfig().period / 4}
     with pytest.raises(ValueError, match="old.yaml: cannot move a field to schedule.period: it is given already"):

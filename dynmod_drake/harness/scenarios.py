@@ -472,7 +472,7 @@ def _drop_emptied_gains(data, moves):
     an extra run with no field is a run)."""
     for old, _ in moves:
         parent = old.rpartition(".")[0]
-        if parent.endswith("gains") and _get_path(data, parent) == {}:
+        if _path_parts(parent)[-1] == "gains" and _get_path(data, parent) == {}:
             *up, last = _path_parts(parent)
             del (_get_path(data, ".".join(up)) if up else data)[last]
 
@@ -509,7 +509,7 @@ def convert_earlier_layout(text, *, source="<string>"):
         elif old != "robot.held_joints":
             _set_path(data, target, _pop_path(data, old), source)
     for old, target, count in substeps:
-        if not (isinstance(count, int) and count >= 1):
+        if isinstance(count, bool) or not (isinstance(count, int) and count >= 1):
             raise InputError(f"{source}: {old} must be a whole number >= 1, got {shown(count)}")
         scope = target[: -len("schedule.adaptation_period")]       # "", "retuned." or "extra_runs.X."
         period = next((value for value in (_get_path(data, scope + "schedule.period"),
