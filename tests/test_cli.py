@@ -249,6 +249,8 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
     before = new.read_text()
     assert main(["convert", str(old), "--out", str(new)]) == 2
     assert "exists already" in capsys.readouterr().err and new.read_text() == before
+    assert main(["convert", str(old), "--out", str(tmp_path / "no_folder" / "x.yaml")]) == 2
+    assert "no folder" in capsys.readouterr().err
     assert main(["convert", str(new)]) == 0
     captured = capsys.readouterr()
     assert "is in the current layout: nothing to convert" in captured.err and captured.out == ""

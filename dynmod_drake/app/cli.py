@@ -279,6 +279,8 @@ def cmd_convert(args):
     out = Path(args.out) if args.out else None
     if out is not None and (out.exists() or out.is_symlink()):
         raise InputError(f"--out {out}: exists already (give a new file: nothing is overwritten)")
+    if out is not None and not out.parent.is_dir():
+        raise InputError(f"--out {out}: no folder {out.parent} to write it in")
     converted, moves = convert_earlier_layout(text, source=str(path))
     if converted is None:
         print(f"dynmod: {path} is in the current layout: nothing to convert", file=sys.stderr)
@@ -288,7 +290,10 @@ def cmd_convert(args):
     if out is None:
         sys.stdout.write(converted)
     else:
-        write_text(out, converted)
+        try:
+            write_text(out, converted)
+        except OSError as e:
+            raise InputError(f"--out {out}: cannot write it ({e.strerror or e})") from None
     print(f"dynmod: moved {len(moves)} field{'s' if len(moves) > 1 else ''}: "
           + ", ".join(f"{old} to {new}" for old, new in moves), file=sys.stderr)
     where = out or "the converted file"
