@@ -23,7 +23,7 @@ import json
 import sys
 from pathlib import Path
 
-from dynmod_drake.harness.scenarios import default_runs, experiment_files, load_scenario, scenario_runs
+from dynmod_drake.harness.scenarios import default_runs, experiment_files, load_scenario, override, scenario_runs
 from dynmod_drake.studies import robustness
 from dynmod_drake.studies.bench import plant_unit, time_robot_only
 
@@ -42,15 +42,15 @@ def kind(name):
 
 def figure_runs(metrics):
     """(run name, Scenario with the simulated seconds of the run) of every
-    default run that ``metrics`` (a full reproduce's metrics.json) holds."""
+    default run that ``metrics`` (a full reproduce's metrics.json) holds; None for a run that
+    stopped at t = 0 (through the one override mechanism, ``scenarios.override``)."""
     for path in experiment_files().values():
         runs = scenario_runs(path)
         for name in default_runs(load_scenario(path), runs):
             if name not in metrics:
                 sys.exit(f"{name}: not in the metrics file; give the metrics.json of a full dynmod reproduce")
-            scn = runs[name]
-            scn.duration = float(metrics[name]["sim_seconds"])
-            yield name, scn
+            seconds = float(metrics[name]["sim_seconds"])
+            yield name, (override(runs[name], {"duration": seconds}, where="") if seconds > 0 else None)
 
 
 def main():
@@ -64,7 +64,7 @@ def main():
         sys.exit(f"the metrics file holds runs the default set does not make ({', '.join(missed[:3])}, ...): "
                  "give the metrics.json of a full dynmod reproduce alone")
     for name, scn in runs:
-        floor = time_robot_only(scn)[0] if scn.duration > 0 else 0.0
+        floor = time_robot_only(scn)[0] if scn is not None else 0.0       # None: stopped at once
         rows.append((kind(name), name, floor, metrics[name]["wall_seconds"]))
         print(f"{name:45s} robot alone {floor:7.2f} s   the run {metrics[name]['wall_seconds']:7.2f} s", flush=True)
     for task in robustness.tasks():

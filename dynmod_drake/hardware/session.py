@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.schedule import TickSchedule
 from ..harness.files import write_json
 from ..harness.scenarios import override
 from ..models import RobotModel
@@ -36,8 +37,7 @@ def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
     scn = override(scn, changes, where="")
     where = f"--period {period:g}" if period else "hardware.robot_period"
     dt, sc = scn.hardware.robot_period, scn.schedule
-    if sc.adaptation_period and abs(sc.adaptation_period - sc.period) > 1e-12 * sc.period \
-            and sc.adaptation_period != dt:
+    if TickSchedule.from_config(sc).adaptation_ratio and sc.adaptation_period != dt:     # two rates
         scn = override(scn, {"schedule": {"adaptation_period": dt}}, where="")
         notes.append(f"schedule.adaptation_period set to the robot period {dt:g} s (the laws adapt on every "
                      "measurement)")

@@ -36,6 +36,7 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from ..control.config import DiagnosticsConfig, Gains, LawConfig, RobustLawConfig, ScheduleConfig
 from ..control.controller import CONTROLLERS, TASK_CONTROLLERS
+from ..control.schedule import TickSchedule
 from ..control.trajectories import Sinusoid
 from ..models import data_dir
 from ..validation import (DIAGNOSTICS_RULES, GAIN_RULES, LAW_RULES, NON_NEGATIVE, POSITIVE, PROBABILITY,
@@ -1129,7 +1130,7 @@ def _check_dynamic_loop(run):
     """What the dynamic loop of a run (not the kinematic controller) needs
     of its fields together, as its constructor (``control.dynamic``) does."""
     g, sc = run.gains, run.schedule
-    if run.diagnostics.skip_late and sc.adaptation_period and abs(sc.adaptation_period - sc.period) > 1e-12 * sc.period:
+    if run.diagnostics.skip_late and TickSchedule.from_config(sc).adaptation_ratio:
         raise InputError(f"diagnostics.skip_late is a diagnostic of the one-rate loop (this run has "
                          f"schedule.adaptation_period = {sc.adaptation_period:g} s)")
     if run.controller in ("joint_composite", "joint_composite_cf"):
