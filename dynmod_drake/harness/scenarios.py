@@ -500,15 +500,15 @@ def convert_earlier_layout(text, *, source="<string>"):
     if not moves and not renamed:
         return None, []
     data = copy.deepcopy(data)
-    if renamed:
-        _set_path(data, "robot.hold", _pop_path(data, "robot.held_joints"), source)
-        moves.append(("robot.held_joints", "robot.hold"))
     substeps = []
     for old, target in moves:
         if target.endswith(_SUBSTEPS):
             substeps.append((old, target[: -len(_SUBSTEPS)], _pop_path(data, old)))
-        elif old != "robot.held_joints":
+        else:
             _set_path(data, target, _pop_path(data, old), source)
+    if renamed:
+        _set_path(data, "robot.hold", _pop_path(data, "robot.held_joints"), source)
+        moves.append(("robot.held_joints", "robot.hold"))
     for old, target, count in substeps:
         if isinstance(count, bool) or not (isinstance(count, int) and count >= 1):
             raise InputError(f"{source}: {old} must be a whole number >= 1, got {shown(count)}")
