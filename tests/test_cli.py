@@ -39,10 +39,16 @@ def test_console_script_exit_code(tmp_path):
 
 
 @pytest.mark.slow
-def test_reproduce_writes_the_contract_outputs(tmp_path):
+def test_reproduce_writes_the_contract_outputs(tmp_path, capsys):
+    import re
+    from dynmod_drake.app.cli import PLANT_UNITS_FROM
     out = tmp_path / "res"
     assert main(["reproduce", "joint_direct", "--out", str(out), "--jobs", "1",
                  "--duration", "1.0"]) == 0
+    # the last line: the wall time, and in plant units only for a command of PLANT_UNITS_FROM s or more
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    wall = float(re.match(r"total wall time ([0-9.]+) s", last).group(1))
+    assert ("plant units" in last) == (wall >= PLANT_UNITS_FROM), last
     metrics = json.loads((out / "metrics.json").read_text())
     runs = ["joint_direct", "joint_direct_kinematic", "joint_direct_paper_gains", "joint_direct_fast",
             "joint_direct_robust"]
@@ -142,6 +148,8 @@ def test_a_run_that_raises_is_reported_and_the_command_finishes(tmp_path, capsys
             raise RuntimeError("late failure")
         return real_run(scn)
     monkeypatch.setattr(runner, "run", run)
+    from dynmod_drake.app import cli
+    monkeypatch.setattr(cli, "PLANT_UNITS_FROM", 0.0)      # (a long command's last line)
     assert main(["reproduce", str(bad), "--out", str(tmp_path / "res"), "--jobs", "1",
                  "--duration", "0.1"]) == 1
     out = capsys.readouterr().out

@@ -46,12 +46,13 @@ def test_a_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     dynmod = str(venv / "bin" / "dynmod")
     listing = _run([dynmod, "list"], cwd=work)
     assert "joint_direct" in listing and "ur10_tracking" in listing
-    _run([dynmod, "reproduce", "joint_direct", "--duration", "1", "--jobs", "1", "--out", "res"], cwd=work)
-    assert (work / "res" / "joint_direct" / "metrics.json").is_file() and (work / "res" / "report.md").is_file()
-    example = work / "mine.yaml"
+    example = work / "mine.yaml"      # a shipped experiment and a user's file of the shipped example, in one command
     example.write_text((ROOT / "experiments" / "examples" / "ur10_joint_direct.yaml").read_text())
-    _run([dynmod, "reproduce", str(example), "--duration", "1", "--jobs", "1", "--out", "mine"], cwd=work)
-    assert (work / "mine" / "ur10_joint_direct" / "metrics.json").is_file()
+    _run([dynmod, "reproduce", "joint_direct", str(example), "--duration", "1", "--jobs", "1", "--out", "res"],
+         cwd=work)
+    for run in ("joint_direct", "ur10_joint_direct"):
+        assert (work / "res" / run / "metrics.json").is_file()
+    assert "## ur10_joint_direct" in (work / "res" / "report.md").read_text()
     script = work / "own_robot.py"
     script.write_text((ROOT / "experiments" / "examples" / "own_robot.py").read_text())
     printed = _run([str(python), str(script), "package://dynmod_drake/ur10.urdf", "1"], cwd=work)

@@ -7,8 +7,10 @@ import yaml
 
 from dynmod_drake.control.config import ScheduleConfig
 from dynmod_drake.harness.runner import build
+from dynmod_drake.harness import scenarios
 from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, config_hash, convert_earlier_layout, experiment_files,
-                                            load_scenario, loads_scenario, override, variants)
+                                            load_scenario, loads_scenario, names_in, override, scenario_runs,
+                                            variants)
 
 DESIRED = "desired: {bias: [0.0, 0.0, 0.0]}\n"     # every run needs a target (the arm's 3 joints)
 
@@ -188,6 +190,32 @@ fast_period: 0.002
     assert all(runs[r].schedule.adaptation_period == 0.0 for r in runs if r != "demo_multirate")
     assert not runs["demo"].kinematic_baseline
     assert scn.gains.Lambda == [0.5]          # the source scenario is untouched
+
+
+def test_the_names_of_a_files_runs_read_from_its_document_are_those_of_its_runs(tmp_path, monkeypatch):
+    """names_in (what the command line finds the runs in) against the loaded
+    files (variants), for every shipped file; an odd document is loaded whole,
+    which refuses it; naming one run loads only the file that holds it."""
+    from conftest import example_robot_data
+    monkeypatch.setenv("EXAMPLE_ROBOT_DATA", str(example_robot_data()))     # (the Panda example's model)
+    files = [*experiment_files().values(), *sorted((EXPERIMENTS_DIR / "examples").glob("*.yaml"))]
+    for path in files:
+        scn = load_scenario(path)
+        assert names_in(path) == (scn.name, list(scenario_runs(path)), scn.aliases), path
+    assert any(load_scenario(p).extra_runs for p in files) and any(load_scenario(p).aliases for p in files)
+    for text, match in (("name: [x]\n", "name"),                                      # not a name
+                        ("name: x\naliases: {x_kinematic: x}\n", "aliases.x_kinematic"),   # an alias is a run
+                        ("name: x\nextra_runs: {fast: {duration: 1.0}}\n", "taken")):   # x_fast is one of six
+        (tmp_path / "odd.yaml").write_text(DESIRED + text)
+        with pytest.raises(ValueError, match=match):
+            names_in(tmp_path / "odd.yaml")
+    from dynmod_drake.app.cli import _resolve
+    monkeypatch.setattr(scenarios, "_LOADED", {})
+    assert _resolve(["joint_direct_fast"]) == [(EXPERIMENTS_DIR / "joint_direct.yaml", ["joint_direct_fast"])]
+    assert scenarios._LOADED == {}
+    [(path, runs)] = _resolve(["ur10_tracking", "ur10_tracking_long"])     # its default runs, and one more
+    assert path.name == "ur10_tracking.yaml" and runs[-1] == "ur10_tracking_long" and len(runs) > 6
+    assert [Path(key[0]).name for key in scenarios._LOADED] == ["ur10_tracking.yaml"]
 
 
 def test_aliases_must_name_a_run():

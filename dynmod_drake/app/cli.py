@@ -39,8 +39,8 @@ import numpy as np
 
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import (config_hash, default_runs, experiment_files, load_scenario, override,
-                                 scenario_runs)
+from ..harness.scenarios import (config_hash, default_runs, experiment_files, load_scenario, names_in,
+                                 override, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
                       replace_run_folder, run_hash, run_state, writable_file)
@@ -67,11 +67,10 @@ def _resolve(names):
     files = experiment_files()
     if not names:
         return [(path, None) for path in files.values()]
-    valid, loaded = {}, {}
+    valid = {}
     for exp, path in files.items():
-        scn = loaded[path] = load_scenario(path)
-        names_here = [(run_name, run_name) for run_name in scenario_runs(path)] + list(scn.aliases.items())
-        for name, run_name in names_here:
+        _, runs, aliases = names_in(path)        # (the files of the runs named are loaded below)
+        for name, run_name in [(run_name, run_name) for run_name in runs] + list(aliases.items()):
             if name in valid:
                 raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
                                  f"{valid[name][0].name}")
@@ -96,7 +95,7 @@ def _resolve(names):
     for path, (whole, named) in plan.items():
         if whole and named:
             made = scenario_runs(path)
-            defaults = default_runs(loaded[path], made)
+            defaults = default_runs(load_scenario(path), made)
             named = defaults + [r for r in made if r in named and r not in defaults]
         resolved.append((path, named if named else None))
     return resolved
@@ -416,14 +415,19 @@ def _read_metrics(out):
     return metrics if isinstance(metrics, dict) else {}
 
 
+#: a command of at least this many seconds of wall reports them in plant units too (measuring
+#: the unit takes 0.5 s or more: a large part of a quick check, and a number its noise swamps)
+PLANT_UNITS_FROM = 30.0
+
+
 def _finish(failed, start_time, in_plant_units=False):
     """Print the total wall time (and the failures), with ``in_plant_units``
-    also in plant units measured now (``bench.plant_unit``: the median of
-    three for a command of a minute or more, one for a shorter one, whose
-    measuring would otherwise cost a large part of it); the exit code."""
+    also in plant units measured now if the command took PLANT_UNITS_FROM
+    seconds or more (``bench.plant_unit``: the median of three for a command
+    of a minute or more, one for a shorter one); the exit code."""
     wall = round(time.perf_counter() - start_time, 1)        # as printed: the line's numbers agree
     units = ""
-    if in_plant_units:
+    if in_plant_units and wall >= PLANT_UNITS_FROM:
         from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
         unit = round(plant_unit(3 if wall >= 60.0 else 1), 3)
         units = (f" = {wall / unit:.0f} plant units ({PLANT_UNIT_SECONDS:g} s of the bare 3-DOF plant, "

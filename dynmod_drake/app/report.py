@@ -4,7 +4,7 @@ from pathlib import Path
 
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
-from ..harness.scenarios import experiment_files, load_scenario, variants
+from ..harness.scenarios import experiment_files, load_scenario, names_in, variants
 from ..validation import InputError
 
 _COLUMNS = (("final_error", "final |e|"), ("max_error_first_5s", "max |e| first 5 s"),
@@ -65,7 +65,8 @@ def _kinematic_ratios(name, all_runs, runs, metrics):
 def write_report(out, metrics, extra_scenarios=()):
     """Write ``out/report.md`` from ``metrics`` (all runs known so far)."""
     out = Path(out)
-    scenarios = {name: load_scenario(path) for name, path in experiment_files().items()}
+    scenarios = {name: load_scenario(path) for name, path in experiment_files().items()   # those with runs here
+                 if any(run in metrics for run in names_in(path)[1])}
     for m in metrics.values():          # a run from a user's file: that file's description
         source = m.get("scenario_file") if isinstance(m, dict) else None
         if source and Path(source).is_file() and Path(source).resolve() not in {

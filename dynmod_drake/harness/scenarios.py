@@ -688,6 +688,36 @@ def experiment_files():
 VARIANT_SUFFIXES = ("", "_kinematic", "_paper_gains", "_fast", "_robust", "_multirate")
 
 
+def run_names(name, extra_keys):
+    """The names of the runs of experiment ``name`` with extra runs
+    ``extra_keys``, in :func:`variants`' order."""
+    return [name + suffix for suffix in VARIANT_SUFFIXES] + [f"{name}_{key}" for key in extra_keys]
+
+
+def names_in(path):
+    """(the experiment's name, its run names, its aliases {alias: run})
+    of a scenario file, read from its YAML document alone: what the command
+    line needs to find which file holds a run, without loading and checking
+    every file. A document these cannot be read from as they are (not a
+    mapping, a name that is not text, ...) is loaded whole, which refuses it
+    if it is not a scenario."""
+    path = Path(path)
+    try:
+        data = _parse(path.read_text(encoding="utf-8"), path)
+    except (OSError, UnicodeDecodeError):
+        data = None
+    if isinstance(data, dict):
+        name = data.get("name") or path.stem
+        extra, aliases = data.get("extra_runs") or {}, data.get("aliases") or {}
+        if (isinstance(name, str) and isinstance(extra, dict) and isinstance(aliases, dict)
+                and all(isinstance(k, str) for k in [*extra, *aliases, *aliases.values()])):
+            runs = run_names(name, extra)
+            if len(set(runs)) == len(runs) and not set(aliases) & set(runs):
+                return name, runs, dict(aliases)
+    scn = load_scenario(path)
+    return scn.name, list(scenario_runs(path)), dict(scn.aliases)
+
+
 def changes_of(changes):
     """The fields a partial scenario (``Retune``, ``ExtraRun``) sets, as a
     nested mapping in the scenario's layout (``reason``, ``on_demand``, ``include`` left out)."""
@@ -728,21 +758,21 @@ def variants(scn):
     paper = copy.copy(scn)
     paper.retuned, paper.extra_runs = Retune(), {}
     main = override(paper, changes_of(scn.retuned), where="retuned")
-    runs = {scn.name: main,
-            scn.name + "_kinematic": override(main, {"kinematic_baseline": True}),
-            scn.name + "_paper_gains": copy.deepcopy(paper),
-            scn.name + "_fast": override(paper, {"schedule": {"period": scn.fast_period}}),
-            scn.name + "_robust": override(paper, {"law": {"type": "robust"}}),
-            scn.name + "_multirate": override(paper, {"law": {"type": "robust"},
-                                                      "schedule": {"adaptation_period": scn.multirate_period}})}
-    for key, extra in scn.extra_runs.items():
+    names = run_names(scn.name, scn.extra_runs)
+    runs = dict(zip(names, (
+        main,
+        override(main, {"kinematic_baseline": True}),
+        copy.deepcopy(paper),
+        override(paper, {"schedule": {"period": scn.fast_period}}),
+        override(paper, {"law": {"type": "robust"}}),
+        override(paper, {"law": {"type": "robust"}, "schedule": {"adaptation_period": scn.multirate_period}}))))
+    for name, (key, extra) in zip(names[len(VARIANT_SUFFIXES):], scn.extra_runs.items()):
         changes = changes_of(extra)
         changes["description"] = extra.description or ""      # an extra run's own (none: empty)
         run = override(main, changes, where=f"extra_runs.{key}")
         if extra.baseline_q_r is not None and not run.kinematic_baseline:
             raise InputError(f"extra_runs.{key}.baseline_q_r applies to a kinematic baseline "
                              "(set kinematic_baseline: true)")
-        name = f"{scn.name}_{key}"
         if name in runs:
             raise InputError(f"extra_runs.{key}: its run name {name} is taken by one of the six runs of every "
                              f"experiment ({', '.join(scn.name + s for s in VARIANT_SUFFIXES)}); choose another key")
