@@ -45,13 +45,13 @@ def main(argv=None):
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: one per core)")
     args = p.parse_args(argv)
     pairs = [(a, float(b)) for a in args.arms.split(",") for b in args.bandwidths.split(",")]
-    folder = Path(tempfile.mkdtemp())
-    jobs = []
-    for arm, bw in pairs:
-        path = folder / f"{arm}_{bw:g}hz.yaml"
-        path.write_text(arms.scenario_text(arm, bw))
-        jobs += [(path, f"{arm}_{bw:g}hz", args.duration), (path, f"{arm}_{bw:g}hz_kinematic", args.duration)]
-    results = run_many(jobs, processes=args.jobs)
+    with tempfile.TemporaryDirectory() as folder:
+        jobs = []
+        for arm, bw in pairs:
+            path = Path(folder) / f"{arm}_{bw:g}hz.yaml"
+            path.write_text(arms.scenario_text(arm, bw))
+            jobs += [(path, f"{arm}_{bw:g}hz", args.duration), (path, f"{arm}_{bw:g}hz_kinematic", args.duration)]
+        results = run_many(jobs, processes=args.jobs)
     ends = np.arange(args.every, args.duration + 1e-9, args.every)
     print("largest joint error over the 5 s before t, default / kinematic")
     print(f"{'arm':8s} {'vendor':>7s} " + " ".join(f"{end:7g}s" for end in ends) + "   diverged")
@@ -64,11 +64,11 @@ def main(argv=None):
     for k, (arm, bw) in enumerate(pairs):
         a, b = (np.degrees(largest_in_window(r, args.duration)) for r in results[2 * k:2 * k + 2])
         print(f"{arm:8s} {bw:5g}Hz " + "  ".join(f"{x:.3f}/{y:.3f}" for x, y in zip(a, b)))
-    print("\nthe default controller's w_hat per joint at each of those times")
+    print(f"\nthe default controller's w_hat per joint at t = {', '.join(f'{end:g}' for end in ends[1::2])} s")
     for k, (arm, bw) in enumerate(pairs):
         t, w = np.asarray(results[2 * k].log["t"]), np.asarray(results[2 * k].log["w_hat"])
-        rows = [w[np.searchsorted(t, end, side="right") - 1] for end in ends]
-        print(f"{arm:8s} {bw:5g}Hz " + " | ".join(" ".join(f"{x:.4f}" for x in row) for row in rows[1::2]))
+        rows = [w[np.searchsorted(t, end, side="right") - 1] for end in ends[1::2]]
+        print(f"{arm:8s} {bw:5g}Hz " + " | ".join(" ".join(f"{x:.4f}" for x in row) for row in rows))
 
 
 if __name__ == "__main__":

@@ -32,6 +32,26 @@ def test_unknown_name_exits_2_and_lists_valid_names(capsys):
     assert "no_such_experiment" in err and "joint_direct_kinematic" in err
 
 
+def test_a_broken_file_the_report_reads_is_refused_before_the_runs(tmp_path, monkeypatch, capsys):
+    """A run kept in --out whose experiment file does not load any more: the
+    command is refused (exit 2, one line) before it runs anything, not after
+    its runs when the report is written."""
+    from dynmod_drake.app import cli, report
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
+    broken = tmp_path / "joint_pid.yaml"
+    broken.write_text((EXPERIMENTS_DIR / "joint_pid.yaml").read_text() + "bogus: 1\n")
+    files = {"joint_direct": EXPERIMENTS_DIR / "joint_direct.yaml", "joint_pid": broken}
+    monkeypatch.setattr(cli, "experiment_files", lambda: files)
+    monkeypatch.setattr(report, "experiment_files", lambda: files)
+    out = tmp_path / "res"
+    (out / "joint_pid_fast").mkdir(parents=True)          # a run kept from before the file broke
+    (out / "joint_pid_fast" / "metrics.json").write_text('{"config_hash": "earlier"}')
+    assert main(["reproduce", "joint_direct_fast", "--out", str(out), "--jobs", "1", "--duration", "0.05"]) == 2
+    err = capsys.readouterr().err
+    assert "joint_pid.yaml" in err and "bogus" in err and len(err.strip().splitlines()) == 1, err
+    assert not (out / "joint_direct_fast").exists()
+
+
 def test_console_script_exit_code(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "dynmod_drake.app.cli", "reproduce", "bogus",
                            "--out", str(tmp_path)], capture_output=True, text=True)

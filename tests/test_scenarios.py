@@ -203,9 +203,14 @@ def test_the_names_of_a_files_runs_read_from_its_document_are_those_of_its_runs(
         scn = load_scenario(path)
         assert names_in(path) == (scn.name, list(scenario_runs(path)), scn.aliases), path
     assert any(load_scenario(p).extra_runs for p in files) and any(load_scenario(p).aliases for p in files)
+    for text in ("", "name: ''\n", "name: x\nextra_runs: {b: {duration: 1.0}, a: {duration: 2.0}}\n"):
+        (tmp_path / "mine.yaml").write_text(DESIRED + text)        # no name, an empty one: the file's stem
+        scn = load_scenario(tmp_path / "mine.yaml")
+        assert names_in(tmp_path / "mine.yaml") == (scn.name, list(scenario_runs(tmp_path / "mine.yaml")), {})
     for text, match in (("name: [x]\n", "name"),                                      # not a name
                         ("name: x\naliases: {x_kinematic: x}\n", "aliases.x_kinematic"),   # an alias is a run
-                        ("name: x\nextra_runs: {fast: {duration: 1.0}}\n", "taken")):   # x_fast is one of six
+                        ("name: x\nextra_runs: {fast: {duration: 1.0}}\n", "taken"),    # x_fast is one of six
+                        ("name: ~\n", "name"), ("name: x\naliases: ~\n", "aliases")):     # null: not the default
         (tmp_path / "odd.yaml").write_text(DESIRED + text)
         with pytest.raises(ValueError, match=match):
             names_in(tmp_path / "odd.yaml")

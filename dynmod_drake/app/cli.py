@@ -327,7 +327,7 @@ def cmd_robots(args):
 def cmd_reproduce(args):
     from .plotting import plot_comparison, plot_error_panels, plot_rms_per_period
     from ..harness.recipes import ERROR_KIND
-    from .report import write_report
+    from .report import shipped_scenarios, write_report
     from ..studies import robustness
     start_time = time.perf_counter()
     plan = _resolve(args.names)
@@ -340,6 +340,7 @@ def cmd_reproduce(args):
         experiments.append((path, scn))
     _check_names(out, experiments, tasks)
     check_reuse(out, tasks, args.force)
+    shipped_scenarios(collect_runs(out)[0])     # the files the report reads for the runs kept: refused now, not after
     # the whole job: the UR10 robustness pairs belong to the report too, on the same workers
     pairs = robustness.tasks() if not args.names and args.duration is None and not args.no_robustness else []
     workers = args.jobs

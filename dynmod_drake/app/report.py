@@ -62,11 +62,18 @@ def _kinematic_ratios(name, all_runs, runs, metrics):
     return out
 
 
+def shipped_scenarios(run_names):
+    """{name: Scenario} of the shipped experiments with a run among
+    ``run_names``, in the order of ``experiment_files``: what the report
+    reads of them (a file that does not load is an InputError)."""
+    return {name: load_scenario(path) for name, path in experiment_files().items()
+            if any(run in run_names for run in names_in(path)[1])}
+
+
 def write_report(out, metrics, extra_scenarios=()):
     """Write ``out/report.md`` from ``metrics`` (all runs known so far)."""
     out = Path(out)
-    scenarios = {name: load_scenario(path) for name, path in experiment_files().items()   # those with runs here
-                 if any(run in metrics for run in names_in(path)[1])}
+    scenarios = shipped_scenarios(metrics)
     for m in metrics.values():          # a run from a user's file: that file's description
         source = m.get("scenario_file") if isinstance(m, dict) else None
         if source and Path(source).is_file() and Path(source).resolve() not in {

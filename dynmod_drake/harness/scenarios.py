@@ -699,17 +699,20 @@ def names_in(path):
     of a scenario file, read from its YAML document alone: what the command
     line needs to find which file holds a run, without loading and checking
     every file. A document these cannot be read from as they are (not a
-    mapping, a name that is not text, ...) is loaded whole, which refuses it
-    if it is not a scenario."""
+    mapping, a name that is not text, a section that is not a mapping, ...)
+    is loaded whole, which refuses it if it is not a scenario; the other
+    checks of a file are made when it is loaded, i.e. when its runs are
+    made or reported."""
     path = Path(path)
     try:
         data = _parse(path.read_text(encoding="utf-8"), path)
     except (OSError, UnicodeDecodeError):
         data = None
     if isinstance(data, dict):
-        name = data.get("name") or path.stem
-        extra, aliases = data.get("extra_runs") or {}, data.get("aliases") or {}
-        if (isinstance(name, str) and isinstance(extra, dict) and isinstance(aliases, dict)
+        name = data.get("name", "")
+        name = (name or path.stem) if isinstance(name, str) else None     # (as the loader names a run)
+        extra, aliases = data.get("extra_runs", {}), data.get("aliases", {})
+        if (name is not None and isinstance(extra, dict) and isinstance(aliases, dict)
                 and all(isinstance(k, str) for k in [*extra, *aliases, *aliases.values()])):
             runs = run_names(name, extra)
             if len(set(runs)) == len(runs) and not set(aliases) & set(runs):
