@@ -702,8 +702,20 @@ def names_in(path):
     mapping, a name that is not text, a section that is not a mapping, ...)
     is loaded whole, which refuses it if it is not a scenario; the other
     checks of a file are made when it is loaded, i.e. when its runs are
-    made or reported."""
+    made or reported. Read once per version of the file."""
     path = Path(path)
+    try:
+        info = path.stat()
+        version = (info.st_mtime_ns, info.st_size)
+    except OSError:
+        version = None
+    name, runs, aliases = _names_of_version(path.resolve(), version)
+    return name, list(runs), dict(aliases)
+
+
+@functools.lru_cache(maxsize=64)
+def _names_of_version(path, version):
+    """names_in of one version (mtime, size) of the file ``path``, as tuples."""
     try:
         data = _parse(path.read_text(encoding="utf-8"), path)
     except (OSError, UnicodeDecodeError):
@@ -716,9 +728,9 @@ def names_in(path):
                 and all(isinstance(k, str) for k in [*extra, *aliases, *aliases.values()])):
             runs = run_names(name, extra)
             if len(set(runs)) == len(runs) and not set(aliases) & set(runs):
-                return name, runs, dict(aliases)
+                return name, tuple(runs), tuple(aliases.items())
     scn = load_scenario(path)
-    return scn.name, list(scenario_runs(path)), dict(scn.aliases)
+    return scn.name, tuple(scenario_runs(path)), tuple(scn.aliases.items())
 
 
 def changes_of(changes):
