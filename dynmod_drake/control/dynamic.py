@@ -128,13 +128,13 @@ def _all_finite(u):
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _inputs_finite(q, v, q_r_dot, q_r_ddot, tau_extra):
     return (_all_finite(q) and _all_finite(v) and _all_finite(q_r_dot) and _all_finite(q_r_ddot)
             and _all_finite(tau_extra))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _signals(c, L, G, x, Ya, w_cmd, Ya_cmd, q, v, q_r_dot, tau_extra, outer):
     """The tick's sampled signals from the state x: s = q' - q_r' (eq. (9);
     xi = q' - q_r*' over a PID vendor), tau_hat = Y_d a_d_hat + tau_extra,
@@ -162,7 +162,7 @@ def _signals(c, L, G, x, Ya, w_cmd, Ya_cmd, q, v, q_r_dot, tau_extra, outer):
     return s, tau_hat, h, sigma, q_c_dot, q_r_rate
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _law_signal(c, L, G, Gamma_d, Y, x, T, s, tau_hat, h, sigma, q_r_ddot, with_index):
     """The signal the laws adapt on and the index [T lambda_max(P), the
     applied index]: the paper's law s and [T lambda_max(P)] twice (its Euler
@@ -189,7 +189,7 @@ def _law_signal(c, L, G, Gamma_d, Y, x, T, s, tau_hat, h, sigma, q_r_ddot, with_
     return robust_signal(s, c.kappa * T, P, dz, c.step_order), index
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _rates(c, G, Gamma_d, Y, tau_hat, s_law, h, sigma, composite):
     """The adaptation laws' right-hand sides (``laws.adaptation_rates``)."""
     # Two calls: numba types sigma / Lambda_P as arrays or as None per call site.
@@ -199,7 +199,7 @@ def _rates(c, G, Gamma_d, Y, tau_hat, s_law, h, sigma, composite):
     return adaptation_rates(Y, tau_hat, s_law, h, G[LAMBDA], Gamma_d, G[LAMBDA_I], None, None, composite)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _advance(c, L, x, T, T_law, outer, rates, s_law, q_c_dot, q_r_rate, h, tau_hat, index, law_weight=1.0):
     """The next state: forward Euler over T_law (the interval to the next
     event: the outer interval T at one rate) of [q_r, q_c, sigma] with the
@@ -250,7 +250,7 @@ def _advance(c, L, x, T, T_law, outer, rates, s_law, q_c_dot, q_r_rate, h, tau_h
     return new, (0 if _all_finite(new) else TICK_BAD_STATE)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _step(constants, layout, G, Gamma_d, Y, x, q, v, q_r_dot, q_r_ddot, tau_extra, T, T_law, outer, composite):
     """One outer tick from the state x (layout STATE_PARTS, offsets
     ``layout``): (the next state, status) with status 0, or TICK_BAD_INPUT
@@ -625,9 +625,10 @@ class DynamicLoop(SampledBlock):
             ((self._reference.desired, 3 * self.n),)
         for port, size in ((self._state, 2 * self.n),) + ports:
             port.FixValue(context, np.zeros(size))
-        self._tick(context, self.AllocateDiscreteVariables(), self.period)
-        if self._fine:
-            self._fine_tick(context, self.AllocateDiscreteVariables())
+        with kernel_cache.compiling():       # one process at a time compiles (kernel_cache)
+            self._tick(context, self.AllocateDiscreteVariables(), self.period)
+            if self._fine:
+                self._fine_tick(context, self.AllocateDiscreteVariables())
 
     def unpack(self, x):
         """Split a discrete state vector (or a log of them, columns = time)

@@ -11,17 +11,33 @@ those of the stamp, the package's cached kernels are deleted (the next call
 compiles them again, seconds: README, "First run") and the stamp is written
 anew. :func:`check` runs once per process, when the first module with
 compiled functions is imported, before anything is loaded from the cache.
+
+Processes that start together with a cold cache (the workers of ``dynmod
+reproduce``, pytest's) would each compile the same kernels, each at the
+speed of a shared core: :func:`compiling` lets one process at a time
+compile (a lock file in the cache folder), so that the next one loads what
+the first wrote.
 """
+import contextlib
 import hashlib
 import os
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:           # no POSIX file locks: every process compiles for itself
+    fcntl = None
+
 #: the file in the cache folder that names the sources its kernels were compiled from
 STAMP = "dynmod_sources.sha256"
+#: the lock file in the cache folder held while a process compiles (:func:`compiling`)
+LOCK = "dynmod_compile.lock"
 #: the modules of this package with compiled functions (numba's cache files start with their name)
 MODULES = ("dynamic", "laws", "regressors", "trajectories")
 FOLDER = Path(__file__).parent
 _checked = []
+_folder = []          # the cache folder found by check (none: no cache)
+_held = []            # this process holds the lock (compiling is re-entrant)
 
 
 def sources_digest(folder=FOLDER):
@@ -72,3 +88,31 @@ def check(dispatcher):
     except OSError:
         return
     clear_if_stale(folder, sources_digest())
+    _folder.append(Path(folder))
+
+
+@contextlib.contextmanager
+def compiling(folder=None):
+    """Hold the compile lock of the cache folder (``folder``, default the
+    one :func:`check` found) while the block compiles kernels or loads them
+    from the cache: another process waits, then loads from the cache what
+    this one compiled. Without a cache folder, a lock file that cannot be
+    opened, or file locks (not POSIX), the block runs unlocked; nested
+    blocks take the lock once."""
+    folder = folder if folder is not None else (_folder[0] if _folder else None)
+    if folder is None or _held or fcntl is None:
+        yield
+        return
+    try:
+        handle = open(Path(folder) / LOCK, "a")
+    except OSError:
+        yield
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        _held.append(True)
+        try:
+            yield
+        finally:
+            _held.pop()
+            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -460,7 +460,8 @@ def _compile_kernel():
     """Compile (or load from numba's cache) the kernel for its one signature,
     and forbid any other (a call with other types raises TypeError)."""
     if not regressor_kernel.signatures:
-        regressor_kernel.compile(_KERNEL_SIGNATURE)
+        with kernel_cache.compiling():
+            regressor_kernel.compile(_KERNEL_SIGNATURE)
         regressor_kernel.disable_compile()
 
 
