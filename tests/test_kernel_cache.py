@@ -41,3 +41,47 @@ def test_the_cache_folder_of_the_kernels_holds_the_stamp_of_these_sources():
     is the digest of the control package as it is now."""
     folder = Path(laws._matvec._cache.cache_path)
     assert (folder / kernel_cache.STAMP).read_text().strip() == kernel_cache.sources_digest()
+
+
+_TAKE_LOCK = """
+import pathlib, sys, time
+from dynmod_drake.control import kernel_cache
+pathlib.Path(sys.argv[1], "ready").touch()
+start = time.monotonic()
+with kernel_cache.compiling(sys.argv[1]):
+    print(time.monotonic() - start)
+"""
+
+
+def test_a_second_process_waits_for_the_compile_lock(tmp_path):
+    """While one process compiles (holds the lock of the cache folder),
+    another one that wants to compile waits for it; nested blocks in one
+    process take the lock once (no deadlock)."""
+    import subprocess
+    import sys
+    import time
+    with kernel_cache.compiling(tmp_path):
+        with kernel_cache.compiling(tmp_path):      # nested: already held
+            waiter = subprocess.Popen([sys.executable, "-c", _TAKE_LOCK, str(tmp_path)], stdout=subprocess.PIPE,
+                                      text=True)
+            deadline = time.monotonic() + 60
+            while not (tmp_path / "ready").exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(1.0)
+            assert waiter.poll() is None             # still waiting
+    out, _ = waiter.communicate(timeout=60)
+    assert waiter.returncode == 0
+    assert float(out) >= 0.9
+    assert (tmp_path / kernel_cache.LOCK).exists()
+    # free again: taken at once
+    waiter = subprocess.run([sys.executable, "-c", _TAKE_LOCK, str(tmp_path)], capture_output=True, text=True,
+                            timeout=60, check=True)
+    assert float(waiter.stdout) < 1.0
+
+
+def test_without_a_cache_folder_the_block_runs_unlocked(tmp_path):
+    missing = tmp_path / "not_there"
+    ran = []
+    with kernel_cache.compiling(missing):
+        ran.append(True)
+    assert ran and not missing.exists()
