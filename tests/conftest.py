@@ -1,3 +1,4 @@
+import contextlib
 import fcntl
 import os
 import pickle
@@ -89,11 +90,15 @@ def flip_law(monkeypatch, law):
                 return r[0], -r[1], r[2], r[3]
             return r[0], r[1], -r[2], r[3]
 
+        # (each with the options of the original, inline="always" too; not cached)
         _FLIPPED[index] = {"adaptation_rates": flipped, **{
-            name: numba.njit(getattr(dynamic, name).py_func) for name in ("_rates", "_step", "_update",
-                                                                            "_diagnostic_step")}}
+            name: numba.njit(**getattr(dynamic, name).targetoptions)(getattr(dynamic, name).py_func)
+            for name in ("_rates", "_step", "_update", "_diagnostic_step")}}
     for name, function in _FLIPPED[index].items():
         monkeypatch.setattr(dynamic, name, function)
+    # the flipped chain is compiled in this process alone, never cached: not under the lock that
+    # lets one process at a time compile what the others then load (kernel_cache.compiling)
+    monkeypatch.setattr(dynamic.kernel_cache, "compiling", contextlib.nullcontext)
 
 
 _FLIPPED = {}      # law index -> the compiled chain with that law flipped

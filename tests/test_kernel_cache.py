@@ -85,3 +85,39 @@ def test_without_a_cache_folder_the_block_runs_unlocked(tmp_path):
     with kernel_cache.compiling(missing):
         ran.append(True)
     assert ran and not missing.exists()
+
+
+_TRY_LOCK = """
+import fcntl, sys
+with open(sys.argv[1], "a") as handle:
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        print("held")
+    else:
+        print("free")
+"""
+
+
+def test_building_a_dynamic_loop_compiles_under_the_lock_of_the_package_cache(arm3, monkeypatch):
+    """The lock is that of the cache folder the package's kernels use, and
+    a DynamicLoop takes it for its warm-up (its first tick compiled or
+    loaded): seen from another process, the lock file is held then."""
+    import subprocess
+    import sys
+    from dynmod_drake.control.dynamic import DynamicLoop
+    from dynmod_drake.control.regressors import DynamicRegressor
+    lock = Path(laws._matvec._cache.cache_path) / kernel_cache.LOCK
+    seen = []
+    original = DynamicLoop._tick
+
+    def tick(self, *args):
+        seen.append(subprocess.run([sys.executable, "-c", _TRY_LOCK, str(lock)], capture_output=True, text=True,
+                                   timeout=60, check=True).stdout.strip())
+        return original(self, *args)
+
+    monkeypatch.setattr(DynamicLoop, "_tick", tick)
+    DynamicLoop(regressor=DynamicRegressor(arm3), period=0.02, Lambda=0.5, Gamma_d=0.5, Lambda_I=100.0)
+    assert seen[:1] == ["held"]
+    assert subprocess.run([sys.executable, "-c", _TRY_LOCK, str(lock)], capture_output=True, text=True,
+                          timeout=60, check=True).stdout.strip() == "free"

@@ -35,12 +35,13 @@ diagnostics of :class:`DiagnosticDynamicLoop` have a kernel of their own,
 :func:`_diagnostic_step`, built from the same pieces, whose settings are
 one more record (DIAGNOSTIC_CONSTANTS).
 
-The pieces of the tick (:func:`_signals`, :func:`_law_signal`, :func:`_rates`,
-:func:`_advance`, and :func:`_step` inside :func:`_update`) are inlined into
-their caller by numba (``inline="always"``), the laws of ``laws.py`` are not:
-numba optimizes and generates the machine code of each compiled function with
-everything it calls linked in, so a chain of compiled calls went through the
-laws once per level (README, "First run").
+The pieces of the tick (:func:`_inputs_finite`, :func:`_signals`,
+:func:`_law_signal`, :func:`_rates`, :func:`_advance`, and :func:`_step`
+inside :func:`_update`) are inlined into their caller by numba
+(``inline="always"``), the laws of ``laws.py`` are not: numba optimizes and
+generates the machine code of each compiled function with everything it
+calls linked in, so a chain of compiled calls went through the laws once per
+level (README, "First run").
 """
 import math
 import warnings

@@ -21,6 +21,7 @@ the first wrote.
 import contextlib
 import hashlib
 import os
+import threading
 from pathlib import Path
 
 try:
@@ -37,7 +38,7 @@ MODULES = ("dynamic", "laws", "regressors", "trajectories")
 FOLDER = Path(__file__).parent
 _checked = []
 _folder = []          # the cache folder found by check (none: no cache)
-_held = []            # this process holds the lock (compiling is re-entrant)
+_held = threading.local()   # .on: this thread holds the lock (compiling is re-entrant)
 
 
 def sources_digest(folder=FOLDER):
@@ -97,22 +98,26 @@ def compiling(folder=None):
     one :func:`check` found) while the block compiles kernels or loads them
     from the cache: another process waits, then loads from the cache what
     this one compiled. Without a cache folder, a lock file that cannot be
-    opened, or file locks (not POSIX), the block runs unlocked; nested
-    blocks take the lock once."""
+    opened or locked (a read-only folder, a file system without ``flock``)
+    or POSIX file locks, the block runs unlocked; nested blocks of one
+    thread take the lock once."""
     folder = folder if folder is not None else (_folder[0] if _folder else None)
-    if folder is None or _held or fcntl is None:
-        yield
-        return
-    try:
-        handle = open(Path(folder) / LOCK, "a")
-    except OSError:
-        yield
-        return
-    with handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        _held.append(True)
+    handle = None
+    if folder is not None and fcntl is not None and not getattr(_held, "on", False):
         try:
-            yield
-        finally:
-            _held.pop()
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle = open(Path(folder) / LOCK, "a")
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        except OSError:
+            if handle is not None:
+                handle.close()
+            handle = None
+    if handle is None:
+        yield
+        return
+    _held.on = True
+    try:
+        yield
+    finally:
+        _held.on = False
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        handle.close()
