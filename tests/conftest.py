@@ -92,7 +92,7 @@ def flip_law(monkeypatch, law):
 
         # (each with the options of the original, inline="always" too; not cached)
         _FLIPPED[index] = {"adaptation_rates": flipped, **{
-            name: numba.njit(**getattr(dynamic, name).targetoptions)(getattr(dynamic, name).py_func)
+            name: numba.jit(**getattr(dynamic, name).targetoptions)(getattr(dynamic, name).py_func)
             for name in ("_rates", "_step", "_update", "_diagnostic_step")}}
     for name, function in _FLIPPED[index].items():
         monkeypatch.setattr(dynamic, name, function)
