@@ -99,12 +99,18 @@ with open(sys.argv[1], "a") as handle:
 """
 
 
+def _lock_state(lock):
+    """"held" or "free": the lock file ``lock`` as another process finds it."""
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-c", _TRY_LOCK, str(lock)], capture_output=True, text=True,
+                          timeout=60, check=True).stdout.strip()
+
+
 def test_building_a_dynamic_loop_compiles_under_the_lock_of_the_package_cache(arm3, monkeypatch):
     """The lock is that of the cache folder the package's kernels use, and
     a DynamicLoop takes it for its warm-up (its first tick compiled or
     loaded): seen from another process, the lock file is held then."""
-    import subprocess
-    import sys
     from dynmod_drake.control.dynamic import DynamicLoop
     from dynmod_drake.control.regressors import DynamicRegressor
     lock = Path(laws._matvec._cache.cache_path) / kernel_cache.LOCK
@@ -112,12 +118,10 @@ def test_building_a_dynamic_loop_compiles_under_the_lock_of_the_package_cache(ar
     original = DynamicLoop._tick
 
     def tick(self, *args):
-        seen.append(subprocess.run([sys.executable, "-c", _TRY_LOCK, str(lock)], capture_output=True, text=True,
-                                   timeout=60, check=True).stdout.strip())
+        seen.append(_lock_state(lock))
         return original(self, *args)
 
     monkeypatch.setattr(DynamicLoop, "_tick", tick)
     DynamicLoop(regressor=DynamicRegressor(arm3), period=0.02, Lambda=0.5, Gamma_d=0.5, Lambda_I=100.0)
     assert seen[:1] == ["held"]
-    assert subprocess.run([sys.executable, "-c", _TRY_LOCK, str(lock)], capture_output=True, text=True,
-                          timeout=60, check=True).stdout.strip() == "free"
+    assert _lock_state(lock) == "free"
