@@ -40,7 +40,8 @@ class AdaptiveFilter(SampledBlock):
         self._y = self.DeclareDiscreteState(BasicVector(y0))
         self._u = self.DeclareVectorInputPort("filter_input", n)
         self.DeclareStateOutputPort("y", self._y)
-        self.DeclareVectorOutputPort("y_dot", n, self._calc_y_dot)
+        # the rate at this sample, computed once for the port and the tick (Drake caches a port's value)
+        self._y_dot = self.DeclareVectorOutputPort("y_dot", n, self._calc_y_dot)
 
     def _rhs(self, context):
         y = context.get_discrete_state(self._y).value()
@@ -51,7 +52,7 @@ class AdaptiveFilter(SampledBlock):
 
     def _tick(self, context, discrete_state, T):
         y = context.get_discrete_state(self._y).value()
-        new = y + T * self._rhs(context)
+        new = y + T * self._y_dot.Eval(context)
         if not np.all(np.isfinite(new)):
             raise DivergedError(context.get_time(), "non-finite adaptive filter state")
         discrete_state.get_mutable_vector(self._y).SetFromVector(new)
@@ -94,7 +95,8 @@ class TaskSpaceObserver(SampledBlock):
         self._q_r_dot = self.DeclareVectorInputPort("q_r_dot", n)
         self._x = self.DeclareVectorInputPort("x", m)
         self.DeclareStateOutputPort("x_o", self._x_o)
-        self.DeclareVectorOutputPort("x_o_dot", m, self._calc_x_o_dot)
+        # the rate at this sample, computed once for the port and the tick (Drake caches a port's value)
+        self._x_o_dot = self.DeclareVectorOutputPort("x_o_dot", m, self._calc_x_o_dot)
 
     def _initialize(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._x_o).SetFromVector(self._x.Eval(context))
@@ -110,7 +112,7 @@ class TaskSpaceObserver(SampledBlock):
 
     def _tick(self, context, discrete_state, T):
         x_o = context.get_discrete_state(self._x_o).value()
-        new = x_o + T * self._rhs(context)                                   # eq. (21)
+        new = x_o + T * self._x_o_dot.Eval(context)                          # eq. (21)
         if not np.all(np.isfinite(new)):
             raise DivergedError(context.get_time(), "non-finite observer state")
         discrete_state.get_mutable_vector(self._x_o).SetFromVector(new)

@@ -172,7 +172,8 @@ class AdaptiveJacobian(SampledBlock):
         self._x_d = self.DeclareVectorInputPort("x_d", 3)
         self._x_o = self.DeclareVectorInputPort("x_o", 3)
         self.DeclareStateOutputPort("a_k_hat", self._a)
-        self.DeclareVectorOutputPort("a_k_hat_dot", p, self._calc_rate)
+        # the rate at this sample, computed once for the port and the tick (Drake caches a port's value)
+        self._a_dot = self.DeclareVectorOutputPort("a_k_hat_dot", p, self._calc_rate)
 
     def _rate(self, context):
         qv = self._state.Eval(context)
@@ -187,7 +188,7 @@ class AdaptiveJacobian(SampledBlock):
 
     def _tick(self, context, discrete_state, T):
         a = context.get_discrete_state(self._a).value()
-        new = np.clip(a + T * self._rate(context), self._lo, self._hi)
+        new = np.clip(a + T * self._a_dot.Eval(context), self._lo, self._hi)
         if not np.all(np.isfinite(new)):
             raise DivergedError(context.get_time(), "non-finite kinematic estimate")
         discrete_state.get_mutable_vector(self._a).SetFromVector(new)
