@@ -1,4 +1,5 @@
 import contextlib
+import ctypes
 import fcntl
 import os
 import pickle
@@ -73,35 +74,38 @@ def flip_law(monkeypatch, law):
         original_rate = kinematic.AdaptiveJacobian._rate
         monkeypatch.setattr(kinematic.AdaptiveJacobian, "_rate", lambda self, c: -original_rate(self, c))
         return
-    index = ("w_hat", "a_d_hat", "w_I_hat").index(law)
     # The compiled tick binds the laws when it is compiled, and each caller its callees: the
-    # chain is compiled again with the flipped law (once per law in a process: a chain compiles
-    # at its first call, under this patch, and is kept for the next test that flips that law).
-    if index not in _FLIPPED:
+    # chain is compiled again with the laws' rates multiplied by signs it reads at every call
+    # (_SIGNS, through a ctypes callback), once in a process for the three laws: the first test
+    # that flips a law compiles it, under this patch, and the next ones flip another sign.
+    if not _FLIPPED:
         original = dynamic.adaptation_rates
 
         @numba.njit
         def flipped(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I, sigma=None, Lambda_P=None,
                     composite=None):
             r = original(Y, tau_hat, s, q_c_minus_q_r, Lambda, Gamma_d, Lambda_I, sigma, Lambda_P, composite)
-            if index == 0:
-                return -r[0], r[1], r[2], r[3]
-            if index == 1:
-                return r[0], -r[1], r[2], r[3]
-            return r[0], r[1], -r[2], r[3]
+            return _sign(0) * r[0], _sign(1) * r[1], _sign(2) * r[2], r[3]
 
         # (each with the options of the original, inline="always" too; not cached)
-        _FLIPPED[index] = {"adaptation_rates": flipped, **{
+        _FLIPPED.update({"adaptation_rates": flipped, **{
             name: numba.jit(**getattr(dynamic, name).targetoptions)(getattr(dynamic, name).py_func)
-            for name in ("_rates", "_step", "_update", "_diagnostic_step")}}
-    for name, function in _FLIPPED[index].items():
+            for name in ("_rates", "_step", "_update", "_diagnostic_step")}})
+    monkeypatch.setitem(_SIGNS, ("w_hat", "a_d_hat", "w_I_hat").index(law), -1.0)   # (back to 1 after the test)
+    for name, function in _FLIPPED.items():
         monkeypatch.setattr(dynamic, name, function)
     # the flipped chain is compiled in this process alone, never cached: not under the lock that
     # lets one process at a time compile what the others then load (kernel_cache.compiling)
     monkeypatch.setattr(dynamic.kernel_cache, "compiling", contextlib.nullcontext)
 
 
-_FLIPPED = {}      # law index -> the compiled chain with that law flipped
+_FLIPPED = {}               # name -> the compiled chain with the laws' signs of _SIGNS
+_SIGNS = {0: 1.0, 1: 1.0, 2: 1.0}    # the sign of the rate of w_hat, a_d_hat, w_I_hat in the flipped chain
+
+
+@ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int)
+def _sign(i):
+    return _SIGNS[i]
 
 
 def simulate(scn, duration):
