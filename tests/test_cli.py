@@ -190,6 +190,43 @@ def test_a_run_that_raises_is_reported_and_the_command_finishes(tmp_path, capsys
     assert "## Failed runs" in (tmp_path / "res" / "report.md").read_text()
 
 
+def test_a_long_command_measures_the_plant_unit_before_its_runs_and_after(tmp_path, capsys, monkeypatch):
+    """A command whose runs cost UNIT_AT_START_FROM plant units or more
+    measures the unit before its first run and after its last, and reports
+    its wall time in the mean of the two (the machine's speed moves within a
+    long command); a shorter one only after."""
+    import re
+    from dynmod_drake.app import cli
+    from dynmod_drake.harness import runner
+    from dynmod_drake.studies import bench
+    events, units = [], iter([0.4, 0.6, 0.5])
+    real_run = runner.run
+
+    def run(scn):
+        events.append("run")
+        return real_run(scn)
+
+    def plant_unit(repeats=3):
+        events.append("unit")
+        return next(units)
+    monkeypatch.setattr(runner, "run", run)
+    monkeypatch.setattr(bench, "plant_unit", plant_unit)
+    monkeypatch.setattr(cli, "PLANT_UNITS_FROM", 0.0)
+    monkeypatch.setattr(cli, "UNIT_AT_START_FROM", 0.0)
+    args = ["reproduce", "joint_direct_kinematic", "--jobs", "1", "--duration", "0.05"]
+    assert main(args + ["--out", str(tmp_path / "long")]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert events == ["unit", "run", "unit"], events
+    [(wall, count)] = re.findall(r"total wall time ([0-9.]+) s = ([0-9]+) plant units \(", last)
+    assert "0.500 s the mean of 0.400 s before the runs and 0.600 s after them" in last, last
+    assert abs(float(wall) / 0.5 - int(count)) <= 0.5 + 1e-9
+    monkeypatch.setattr(cli, "UNIT_AT_START_FROM", 1e9)        # a short command: after its runs only
+    events.clear()
+    assert main(args + ["--out", str(tmp_path / "short")]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert events == ["run", "unit"] and "0.500 s now)" in last, (events, last)
+
+
 def _metric_numbers(metrics):
     """Every metric but the wall and CPU times (and the time the replay took to write)."""
     def numbers(m):

@@ -352,6 +352,7 @@ def cmd_reproduce(args):
     keep_failure, pair_store, pairs_finished = _keep_failure(out), TaskStore(out / robustness.RUNS_FOLDER), []
     for t in pairs:
         pair_store.remove(t)
+    unit_at_start = _unit_at_start(tasks + pairs)
 
     def handle(d):          # each finished run is on disk as soon as it finishes
         keep_failure(d)
@@ -404,7 +405,7 @@ def cmd_reproduce(args):
         _print_robustness(rows)
     write_report(out, metrics, [scn for _, scn in experiments])
     print(f"wrote {metrics_file} and {out / 'report.md'}")
-    return _finish(sum(bool(d.error) for d in done), start_time, in_plant_units=True)
+    return _finish(sum(bool(d.error) for d in done), start_time, in_plant_units=True, unit_at_start=unit_at_start)
 
 
 def _read_metrics(out):
@@ -421,18 +422,41 @@ def _read_metrics(out):
 PLANT_UNITS_FROM = 30.0
 
 
-def _finish(failed, start_time, in_plant_units=False):
+#: a command whose runs cost at least this many times the plant unit's own run (engine.run_cost:
+#: integrator steps and ticks; the default set about 600, one experiment's six runs 17-65; a
+#: minute or more of wall) measures the unit before its runs too: the machine's speed moves
+#: within a long command, and the unit measured at its end alone can be off by a fifth
+#: (README, the main command)
+UNIT_AT_START_FROM = 50.0
+
+
+def _unit_at_start(tasks):
+    """The plant unit measured now (the median of three) if the ``tasks``
+    cost UNIT_AT_START_FROM times the unit's own run or more, else None."""
+    from ..harness.engine import run_cost
+    from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
+    if sum(t.cost for t in tasks) < UNIT_AT_START_FROM * run_cost(PLANT_UNIT_SECONDS, 0.0005, math.inf):
+        return None
+    return plant_unit(3)
+
+
+def _finish(failed, start_time, in_plant_units=False, unit_at_start=None):
     """Print the total wall time (and the failures), with ``in_plant_units``
-    also in plant units measured now if the command took PLANT_UNITS_FROM
-    seconds or more (``bench.plant_unit``: the median of three for a command
-    of a minute or more, one for a shorter one); the exit code."""
+    also in plant units if the command took PLANT_UNITS_FROM seconds or
+    more: the unit measured now (``bench.plant_unit``: the median of three
+    for a command of a minute or more, one for a shorter one), or with
+    ``unit_at_start`` (the unit measured before the runs) the mean of the
+    two; the exit code."""
     wall = round(time.perf_counter() - start_time, 1)        # as printed: the line's numbers agree
     units = ""
     if in_plant_units and wall >= PLANT_UNITS_FROM:
         from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
-        unit = round(plant_unit(3 if wall >= 60.0 else 1), 3)
+        at_end = plant_unit(3 if wall >= 60.0 else 1)
+        unit = round(at_end if unit_at_start is None else 0.5 * (unit_at_start + at_end), 3)
+        when = "now" if unit_at_start is None else \
+            f"the mean of {unit_at_start:.3f} s before the runs and {at_end:.3f} s after them"
         units = (f" = {wall / unit:.0f} plant units ({PLANT_UNIT_SECONDS:g} s of the bare 3-DOF plant, "
-                 f"RK3 at 0.5 ms, no controller: {unit:.3f} s now)")
+                 f"RK3 at 0.5 ms, no controller: {unit:.3f} s {when})")
     print(f"total wall time {wall:.1f} s{units}"
           + (f"; {failed} failed (their messages are above)" if failed else ""))
     return 1 if failed else 0
