@@ -299,18 +299,29 @@ class FilterReference(_TaskReference):
         self._alpha = float(alpha)
         self._y = self.DeclareVectorInputPort("y", n)
         self._y_dot = self.DeclareVectorInputPort("y_dot", n)
-        JTdx = self._deps(self._state, self._a_k, self._x) | self._time
-        self.DeclareVectorOutputPort("filter_input", n, lambda c, o: o.SetFromVector(self._JT_dx(c)),
+        # J_hat^T Delta x (for filter_input and tau_extra) and K2 (normalized once per J_hat with the
+        # robust law, for q_r' and q_r''): each computed once per sample
+        self._JT_dx_cache = self.DeclareCacheEntry(
+            "JT_dx", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n)),
+                                   calc=lambda context, value: value.set_value(self._JT_dx(context))),
+            prerequisites_of_calc={self._J_cache.ticket()} | self._deps(self._x) | self._time)
+        self._K2_cache = self.DeclareCacheEntry(
+            "K2", ValueProducer(allocate=lambda: AbstractValue.Make(np.array(self._K2)),
+                                calc=lambda context, value: value.set_value(self._K2_of(context))),
+            prerequisites_of_calc={self._J_cache.ticket()} if normalize_period else {self.nothing_ticket()})
+        JTdx = {self._JT_dx_cache.ticket()}
+        self.DeclareVectorOutputPort("filter_input", n, lambda c, o: o.SetFromVector(self._JT_dx_cache.Eval(c)),
                                      prerequisites_of_calc=JTdx)
         self.DeclareVectorOutputPort("tau_extra", n,
-                                     lambda c, o: o.SetFromVector(-self._alpha * self._JT_dx(c)),
+                                     lambda c, o: o.SetFromVector(-self._alpha * self._JT_dx_cache.Eval(c)),
                                      prerequisites_of_calc=JTdx)
-        K2_deps = self._deps(self._state, self._a_k) if normalize_period else set()
-        self.DeclareVectorOutputPort("q_r_dot", n, lambda c, o: o.SetFromVector(-self._K2_of(c) * self._y.Eval(c)),
-                                     prerequisites_of_calc=self._deps(self._y) | K2_deps)
+        K2 = {self._K2_cache.ticket()}
+        self.DeclareVectorOutputPort("q_r_dot", n,
+                                     lambda c, o: o.SetFromVector(-self._K2_cache.Eval(c) * self._y.Eval(c)),
+                                     prerequisites_of_calc=self._deps(self._y) | K2)
         self.DeclareVectorOutputPort("q_r_ddot", n,
-                                     lambda c, o: o.SetFromVector(-self._K2_of(c) * self._y_dot.Eval(c)),
-                                     prerequisites_of_calc=self._deps(self._y_dot) | K2_deps)
+                                     lambda c, o: o.SetFromVector(-self._K2_cache.Eval(c) * self._y_dot.Eval(c)),
+                                     prerequisites_of_calc=self._deps(self._y_dot) | K2)
 
     def _K2_of(self, context):
         """K2, or with the robust law its normalized value (held over the tick)."""
