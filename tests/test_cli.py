@@ -218,7 +218,7 @@ def test_a_long_command_measures_the_plant_unit_before_its_runs_and_after(tmp_pa
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert events == ["unit", "run", "unit"], events
     [(wall, count)] = re.findall(r"total wall time ([0-9.]+) s = ([0-9]+) plant units \(", last)
-    assert "0.500 s the mean of 0.400 s before the runs and 0.600 s after them" in last, last
+    assert "0.500 s, the mean of 0.400 s before the runs and 0.600 s after them)" in last, last
     assert abs(float(wall) / 0.5 - int(count)) <= 0.5 + 1e-9
     monkeypatch.setattr(cli, "UNIT_AT_START_FROM", 1e9)        # a short command: after its runs only
     events.clear()

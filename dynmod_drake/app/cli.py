@@ -453,10 +453,10 @@ def _finish(failed, start_time, in_plant_units=False, unit_at_start=None):
         from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
         at_end = plant_unit(3 if wall >= 60.0 else 1)
         unit = round(at_end if unit_at_start is None else 0.5 * (unit_at_start + at_end), 3)
-        when = "now" if unit_at_start is None else \
-            f"the mean of {unit_at_start:.3f} s before the runs and {at_end:.3f} s after them"
+        when = " now" if unit_at_start is None else \
+            f", the mean of {unit_at_start:.3f} s before the runs and {at_end:.3f} s after them"
         units = (f" = {wall / unit:.0f} plant units ({PLANT_UNIT_SECONDS:g} s of the bare 3-DOF plant, "
-                 f"RK3 at 0.5 ms, no controller: {unit:.3f} s {when})")
+                 f"RK3 at 0.5 ms, no controller: {unit:.3f} s{when})")
     print(f"total wall time {wall:.1f} s{units}"
           + (f"; {failed} failed (their messages are above)" if failed else ""))
     return 1 if failed else 0
