@@ -434,8 +434,9 @@ def _unit_at_start(tasks):
     """The plant unit measured now (the median of three) if the ``tasks``
     cost UNIT_AT_START_FROM times the unit's own run or more, else None."""
     from ..harness.engine import run_cost
-    from ..studies.bench import PLANT_UNIT_SECONDS, plant_unit
-    if sum(t.cost for t in tasks) < UNIT_AT_START_FROM * run_cost(PLANT_UNIT_SECONDS, 0.0005, math.inf):
+    from ..studies.bench import PLANT_UNIT_SECONDS, bench_scenario, plant_unit
+    unit_run = run_cost(PLANT_UNIT_SECONDS, bench_scenario(PLANT_UNIT_SECONDS).simulator.max_step_size, math.inf)
+    if sum(t.cost for t in tasks) < UNIT_AT_START_FROM * unit_run:       # (the plant alone: no ticks)
         return None
     return plant_unit(3)
 
