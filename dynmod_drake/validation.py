@@ -412,6 +412,21 @@ def check_diagnostics(where, diagnostics, *, partial=False):
     return check_fields(where, diagnostics, DIAGNOSTICS_RULES, partial=partial)
 
 
+#: the diagnostics that act only with the robust law, and their values when off
+ROBUST_DIAGNOSTICS = (("command_average", False), ("skip_late", False), ("robust_period", "outer"))
+
+
+def check_robust_diagnostics(where, diagnostics, law_type):
+    """The robust law's diagnostics are refused with another law (they
+    would not act)."""
+    if law_type == "robust":
+        return
+    for name, off in ROBUST_DIAGNOSTICS:
+        if getattr(diagnostics, name) != off:
+            raise InputError(f"{where}.{name} acts only with the robust law (law.type: robust); "
+                             f"this run has law.type: {law_type}")
+
+
 def check_tick_grid(where, period, jitter, grid):
     """With jitter, the ticks fall on a grid finer than the jitter (``grid``
     0: period / 40; with two rates the adaptation period, passed as ``grid``)."""

@@ -43,10 +43,7 @@ retuned:   # for the main run at the paper's 20 ms outer period
   gains:
     Lambda: [0.01]
   reason: >-
-    At T = 20 ms the paper's Lambda = 0.5 diverges within 0.15 s: the Euler-sampled
-    w_hat law is a gradient loop of rate Lambda (Y_d a_d_hat)_i^2 and needs
-    T Lambda (Y_d a_d_hat)_i^2 < 2 (docs/sampled_data.md), while the compensation
-    reaches tens of N m. Lambda = 0.01 (50x smaller, Gamma_d unchanged) keeps the index
-    well below 2. With w_hat(0) = a_d_hat(0) = 0 the runs depend on Lambda Gamma_d^2 only,
-    so reducing Gamma_d instead is equivalent.
+    At T = 20 ms the paper's Lambda = 0.5 takes the index T Lambda (Y_d a_d_hat)_i^2 of the
+    w_hat law past 2 and diverges within 0.15 s; Lambda = 0.01 keeps it well below
+    (docs/sampled_data.md, sections 2 and 5).
 fast_period: 0.002

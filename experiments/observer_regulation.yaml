@@ -36,11 +36,9 @@ retuned:   # for the main run at the paper's 20 ms
     beta: 0.5
     gamma: 0.5
   reason: >-
-    With the paper's beta = gamma = 1 the sampled observer loop (eqs. 21, 22) needs
-    T (beta + gamma) lambda_max(J_hat J_hat^T) < 2; at q(0) with a_k_hat(0) = [3, 5, 2]
-    lambda_max is about 67, so the index is 2.7 and the run diverges within 0.1 s.
-    beta = gamma = 0.5 (index 1.35; beta > 4 gamma / 9 still holds). The dynamic-loop
-    gains are the paper's.
+    At T = 20 ms the paper's beta = gamma = 1 give the observer loop's index T (beta + gamma)
+    lambda_max(J_hat J_hat^T) = 2.69 at q(0), beyond 2; beta = gamma = 0.5 give 1.35
+    (docs/sampled_data.md, section 3).
 extra_runs:
   no_box:
     gains: {beta: 0.3, gamma: 0.5, Gamma_k: [60.0], a_k_projection: false}

@@ -37,12 +37,9 @@ retuned:   # for the main run at the paper's 20 ms
     gamma: 0.5
     Lambda: [0.01]
   reason: >-
-    Two sampled-data limits (docs/sampled_data.md). The observer loop needs
-    T (beta + gamma) lambda_max(J_hat J_hat^T) < 2: 2.1 with the paper's beta = gamma = 0.8 at q(0)
-    and a_k_hat(0) = [3, 5, 2]; beta = gamma = 0.5 gives 1.35. The w_hat law needs
-    T Lambda (Y_d a_d_hat)_i^2 < 2: the paper's Lambda = 6 allows |Y_d a_d_hat| < 4 N m, far below
-    the gravity torques; Lambda = 0.01 keeps the index below 0.5. Gamma_k = 200 and Gamma_d = 27
-    are the paper's.
+    At T = 20 ms the paper's beta = gamma = 0.8 give the observer loop's index 2.15 and its
+    Lambda = 6 takes the w_hat law's index past 2; beta = gamma = 0.5 (1.35) and Lambda = 0.01
+    (below 0.5) keep both below their bound 2 (docs/sampled_data.md, sections 2 and 3).
 # Diagnostics of the gap to the paper, by name only (what each shows and its figures: README,
 # finding 9; docs/robust_law.md).
 extra_runs:

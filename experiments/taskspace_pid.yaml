@@ -43,9 +43,7 @@ retuned:   # for the main run at the paper's 20 ms
   gains:
     K2: [0.5]
   reason: >-
-    With the paper's K2 = 2 the sampled kinematic loop alone (filter eq. 7 with q' ~ q_r' = -K2 y)
-    is unstable at T = 20 ms: its continuous poles solve s^2 + K1 s + K1 K2 lambda = 0 with
-    lambda = lambda_max(J_hat J^T), about 67 at q(0) with a_k_hat(0) = [3, 5, 2], and forward
-    Euler keeps them inside the unit circle only while T K2 lambda < 1 (K2 < 0.75). K2 = 0.5.
-    The dynamic-loop gains (Lambda = 0.001, Gamma_d = 0.006) are the paper's.
+    At T = 20 ms the paper's K2 = 2 makes the sampled filter loop unstable (T K2
+    lambda_max(J_hat J_hat^T) = 2.69 at q(0), where it must stay below 1); K2 = 0.5 gives 0.67
+    (docs/sampled_data.md, section 4).
 fast_period: 0.002

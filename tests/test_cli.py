@@ -319,3 +319,19 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
     assert main(["convert", str(new)]) == 0
     captured = capsys.readouterr()
     assert "is in the current layout: nothing to convert" in captured.err and captured.out == ""
+
+
+def test_convert_says_why_law_substeps_of_every_run_needs_a_change_by_hand(tmp_path, capsys):
+    """gains.law_substeps of the earlier layout was N laws per period of
+    every run; converted to one schedule.adaptation_period (seconds), the
+    2 ms _fast run cannot take it: exit 2 and the line says why."""
+    from pathlib import Path
+    old = (Path(__file__).parent / "data" / "earlier_layout_joint_direct.yaml").read_text()
+    assert "  period: 0.02\n" in old
+    path = tmp_path / "joint_direct.yaml"
+    path.write_text(old.replace("  period: 0.02\n", "  period: 0.02\n  law_substeps: 4\n", 1)
+                    .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf")))
+    assert main(["convert", str(path), "--out", str(tmp_path / "new.yaml")]) == 2
+    line = capsys.readouterr().err.splitlines()[-1]
+    assert "schedule.adaptation_period = 0.005 s, got 0.002 s" in line and "(in the run joint_direct_fast)" in line
+    assert "gains.law_substeps: N gave N laws per outer period to every run" in line

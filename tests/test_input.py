@@ -54,6 +54,19 @@ BAD_VALUES = [
      "move)"),
     ("fast_period: 0.002", "fast_period: 0.0011",
      "fast_period must be a whole multiple of robot.vendor.period = 0.0005 s, got 0.0011 s (2.2 ticks)"),
+    # a field in the wrong section: where it is
+    ("\nextra_runs:\n", "\nextra_runs:\n  X: {law: {type: robust, e_mod: 0.5}}\n",
+     "unknown field 'extra_runs.X.law.e_mod' (valid: robust, type; a run's e_mod is law.robust.e_mod)"),
+    ("\nextra_runs:\n", "\nextra_runs:\n  X: {schedule: {K_P: [1.0]}}\n",
+     "unknown field 'extra_runs.X.schedule.K_P' (valid: adaptation_period, grid, jitter, jitter_seed, period; "
+     "a run's K_P is robot.vendor.K_P)"),
+    # a robust law's diagnostic on a run of the paper's law would not act
+    ("\nextra_runs:\n", "\nextra_runs:\n  X: {diagnostics: {command_average: true}}\n",
+     "diagnostics.command_average acts only with the robust law (law.type: robust); this run has law.type: "
+     "paper (in the run bad_X)"),
+    ("\nextra_runs:\n", "\nextra_runs:\n  X: {diagnostics: {robust_period: adaptation}}\n",
+     "diagnostics.robust_period acts only with the robust law (law.type: robust); this run has law.type: "
+     "paper (in the run bad_X)"),
 ]
 APPENDED = [
     ("divergence_limit: -1.0", "divergence_limit must be a finite number > 0, got -1.0"),

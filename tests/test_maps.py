@@ -47,6 +47,11 @@ def test_apply_overrides_sets_and_scales():
     assert scn.schedule.period == 0.02 and scn.robot.vendor.K_P == [30.0]    # the original is untouched
     with pytest.raises(ValueError, match="no_such"):
         apply_overrides(scn, {"gains.no_such": 1.0})
+    with pytest.raises(ValueError, match="no field 'period' in Gains; a run's period is robot.vendor.period or "
+                                         "schedule.period$"):
+        apply_overrides(scn, {"gains.period": 0.01})
+    with pytest.raises(ValueError, match=r"gains.law_substeps of the earlier layout is schedule.adaptation_period"):
+        apply_overrides(scn, {"gains.law_substeps": 2})
     with pytest.raises(ValueError, match="cannot scale"):
         apply_overrides(scn, scale={"controller": 2.0})
 

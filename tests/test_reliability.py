@@ -380,7 +380,9 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
     (_schedule(JOINT_DIRECT, "adaptation_period: 0.002") + "diagnostics: {skip_late: true}\n",
      "diagnostics.skip_late is a diagnostic of the one-rate loop (this run has schedule.adaptation_period "
      "= 0.002 s) (in the run joint_direct)"),
-    (JOINT_DIRECT + "diagnostics: {skip_late: true}\n", "(in the run joint_direct_multirate)"),
+    (JOINT_DIRECT + "diagnostics: {skip_late: true}\n", "diagnostics.skip_late acts only with the robust law "
+     "(law.type: robust); this run has law.type: paper (in the run joint_direct)"),
+    (JOINT_DIRECT + "law: {type: robust}\ndiagnostics: {skip_late: true}\n", "(in the run joint_direct_multirate)"),
     (JOINT_COMPOSITE.replace("type: pi_velocity", "type: pid_position").replace("    K_I: [15.0]",
                                                                                  "    K_I: [15.0]\n    K_D: [1.0]"),
      "controller: joint_composite (composite adaptation, Sec. IV-B) needs a pi_velocity vendor"),

@@ -283,7 +283,14 @@ def test_frozen_estimates_hold_exactly_while_the_command_steps(arm3, rng):
                                        (dict(robust=dict(a_d_bound=np.nan)), "a_d_bound"),
                                        (dict(diagnostics=dict(robust_period="fast")), "robust_period"),
                                        (dict(diagnostics=dict(law_integration="rk4")), "integration"),
-                                       (dict(diagnostics=dict(average_tau=-1.0)), "average_tau")])
+                                       (dict(diagnostics=dict(average_tau=-1.0)), "average_tau"),
+                                       # the robust law's diagnostics with the paper's law would not act
+                                       (dict(law="paper", diagnostics=dict(command_average=True)),
+                                        "command_average acts only with the robust law"),
+                                       (dict(law="paper", diagnostics=dict(skip_late=True)),
+                                        "skip_late acts only with the robust law"),
+                                       (dict(law="paper", diagnostics=dict(robust_period="adaptation")),
+                                        "robust_period acts only with the robust law")])
 def test_bad_law_options_are_refused(arm3, kw, match):
     with pytest.raises(ValueError, match=match):
         _loop(arm3, **kw)

@@ -299,7 +299,12 @@ def cmd_convert(args):
     try:
         loads_scenario(converted, source=str(where), name=path.stem, folder=path.parent)
     except InputError as e:
-        raise InputError(f"{e} (every move is made in {where}; this needs a change by hand)") from None
+        hint = ""
+        if any(new.startswith("schedule.adaptation_period") for _, new in moves):
+            hint = ("; gains.law_substeps: N gave N laws per outer period to every run, the _fast run's too, "
+                    "and its conversion, schedule.adaptation_period, is one period in seconds for every run: "
+                    "keep it in the runs it is meant for (retuned, extra_runs)")
+        raise InputError(f"{e} (every move is made in {where}; this needs a change by hand{hint})") from None
     return 0
 
 

@@ -103,7 +103,8 @@ class ScheduleConfig:
 @dataclass
 class DiagnosticsConfig:
     """Diagnostics of the gap to the paper (docs/robust_law.md, section 5);
-    all off by default. The first three act only with the robust law."""
+    all off by default. ``command_average``, ``skip_late`` and ``robust_period``
+    act only with the robust law (refused with the paper's)."""
     average_tau: float = 0.0           # time constant (s) of a running average of (w_hat, a_d_hat)
     command_average: bool = False      # the command uses that running average in place of the estimates
     skip_late: bool = False            # no adaptation on a tick that ends an interval longer than the period

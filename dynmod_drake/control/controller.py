@@ -17,8 +17,8 @@ so the controller starts wherever the robot is.
 :class:`OuterLoop` is the same systems added straight into a builder of
 yours, without a Diagram of their own (one construction, two packagings,
 the same run bit for bit): a nested Diagram costs time at each integrator
-step (on the arm about 1 us per step, 0.04-0.05 of the robot-only wall time),
-which the project's own runs (``harness.recipes``) do without.
+step (``dynmod bench``, ``diagram_level_us_per_step``), which the project's
+own runs (``harness.recipes``) do without.
 """
 import dataclasses
 import math

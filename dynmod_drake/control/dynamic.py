@@ -53,7 +53,8 @@ from pydrake.systems.framework import BasicVector
 from . import kernel_cache
 from .composite import momentum_split
 from .config import DiagnosticsConfig, LawConfig
-from ..validation import DivergedError, check_diagnostics, check_law, diagonal, spd_matrix
+from ..validation import (DivergedError, check_diagnostics, check_law, check_robust_diagnostics, diagonal,
+                          spd_matrix)
 from .laws import (_matvec, adaptation_rates, applied_index, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .references import JointReferencePorts
@@ -785,6 +786,7 @@ class DiagnosticDynamicLoop(DynamicLoop):
         schedule = kwargs.get("schedule")
         if d.skip_late and schedule is not None and schedule.adaptation_ratio:
             raise ValueError("skip_late is a diagnostic of the one-rate loop (no schedule.adaptation_period)")
+        check_robust_diagnostics("diagnostics", d, check_law("law", kwargs.get("law") or LawConfig()).type)
         super().__init__(**kwargs)
 
     def _declare_diagnostics(self, w0, a_d0):

@@ -10,8 +10,7 @@ Every controller of the paper (``Scenario.controller``) is one
 its systems straight into the robot's builder
 (:class:`~dynmod_drake.control.controller.OuterLoop`, the same construction
 without the Diagram around it), because a nested Diagram costs time at every
-integrator step (on the arm about 1 us per step, 0.04-0.05 of the robot-only
-wall time: ``dynmod bench``, ``diagram_level_us_per_step``); a run gives the
+integrator step (``dynmod bench``, ``diagram_level_us_per_step``); a run gives the
 same log bit for bit either way (tests/test_controller_forms.py):
 
 * ``joint_direct``: joint-space direct adaptive control, Sec. IV-A

@@ -166,7 +166,8 @@ def sample_monitor(signals, on_sample):
     ``on_sample(t, signals.latest(root))`` after each new sample of the
     SignalLog ``signals`` (e.g. a live view). An exception of the hook is a
     SampleHookError, never read as a divergence. It runs after every
-    integrator step (about 3 us each): use it only when a hook is wanted."""
+    integrator step (docs/drake_notes.md, "Logging and stopping", has its
+    cost): use it only when a hook is wanted."""
     seen = [0]
 
     def monitor(root_context):

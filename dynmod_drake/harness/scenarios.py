@@ -41,9 +41,9 @@ from ..control.trajectories import Sinusoid
 from ..models import data_dir
 from ..validation import (DIAGNOSTICS_RULES, GAIN_RULES, LAW_RULES, NON_NEGATIVE, POSITIVE, PROBABILITY,
                           ROBUST_LAW_RULES, SCHEDULE_RULES, SINUSOID_RULES, InputError, Rules, check_diagnostics,
-                          check_fields, check_gains, check_law, check_observer_gains, check_schedule, check_sinusoid,
-                          check_tick_grid, checked_choice, checked_multiple, checked_name, checked_number, choice,
-                          flag, number, numbers_of, seed, shown, text)
+                          check_fields, check_gains, check_law, check_observer_gains, check_robust_diagnostics,
+                          check_schedule, check_sinusoid, check_tick_grid, checked_choice, checked_multiple,
+                          checked_name, checked_number, choice, flag, number, numbers_of, seed, shown, text)
 
 #: The experiment files: the checkout's experiments/, or the installed package's copy of it.
 EXPERIMENTS_DIR = data_dir("experiments")
@@ -251,6 +251,36 @@ class Scenario(RunConfig):
     extra_runs: Dict[str, ExtraRun] = field(default_factory=dict)   # NAME_<key>: further runs
 
 
+@functools.lru_cache(maxsize=None)
+def field_paths(schema=RunConfig):
+    """{field name: the dotted paths of the fields of that name} in a run's
+    schema (nested sections, not the entries of a mapping)."""
+    paths = {}
+
+    def walk(cls, prefix):
+        for f in dataclasses.fields(cls):
+            paths.setdefault(f.name, []).append(prefix + f.name)
+            ftype = typing.get_type_hints(cls)[f.name]
+            if typing.get_origin(ftype) is typing.Union:
+                ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
+            if dataclasses.is_dataclass(ftype):
+                walk(ftype, f"{prefix}{f.name}.")
+    walk(schema, "")
+    return paths
+
+
+def where_else(key):
+    """Where a field named ``key`` is in a run, when it sits elsewhere (a
+    robust-law setting one level too high, a gain of the earlier layout),
+    as the end of a message; else ''."""
+    found = field_paths().get(key, ())
+    if found:
+        return f"; a run's {key} is {' or '.join(found)}"
+    if key in MOVED_GAINS:
+        return f"; gains.{key} of the earlier layout is {MOVED_GAINS[key]}"
+    return ""
+
+
 def _check_fields(schema, data, where, n=None):
     """Check ``data`` (parsed YAML) against a dataclass schema, naming the
     dotted path of any unknown or ill-typed field. A field with a check of
@@ -271,7 +301,8 @@ def _check_fields(schema, data, where, n=None):
     for key, value in data.items():
         path = f"{where}.{key}" if where else key
         if key not in fields:
-            raise ValueError(f"unknown field {shown(path)} (valid: {', '.join(sorted(fields))})")
+            raise ValueError(f"unknown field {shown(path)} (valid: {', '.join(sorted(fields))}"
+                             f"{where_else(key)})")
         ftype = typing.get_type_hints(schema)[key]
         if typing.get_origin(ftype) is typing.Union:      # Optional[X]
             if value is None:
@@ -1178,6 +1209,7 @@ def _check_dynamic_loop(run):
     if run.diagnostics.skip_late and TickSchedule.from_config(sc).adaptation_ratio:
         raise InputError(f"diagnostics.skip_late is a diagnostic of the one-rate loop (this run has "
                          f"schedule.adaptation_period = {sc.adaptation_period:g} s)")
+    check_robust_diagnostics("diagnostics", run.diagnostics, run.law.type)
     if run.controller in ("joint_composite", "joint_composite_cf"):
         if run.robot.vendor.type != "pi_velocity":
             raise InputError(f"controller: {run.controller} (composite adaptation, Sec. IV-B) needs a pi_velocity "

@@ -68,13 +68,11 @@ are medians; the per-tick and per-step costs are medians of paired differences:
   a C++ ConstantVectorSource), from the robot-only run with IDLE_LEAVES of them
   added.
 
-What the outer overhead is made of (measured here, 2000 integrator steps per
-simulated second): every system of a Diagram costs time at each integrator
-step whether or not it has an event due, about 0.5 us for a C++ leaf and
-1.1 us for a Python leaf (Drake calls each leaf's derivative and event
-methods at every step and RK3 stage), i.e. 0.035-0.04 of the ratio per
-Python leaf; the rest is the work at the ticks (500 per 10 s), most of it the
-dynamic loop's update (the regressor alone is ``yd_eval_us_arm3``).
+Every system of a Diagram costs time at each integrator step whether or
+not it has an event due (the leaf costs above); the rest of the outer
+overhead is the work at the ticks, most of it the dynamic loop's update (the
+regressor alone is ``yd_eval_us_arm3``). What these came to on this
+project's machine: README, "Speed", and docs/drake_notes.md.
 
 Also measured: the mean cost of one base-regressor evaluation
 ``DynamicRegressor(plant)(q, v, zeta, zeta_dot)`` on arm3 and on the UR10

@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 
 from ..harness.engine import Task, error_message
-from ..harness.scenarios import override
+from ..harness.scenarios import where_else, override
 
 #: statuses of a row; "lost" (the task, not the cell, failed: worker died,
 #: cancelled) is retried by a resumed sweep, the others are final results.
@@ -103,7 +103,7 @@ def _current(scn, path):
     obj = scn
     for part in path.split("."):
         if part.startswith("_") or not hasattr(obj, part) or callable(getattr(obj, part)):
-            raise ValueError(f"override {path!r}: no field {part!r} in {type(obj).__name__}")
+            raise ValueError(f"override {path!r}: no field {part!r} in {type(obj).__name__}{where_else(part)}")
         obj = getattr(obj, part)
     return obj
 
