@@ -14,6 +14,13 @@ import reprlib
 import numpy as np
 
 
+class GainConditionWarning(RuntimeWarning):
+    """A gain violates a condition of the paper or of its sampled loop
+    (condition (58) on K_c, T K1 < 2, the kinematic loop's sampled-data
+    index), warned where the gain is given: at construction and where a
+    Context gets its gains (the blocks' ``set_gains``)."""
+
+
 class DivergedError(RuntimeError):
     """Raised inside a simulation when a run has diverged (non-finite values or
     an error beyond the scenario's limit)."""

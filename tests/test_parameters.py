@@ -155,3 +155,69 @@ def test_the_lyapunov_function_of_a_shared_diagram_takes_its_contexts_gains():
     log = logs[0]                 # without the context's gains: the block's own, the wrong ones here
     assert not np.array_equal(V_star(log, own, alpha_bar=other.gains.alpha_bar, trajectory=other.desired),
                               V_star(log, shared, alpha_bar=other.gains.alpha_bar, trajectory=other.desired))
+
+
+def task_scenario(experiment, name=None, **changes):
+    scn = variants(load_scenario(EXPERIMENTS_DIR / f"{experiment}.yaml"))[name or experiment]
+    return apply_overrides(scn, dict({"duration": 1.0}, **changes.get("set", {})), changes.get("scale"))
+
+
+@pytest.mark.parametrize("experiment, scale", [
+    ("observer_tracking", {"gains.beta": 1.3, "gains.gamma": 0.9, "gains.Gamma_k": 0.5, "gains.Lambda": 2.0}),
+    ("filter_regulation", {"gains.K1": 0.5, "gains.K2": 1.5, "gains.alpha": 0.4, "gains.Gamma_k": 3.0}),
+])
+def test_the_kinematic_loops_gains_in_a_context_give_the_run_of_its_own_diagram(experiment, scale):
+    """Task space: a cell that differs in the kinematic loop's gains (and the
+    dynamic loop's) shares the diagram of the first; its context gives the
+    log and the metrics of a diagram built for it, bit for bit, the
+    kinematic loop's sampled-data index included."""
+    first, cell = task_scenario(experiment), task_scenario(experiment, scale=scale)
+    assert runner.structure_key(first) == runner.structure_key(cell)
+    runner.clear_built()
+    runner.run(first, reuse=True)
+    again, fresh = runner.run(cell, reuse=True), runner.run(cell)
+    assert runner.built_for(cell) is runner.built_for(first)
+    assert {k: v for k, v in again.metrics.items() if "wall" not in k} == \
+        {k: v for k, v in fresh.metrics.items() if "wall" not in k}
+    for name in fresh.log:
+        np.testing.assert_array_equal(again.log[name], fresh.log[name])
+    assert not np.array_equal(again.log["error"], runner.run(first, reuse=True).log["error"])
+    assert fresh.metrics["kinematic_sampled_data_index"] != runner.run(first).metrics["kinematic_sampled_data_index"]
+
+
+def test_what_a_task_space_context_takes():
+    assert runner.parameter_fields(task_scenario("observer_tracking")) == [
+        "schedule.jitter_seed", "gains.Lambda", "gains.Gamma_d", "gains.Lambda_I", "gains.gamma", "gains.beta",
+        "gains.Gamma_k"]
+    assert runner.parameter_fields(task_scenario("filter_regulation", "filter_regulation_kinematic"))[1:] == [
+        "gains.K2", "gains.alpha", "gains.K1", "gains.Gamma_k"]
+    known = task_scenario("observer_tracking", "observer_tracking_known_kinematics")
+    assert runner.parameter_fields(known)[-2:] == ["gains.gamma", "gains.beta"]     # a_k not estimated: no Gamma_k
+    measured = apply_overrides(known, {"task_feedback": "measured"})
+    assert runner.parameter_fields(measured)[-1] == "gains.gamma"                  # x in place of the observer
+    for scn in (task_scenario("observer_tracking"), known, measured,
+                task_scenario("filter_regulation", "filter_regulation_kinematic"), scenario(),
+                scenario("joint_direct_kinematic")):
+        assert runner.parameter_fields(scn)[1:] == [f"gains.{n}" for n in build(scn).controller.gain_names()]
+    assert runner.structure_key(task_scenario("observer_tracking", set={"gains.a_k0": [2.0, 2.0, 1.0]})) != \
+        runner.structure_key(task_scenario("observer_tracking"))           # an initial estimate: the state
+
+
+def test_a_contexts_kinematic_gains_are_checked_as_the_constructors_check_them():
+    """Theorem 2's beta > 4 gamma / 9, a gain that is not positive, and the
+    sampled loop's conditions warned (GainConditionWarning) per context."""
+    from dynmod_drake.validation import InputError
+    built = build(task_scenario("observer_tracking"))
+    context = built.diagram.CreateDefaultContext()
+    with pytest.raises(InputError, match=r"beta > 4 gamma / 9"):
+        built.controller.set_gains(context, task_scenario("observer_tracking", set={"gains.beta": 0.1}).gains)
+    with pytest.warns(GainConditionWarning, match="observer sampled-data condition violated"):
+        built.controller.set_gains(context, task_scenario("observer_tracking", scale={"gains.beta": 4.0}).gains)
+    assert built.controller.kinematic_index(context) >= 2.0
+    filt = build(task_scenario("filter_regulation"))
+    context = filt.diagram.CreateDefaultContext()
+    with pytest.warns(GainConditionWarning, match="T K1 = 2.4 >= 2"):
+        filt.controller.set_gains(context, task_scenario("filter_regulation", scale={"gains.K1": 2.0}).gains)
+    block = filt.diagram.GetSubsystemByName("kinematic_loop")
+    with pytest.raises(ValueError, match="alpha must be a positive finite number"):
+        block.set_gains(block.GetMyMutableContextFromRoot(context), alpha=-1.0)

@@ -22,6 +22,7 @@ own runs (``harness.recipes``) do without.
 """
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, System
@@ -37,8 +38,8 @@ from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_ch
 from .regressors import DynamicRegressor
 from .schedule import SampledBlock, TickSchedule
 from .trajectories import Sinusoid, desired_source
-from ..validation import (DivergedError, check_diagnostics, check_gains, check_law, check_observer_gains,
-                          check_schedule, check_sinusoid, per_joint, positive_scalar)
+from ..validation import (DivergedError, GainConditionWarning, check_diagnostics, check_gains, check_law,
+                          check_observer_gains, check_schedule, check_sinusoid, per_joint, positive_scalar)
 
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
 TASK_CONTROLLERS = ("filter_regulation", "observer_regulation", "observer_tracking")
@@ -105,6 +106,28 @@ def controller_arguments(scn, *, kinematic_baseline=None, **options):
                 baseline_q_r=scn.baseline_q_r, check_at=scn.q0, **options)
 
 
+def context_gains(*, controller, vendor="pi_velocity", kinematic_baseline=False, kinematics="arm3",
+                  task_feedback="observer"):
+    """The fields of ``config.Gains`` that a context of this controller
+    takes (each block's ``set_gains``, a numeric parameter): the dynamic
+    loop's (Lambda, Gamma_d, Lambda_I; over a PID position vendor also K_c
+    and Lambda_P; none for the kinematic controller and for composite
+    adaptation, whose gains are states) and the kinematic loop's (gamma and,
+    with the observer, beta; or K2, alpha and K1 of the filter; Gamma_k where
+    a_k is estimated)."""
+    names = ()
+    if not kinematic_baseline and controller not in ("joint_composite", "joint_composite_cf"):
+        names = OUTER_GAINS + (PID_GAINS if vendor == "pid_position" else ())
+    if controller in TASK_CONTROLLERS:
+        if controller == "filter_regulation":
+            names += ("K2", "alpha", "K1")
+        else:
+            names += ("gamma",) + (("beta",) if task_feedback != "measured" else ())
+        if kinematics == "arm3":
+            names += ("Gamma_k",)
+    return names
+
+
 class OuterLoop:
     """The systems of one outer-loop controller (:class:`OuterLoopController`
     without a Diagram of its own), added to ``builder``, each named
@@ -115,8 +138,9 @@ class OuterLoop:
     OuterLoopController, and ``builder``, ``prefix``. The attributes of
     OuterLoopController (``dynamic_loop``, ``regressor``, ``kinematics``,
     ``schedule``, ``n``, ``sampled_data_index``, ``log_splitters``) and its
-    seed and gain setters (``set_gains``: the dynamic loop's gains in a
-    context) are here too; ``systems`` lists what was added.
+    seed and gain setters (``set_gains``: the gains of :meth:`gain_names` in a
+    context; :meth:`kinematic_index` with them) are here too; ``systems``
+    lists what was added.
     """
 
     def __init__(self, *, controller, model, desired, gains=None, law=None, schedule=None, diagnostics=None,
@@ -143,8 +167,13 @@ class OuterLoop:
                                                  missed_seed=missed_seed)
         self.dynamic_loop = self.regressor = self.kinematics = None
         self.sampled_data_index = None
+        self._kinematic_gains = {}                 # kinematic-loop gain name -> the block that takes it
+        self._J0 = None                            # J_hat at check_at: the kinematic loop's index
         self.log_splitters = {}
         self._pid = vendor == "pid_position"
+        self._composite = controller in ("joint_composite", "joint_composite_cf")   # its gains are states
+        self._context_gains = dict(controller=controller, vendor=vendor, kinematic_baseline=kinematic_baseline,
+                                   kinematics=kinematics, task_feedback=task_feedback)
         self._baseline = bool(kinematic_baseline)
         self._prefix = str(prefix)
         self.systems = []                          # what this controller adds to the builder
@@ -248,6 +277,7 @@ class OuterLoop:
         else:
             ref = FilterReference(kinematics=kin, n=n, K2=g.K2, alpha=g.alpha, normalize_period=robust_period)
         self._add("kinematic_loop", ref)
+        self._kinematic_gains.update({"gamma": ref} if observer else {"K2": ref, "alpha": ref})
         self.inputs["state_measured"].append(ref.GetInputPort("state"))
         self.inputs["x_measured"].append(ref.GetInputPort("x"))
         a_k0 = np.asarray(g.a_k0, float) if kin.num_params else None
@@ -256,17 +286,19 @@ class OuterLoop:
                 kinematics=kin, n=n, schedule=T, Gamma_k=g.Gamma_k, a_k0=g.a_k0,
                 a_k_min=(g.a_k_min or None) if g.a_k_projection else None,
                 a_k_max=(g.a_k_max or None) if g.a_k_projection else None))
+            self._kinematic_gains["Gamma_k"] = aj
             self.inputs["state_measured"].append(aj.GetInputPort("state"))
             self.inputs["x_measured"].append(aj.GetInputPort("x"))
             self._connect(ref.GetOutputPort("x_d"), aj.GetInputPort("x_d"))
             self._connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
             self._connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
             self._output("a_k_hat", aj.GetOutputPort("a_k_hat"))
-        J0 = kin.jacobian(np.asarray(check_at, float), a_k0) if check_at is not None else None
+        J0 = self._J0 = kin.jacobian(np.asarray(check_at, float), a_k0) if check_at is not None else None
         tau_extra = None
         if observer and not measured:
             obs = self._add("observer", TaskSpaceObserver(
                 m=3, n=n, beta=g.beta, schedule=T, normalized=robust_period is not None))
+            self._kinematic_gains["beta"] = obs
             if J0 is not None:
                 self.sampled_data_index = sampled_data_check(period=T.period, beta=g.beta, gamma=g.gamma,
                                                              J_hat=J0)
@@ -280,6 +312,7 @@ class OuterLoop:
             self._output("x_o", obs.GetOutputPort("x_o"))
         elif not observer:
             filt = self._add("adaptive_filter", AdaptiveFilter(n=n, K1=g.K1, schedule=T))
+            self._kinematic_gains["K1"] = filt
             if J0 is not None:
                 self.sampled_data_index = filter_sampled_data_check(period=T.period, K1=g.K1, K2=g.K2,
                                                                     J_hat=J0)
@@ -392,28 +425,62 @@ class OuterLoop:
         """The names of the outputs a run records (all but ``command``)."""
         return [name for name in self.outputs if name != "command"]
 
+    def gain_names(self):
+        """The fields of ``config.Gains`` a context of this controller takes
+        (:meth:`set_gains`; :func:`context_gains`)."""
+        return context_gains(**self._context_gains)
+
     def set_gains(self, context, gains):
-        """Use the dynamic loop's gains of the ``config.Gains`` ``gains``
-        (Lambda, Gamma_d, Lambda_I; over a PID position vendor also K_c and
-        Lambda_P) in the root context ``context``
-        (:meth:`DynamicLoop.set_gains`: a numeric parameter). The other
-        fields of ``gains`` (initial estimates, kinematic-loop gains) are
-        the controller's structure: a ValueError names those that differ
-        from the ones it was built with."""
-        if self.dynamic_loop is None:
-            raise ValueError("this controller has no dynamic loop (the kinematic controller) and no gains to set")
-        names = OUTER_GAINS + (PID_GAINS if self._pid else ())
+        """Use the gains of the ``config.Gains`` ``gains`` that this
+        controller takes per context (:meth:`gain_names`; each block's
+        ``set_gains``: a numeric parameter) in the root context ``context``,
+        checked as the constructor checks them (and warned, a
+        GainConditionWarning, where they break a condition of the loop). The
+        other fields of ``gains`` (initial estimates, the settings of the
+        laws) are the controller's structure: a ValueError names those that
+        differ from the ones it was built with."""
+        names = self.gain_names()
+        if not names:
+            raise ValueError("this controller takes no gains per context (the joint-space kinematic controller, "
+                             "composite adaptation)")
         built, gains = self._gains, check_gains("gains", gains, self.n)
         fixed = [f.name for f in dataclasses.fields(gains)       # (PID_GAINS unused over a PI vendor)
-                 if f.name not in OUTER_GAINS + PID_GAINS and getattr(gains, f.name) != getattr(built, f.name)]
+                 if f.name not in names and f.name not in PID_GAINS
+                 and getattr(gains, f.name) != getattr(built, f.name)]
         if fixed:
             raise ValueError(f"gains {fixed} are the controller's structure (build it with them); "
                              f"a context takes {list(names)}")
-        values = {name: getattr(gains, name) for name in names}
-        if self._pid:       # as the constructor gives them
-            values["K_c"] = per_joint("gains.K_c", gains.K_c, self.n)
         dyn = self.dynamic_loop
-        dyn.set_gains(dyn.GetMyMutableContextFromRoot(context), **values)
+        if dyn is not None and not self._composite:
+            values = {name: getattr(gains, name) for name in OUTER_GAINS + (PID_GAINS if self._pid else ())}
+            if self._pid:       # as the constructor gives them
+                values["K_c"] = per_joint("gains.K_c", gains.K_c, self.n)
+            dyn.set_gains(dyn.GetMyMutableContextFromRoot(context), **values)
+        if "beta" in self._kinematic_gains or "gamma" in self._kinematic_gains:
+            check_observer_gains("gains", gains.beta, gains.gamma)
+        for name, block in self._kinematic_gains.items():
+            block.set_gains(block.GetMyMutableContextFromRoot(context), **{name: getattr(gains, name)})
+        self.kinematic_index(context, warn=True)
+
+    def kinematic_index(self, context, *, warn=False):
+        """The kinematic loop's sampled-data index at ``check_at`` with the
+        gains of the root ``context`` (observer: T (beta + gamma)
+        lambda_max(J_hat J_hat^T), below 2; filter: max |1 + T s|, below 1;
+        docs/sampled_data.md), or None (no task-space loop, no check_at, or
+        the measured x in place of the observer). ``warn``: a
+        GainConditionWarning when it is not met."""
+        if self._J0 is None or not ({"beta", "K1"} & set(self._kinematic_gains)):
+            return None
+        g = {name: block.gains(block.GetMyContextFromRoot(context))[name]
+             for name, block in self._kinematic_gains.items()}
+        with warnings.catch_warnings():
+            if not warn:
+                warnings.simplefilter("ignore", GainConditionWarning)
+            if "beta" in g:
+                return sampled_data_check(period=self.schedule.period, beta=g["beta"], gamma=g["gamma"],
+                                          J_hat=self._J0, stacklevel=4)
+            return filter_sampled_data_check(period=self.schedule.period, K1=g["K1"], K2=g["K2"], J_hat=self._J0,
+                                             stacklevel=4)
 
     def set_missed_seed(self, context, seed):
         """Use missed-tick seed ``seed`` in the root context ``context`` for
@@ -555,10 +622,19 @@ class OuterLoopController(Diagram):
         """The names of the output ports a run records (all but ``command``)."""
         return self._parts.log_outputs()
 
+    def gain_names(self):
+        """The fields of ``config.Gains`` a context takes (:meth:`OuterLoop.gain_names`)."""
+        return self._parts.gain_names()
+
     def set_gains(self, context, gains):
-        """Use the dynamic loop's gains of the ``config.Gains`` ``gains`` in
-        the root context ``context`` (:meth:`OuterLoop.set_gains`)."""
+        """Use the gains of the ``config.Gains`` ``gains`` that a context
+        takes in the root context ``context`` (:meth:`OuterLoop.set_gains`)."""
         self._parts.set_gains(context, gains)
+
+    def kinematic_index(self, context, *, warn=False):
+        """The kinematic loop's sampled-data index with the gains of the root
+        ``context`` (:meth:`OuterLoop.kinematic_index`)."""
+        return self._parts.kinematic_index(context, warn=warn)
 
     def set_missed_seed(self, context, seed):
         """Use missed-tick seed ``seed`` in the root context ``context`` for

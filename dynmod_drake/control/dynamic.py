@@ -53,8 +53,8 @@ from pydrake.systems.framework import BasicVector
 from . import kernel_cache
 from .composite import momentum_split
 from .config import DiagnosticsConfig, LawConfig
-from ..validation import (DivergedError, check_diagnostics, check_law, check_robust_diagnostics, diagonal,
-                          spd_matrix)
+from ..validation import (DivergedError, GainConditionWarning, check_diagnostics, check_law,  # noqa: F401
+                          check_robust_diagnostics, diagonal, spd_matrix)
 from .laws import (_matvec, adaptation_rates, applied_index, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
 from .references import JointReferencePorts
@@ -64,10 +64,6 @@ from .schedule import SampledBlock, TickSchedule
 
 TICK_BAD_INPUT, TICK_BAD_STATE = 1, 2
 
-
-class GainConditionWarning(RuntimeWarning):
-    """A gain violates a condition of the paper (condition (58) on K_c), warned
-    where the gain is given: at construction and by ``DynamicLoop.set_gains``."""
 
 #: the dynamic loop's discrete state, in order, with the size of each part
 #: for n joints and p parameters ("n", "p" or a number): the one statement

@@ -6,7 +6,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from ..validation import DivergedError, diagonal
+from ..validation import DivergedError, diagonal, positive_scalar
+from .gain_parameter import GainParameter
 from .laws import joint_reference, kinematic_rate, normalized_gain
 from .schedule import SampledBlock, as_schedule
 from .trajectories import split_desired
@@ -139,7 +140,8 @@ class AdaptiveJacobian(SampledBlock):
     is clipped to [a_k_min, a_k_max] (Remark 2's projection; with a diagonal
     Gamma_k it is the projection in the Gamma_k^-1 metric, so it never
     increases the Lyapunov term of a_k). Euler over each tick interval of
-    ``schedule`` (a TickSchedule, or a period).
+    ``schedule`` (a TickSchedule, or a period). Gamma_k is a numeric
+    parameter of the Context (:meth:`set_gains`).
 
     .. pydrake_system::
 
@@ -158,7 +160,7 @@ class AdaptiveJacobian(SampledBlock):
         super().__init__(as_schedule(schedule))
         p = kinematics.num_params
         self._kin, self.n = kinematics, n
-        self._Gamma_k = diagonal("Gamma_k", Gamma_k, p)
+        self._gains = GainParameter(self, Gamma_k=diagonal("Gamma_k", Gamma_k, p))
         a_k0 = np.asarray(a_k0, float)
         if a_k0.shape != (p,):
             raise ValueError(f"a_k0 must have {p} entries, got {a_k0.tolist()}")
@@ -181,7 +183,16 @@ class AdaptiveJacobian(SampledBlock):
         e = x - self._x_d.Eval(context)                                      # Delta x
         if self._x_o.HasValue(context):
             e = e - (self._x_o.Eval(context) - x)                            # Delta x - Delta x_o
-        return kinematic_rate(self._Gamma_k, self._kin.Y_k(qv[: self.n], qv[self.n:]), e)   # eqs. (14)/(24)
+        return kinematic_rate(self._gains.vector(context, "Gamma_k"), self._kin.Y_k(qv[: self.n], qv[self.n:]),
+                              e)                                                    # eqs. (14)/(24)
+
+    def gains(self, context):
+        """{Gamma_k} (its diagonal) in this block's ``context``."""
+        return {"Gamma_k": np.array(self._gains.vector(context, "Gamma_k"))}
+
+    def set_gains(self, context, *, Gamma_k):
+        """Gamma_k (scalar or its diagonal) in this block's ``context``."""
+        self._gains.set(context, Gamma_k=diagonal("Gamma_k", Gamma_k, self._kin.num_params))
 
     def _calc_rate(self, context, out):
         out.SetFromVector(self._rate(context))
@@ -269,6 +280,8 @@ class FilterReference(_TaskReference):
         q_r'' = -K2 y'                           (Remark 3: no task-space velocity)
         tau_extra = -alpha J_hat^T Delta x       (the extra term of eqs. (11), (15))
 
+    K2 and alpha are a numeric parameter of the Context (:meth:`set_gains`).
+
     .. pydrake_system::
 
         name: FilterReference
@@ -292,11 +305,8 @@ class FilterReference(_TaskReference):
 
     def __init__(self, *, kinematics, n, K2, alpha, normalize_period=None):
         super().__init__(kinematics=kinematics, n=n)
-        self._K2 = diagonal("K2", K2, n)
+        self._gains = GainParameter(self, K2=diagonal("K2", K2, n), alpha=positive_scalar("alpha", alpha))
         self._normalize_period = normalize_period
-        if not (np.isfinite(alpha) and alpha > 0):
-            raise ValueError(f"alpha must be positive, got {alpha!r}")
-        self._alpha = float(alpha)
         self._y = self.DeclareVectorInputPort("y", n)
         self._y_dot = self.DeclareVectorInputPort("y_dot", n)
         # J_hat^T Delta x (for filter_input and tau_extra) and K2 (normalized once per J_hat with the
@@ -306,15 +316,16 @@ class FilterReference(_TaskReference):
                                    calc=lambda context, value: value.set_value(self._JT_dx(context))),
             prerequisites_of_calc={self._J_cache.ticket()} | self._deps(self._x) | self._time)
         self._K2_cache = self.DeclareCacheEntry(
-            "K2", ValueProducer(allocate=lambda: AbstractValue.Make(np.array(self._K2)),
+            "K2", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n)),
                                 calc=lambda context, value: value.set_value(self._K2_of(context))),
-            prerequisites_of_calc={self._J_cache.ticket()} if normalize_period else {self.nothing_ticket()})
+            prerequisites_of_calc={self._gains.ticket} | ({self._J_cache.ticket()} if normalize_period else set()))
         JTdx = {self._JT_dx_cache.ticket()}
         self.DeclareVectorOutputPort("filter_input", n, lambda c, o: o.SetFromVector(self._JT_dx_cache.Eval(c)),
                                      prerequisites_of_calc=JTdx)
         self.DeclareVectorOutputPort("tau_extra", n,
-                                     lambda c, o: o.SetFromVector(-self._alpha * self._JT_dx_cache.Eval(c)),
-                                     prerequisites_of_calc=JTdx)
+                                     lambda c, o: o.SetFromVector(-self._gains.scalar(c, "alpha")
+                                                                  * self._JT_dx_cache.Eval(c)),
+                                     prerequisites_of_calc=JTdx | {self._gains.ticket})
         K2 = {self._K2_cache.ticket()}
         self.DeclareVectorOutputPort("q_r_dot", n,
                                      lambda c, o: o.SetFromVector(-self._K2_cache.Eval(c) * self._y.Eval(c)),
@@ -323,11 +334,24 @@ class FilterReference(_TaskReference):
                                      lambda c, o: o.SetFromVector(-self._K2_cache.Eval(c) * self._y_dot.Eval(c)),
                                      prerequisites_of_calc=self._deps(self._y_dot) | K2)
 
+    def gains(self, context):
+        """{K2, alpha} in this block's ``context``."""
+        return {"K2": np.array(self._gains.vector(context, "K2")), "alpha": self._gains.scalar(context, "alpha")}
+
+    def set_gains(self, context, **gains):
+        """K2 (scalar or one per joint) and/or alpha in this block's ``context``."""
+        unknown = sorted(set(gains) - {"K2", "alpha"})
+        if unknown:
+            raise ValueError(f"unknown filter-reference gains {unknown}; valid: ['K2', 'alpha']")
+        checked = {"K2": lambda v: diagonal("K2", v, self.n), "alpha": lambda v: positive_scalar("alpha", v)}
+        self._gains.set(context, **{name: checked[name](value) for name, value in gains.items()})
+
     def _K2_of(self, context):
         """K2, or with the robust law its normalized value (held over the tick)."""
+        K2 = np.array(self._gains.vector(context, "K2"))
         if not self._normalize_period:
-            return self._K2
-        return normalized_gain(self._K2, self._normalize_period, self._J(context))
+            return K2
+        return normalized_gain(K2, self._normalize_period, self._J(context))
 
     def _JT_dx(self, context):
         x = self._x.Eval(context)
@@ -349,7 +373,8 @@ class ObserverReference(_TaskReference):
     below it, so the feedforward stays bounded near a singular J_hat (a
     RuntimeWarning when the damping acts, one message that Python shows once). q_r'' is the
     exact time derivative, with J_hat' from ``jacobian_rate`` and x_o' from the
-    observer (no task-space velocity is used).
+    observer (no task-space velocity is used). gamma is a numeric parameter
+    of the Context (:meth:`set_gains`).
 
     .. pydrake_system::
 
@@ -374,13 +399,11 @@ class ObserverReference(_TaskReference):
                  feedback="observer", normalize_period=None):
         super().__init__(kinematics=kinematics, n=n)
         self._normalize_period = normalize_period
-        if not (np.isfinite(gamma) and gamma > 0):
-            raise ValueError(f"gamma must be positive, got {gamma!r}")
+        self._gains = GainParameter(self, gamma=positive_scalar("gamma", gamma))
         if feedback not in ("observer", "measured"):
             raise ValueError(f"feedback must be 'observer' or 'measured', got {feedback!r}")
         if feedback == "measured" and kinematics.num_params:
             raise ValueError("feedback 'measured' (x in place of x_o) is the known-kinematics case")
-        self._gamma = float(gamma)
         self._threshold, self._mu_max = float(singular_threshold), float(mu_max)
         self._measured = feedback == "measured"
         if self._measured:      # paper Sec. VI: x in place of x_o, and x' = J q'
@@ -392,18 +415,18 @@ class ObserverReference(_TaskReference):
         # (J_hat J_hat^T + mu^2 I)^-1 and gamma (normalized with the robust law): once per J_hat
         self._gram = self.DeclareCacheEntry(
             "inverse_gram_and_gain", ValueProducer(
-                allocate=lambda: AbstractValue.Make((np.eye(3), self._gamma)),
+                allocate=lambda: AbstractValue.Make((np.eye(3), 0.0)),
                 calc=lambda context, value: value.set_value((self._damped_inverse_gram(self._J(context)),
-                                                            self._gamma_of(self._J(context))))),
-            prerequisites_of_calc={self._J_cache.ticket()})
+                                                            self._gamma_of(context)))),
+            prerequisites_of_calc={self._J_cache.ticket(), self._gains.ticket})
         self.DeclareVectorOutputPort("q_r_dot", n, self._calc_q_r_dot,
                                      prerequisites_of_calc=self._deps(self._state, self._a_k, self._x_o)
-                                     | self._time)
+                                     | self._time | {self._gains.ticket})
         self.DeclareVectorOutputPort("q_r_ddot", n, self._calc_q_r_ddot,
                                      prerequisites_of_calc=self._deps(
                                          *(p for p in (self._state, self._a_k, self._a_k_dot, self._x_o,
                                                        self._x_o_dot) if p is not None))
-                                     | self._time)
+                                     | self._time | {self._gains.ticket})
 
     def _damped_inverse_gram(self, J):
         """(J J^T + mu^2 I)^-1 with the damping rule of the class docstring."""
@@ -423,11 +446,20 @@ class ObserverReference(_TaskReference):
         e_o = self._x_o.Eval(context) - x_d
         out.SetFromVector(J.T @ (G @ x_d_dot) - gamma * J.T @ e_o)
 
-    def _gamma_of(self, J):
+    def gains(self, context):
+        """{gamma} in this block's ``context``."""
+        return {"gamma": self._gains.scalar(context, "gamma")}
+
+    def set_gains(self, context, *, gamma):
+        """gamma in this block's ``context``."""
+        self._gains.set(context, gamma=positive_scalar("gamma", gamma))
+
+    def _gamma_of(self, context):
         """gamma, or with the robust law its normalized value (held over the tick)."""
+        gamma = self._gains.scalar(context, "gamma")
         if not self._normalize_period:
-            return self._gamma
-        return normalized_gain(self._gamma, self._normalize_period, J)
+            return gamma
+        return normalized_gain(gamma, self._normalize_period, self._J(context))
 
     def _calc_q_r_ddot(self, context, out):
         J, J_dot = self._J(context), self._J_dot(context)

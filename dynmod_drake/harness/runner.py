@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from ..control.dynamic import OUTER_GAINS, PID_GAINS, GainConditionWarning
-from ..validation import DivergedError
+from ..control.controller import context_gains
+from ..validation import DivergedError, GainConditionWarning
 from ..models import velocity_units
 from .metrics import compute_metrics, limit_metrics, saturation_metrics
 from .recipes import ERROR_KIND, apply_payload, build
@@ -65,21 +65,18 @@ _built = {}                # structure_key -> (Built, the warnings its building 
 
 def parameter_fields(scn):
     """The fields of ``scn`` (dotted paths) that a built diagram takes per
-    Context: the dynamic loop's gains (OUTER_GAINS, and PID_GAINS over a PID
-    position vendor; a numeric parameter, ``DynamicLoop.set_gains``) unless
-    the controller is the kinematic one or composite adaptation (whose gains
-    are states), and the jitter seed (the initial discrete state of the
+    Context: the controller's gains of ``control.controller.context_gains``
+    (the dynamic loop's and the kinematic loop's, each a numeric parameter of
+    its block; ``OuterLoop.set_gains``), and the jitter seed (the initial discrete state of the
     jittered blocks, ``OuterLoop.set_jitter_seed``; unused by a periodic
     schedule). Every other field is the diagram's structure, the simulated
     robot's hidden vendor and motor gains too: they are the matrices of the
     vendor's C++ ``LinearSystem``, and the same law with its gains in the
     Context costs more per simulated second than a new diagram costs to
     build (docs/drake_notes.md, "Gains in the Context")."""
-    fields = ["schedule.jitter_seed"]
-    if not scn.kinematic_baseline and scn.controller not in ("joint_composite", "joint_composite_cf"):
-        pid = scn.robot.vendor.type == "pid_position"
-        fields += [f"gains.{name}" for name in OUTER_GAINS + (PID_GAINS if pid else ())]
-    return fields
+    return ["schedule.jitter_seed"] + [f"gains.{name}" for name in context_gains(
+        controller=scn.controller, vendor=scn.robot.vendor.type, kinematic_baseline=scn.kinematic_baseline,
+        kinematics=scn.kinematics, task_feedback=scn.task_feedback)]
 
 
 def structure_key(scn):
@@ -95,7 +92,7 @@ def structure_key(scn):
         obj = bare
         for part in parents:
             obj = getattr(obj, part)
-        setattr(obj, name, 0 if name == "jitter_seed" else [])     # the gains: lists
+        setattr(obj, name, [] if isinstance(getattr(obj, name), list) else 0)
     return config_hash(bare, context="structure")
 
 
@@ -130,7 +127,7 @@ def clear_built():
 def set_parameters(scn, built, context):
     """Give the root ``context`` of ``built`` (a diagram of ``scn``'s
     structure) ``scn``'s :func:`parameter_fields`: the jitter seed and the
-    dynamic loop's gains (checked as its constructor checks them)."""
+    controller's gains (checked as its constructors check them)."""
     if not built.controller.schedule.periodic:
         built.controller.set_jitter_seed(context, scn.schedule.jitter_seed)
     if any(f.startswith("gains.") for f in parameter_fields(scn)):
@@ -312,7 +309,7 @@ def _run(scn, on_sample=None, built=None):
             metrics["sampled_data_index"] = float(np.max(dyn.period * Lambda * tau ** 2))
     if built.controller.sampled_data_index is not None:
         # observer: T (beta + gamma) lambda_max (< 2); filter: max |1 + T s| (< 1)
-        metrics["kinematic_sampled_data_index"] = built.controller.sampled_data_index
+        metrics["kinematic_sampled_data_index"] = built.controller.kinematic_index(sim.get_context())
     _record_choices(scn, built, metrics)
     return RunResult(name=scn.name, metrics=metrics, log=log)
 
