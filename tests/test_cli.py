@@ -335,3 +335,25 @@ def test_convert_says_why_law_substeps_of_every_run_needs_a_change_by_hand(tmp_p
     line = capsys.readouterr().err.splitlines()[-1]
     assert "schedule.adaptation_period = 0.005 s, got 0.002 s" in line and "(in the run joint_direct_fast)" in line
     assert "gains.law_substeps: N gave N laws per outer period to every run" in line
+
+
+def test_the_runs_and_aliases_of_a_scenario_file_on_the_command_line_can_be_named(tmp_path):
+    """A scenario file of one's own named on the command line: its on-demand
+    runs and its aliases are names of the same command (before, only the
+    shipped files' were: "unknown experiment")."""
+    from pathlib import Path
+    from dynmod_drake.app import cli
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
+    text = (EXPERIMENTS_DIR / "joint_direct.yaml").read_text()
+    assert "\nextra_runs:\n" in text and "\naliases:" not in text
+    path = tmp_path / "mine.yaml"
+    path.write_text(text.replace("name: joint_direct", "name: mine")
+                    .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf"))
+                    .replace("\nextra_runs:\n", "\nextra_runs:\n  diag: {on_demand: true, gains: {Lambda: [0.02]}}\n")
+                    + "aliases: {my_alias: mine_kinematic}\n")
+    (resolved, runs), = cli._resolve([str(path), "mine_diag"])
+    assert resolved == path.resolve() and "mine_diag" in runs and "mine" in runs
+    (_, runs), = cli._resolve([str(path), "my_alias", "mine_diag"])
+    assert runs.count("mine_kinematic") == 1 and "mine_diag" in runs
+    with pytest.raises(cli.UsageError, match="unknown experiment 'mine_diag'"):
+        cli._resolve(["mine_diag"])                     # without its file, the name is nobody's

@@ -248,6 +248,21 @@ def test_prepare_gives_a_changed_copy_and_leaves_the_scenario_as_it_was():
     assert config_hash(same) == before and notes == []
 
 
+@pytest.mark.parametrize("changes, message", [
+    (dict(period=1e-9), r"duration 0.5 s at --period 1e-09 s is 5e\+08 robot periods; a run takes at most 10000000"),
+    (dict(duration=1e308), r"--duration 1e\+308 s at hardware.robot_period 0.002 s is inf robot periods"),
+])
+def test_a_run_longer_than_the_timing_log_holds_is_refused_before_anything_is_allocated(changes, message):
+    """dynmod run allocates its timing log for every robot period at the
+    start: a duration / period beyond MAX_ROBOT_PERIODS (a typo such as
+    --period 1e-9) is one line naming the option, not a MemoryError."""
+    from dynmod_drake.hardware.session import MAX_ROBOT_PERIODS, prepare
+    from dynmod_drake.validation import InputError
+    assert MAX_ROBOT_PERIODS * 32 <= 512 * 2 ** 20
+    with pytest.raises(InputError, match=message):
+        prepare(joint_direct(0.5), **changes)
+
+
 class _SixJoints:
     """A simulated UR's interfaces seen as a real UR's: six joints, those past
     the model's at fixed angles ``extra``; the commands' entries for them are

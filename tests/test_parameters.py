@@ -196,11 +196,46 @@ def test_what_a_task_space_context_takes():
     measured = apply_overrides(known, {"task_feedback": "measured"})
     assert runner.parameter_fields(measured)[-1] == "gains.gamma"                  # x in place of the observer
     for scn in (task_scenario("observer_tracking"), known, measured,
-                task_scenario("filter_regulation", "filter_regulation_kinematic"), scenario(),
-                scenario("joint_direct_kinematic")):
-        assert runner.parameter_fields(scn)[1:] == [f"gains.{n}" for n in build(scn).controller.gain_names()]
+                task_scenario("filter_regulation", "filter_regulation_kinematic"), scenario()):
+        _every_field_a_context_takes_reaches_a_block(scn)
     assert runner.structure_key(task_scenario("observer_tracking", set={"gains.a_k0": [2.0, 2.0, 1.0]})) != \
         runner.structure_key(task_scenario("observer_tracking"))           # an initial estimate: the state
+
+
+def _parameters(built, context):
+    """Every numeric parameter of every system of the controller in ``context``."""
+    out = []
+    for system in built.controller.systems:
+        sub = system.GetMyContextFromRoot(context)
+        out += [np.array(sub.get_numeric_parameter(i).value()) for i in range(sub.num_numeric_parameter_groups())]
+    return out
+
+
+def _every_field_a_context_takes_reaches_a_block(scn):
+    """Each gain of parameter_fields, changed alone, changes a numeric
+    parameter of the built controller in the context (so that two cells of
+    one structure never run with the same gains); a gain outside them is
+    refused as structure."""
+    import dataclasses
+    built = build(scn)
+    names = [f.split(".", 1)[1] for f in runner.parameter_fields(scn) if f.startswith("gains.")]
+    assert names
+    for name in names:
+        context = built.diagram.CreateDefaultContext()
+        before = _parameters(built, context)
+        value = getattr(scn.gains, name)
+        built.controller.set_gains(context, dataclasses.replace(scn.gains, **{name: _scaled(value)}))
+        after = _parameters(built, context)
+        assert any(not np.array_equal(a, b) for a, b in zip(before, after)), (scn.name, name)
+    other = next(f.name for f in dataclasses.fields(scn.gains) if f.name not in names and f.name in (
+        "K1", "beta", "Gamma_k", "alpha_bar"))
+    with pytest.raises(ValueError, match="structure"):
+        built.controller.set_gains(built.diagram.CreateDefaultContext(),
+                                   dataclasses.replace(scn.gains, **{other: _scaled(getattr(scn.gains, other))}))
+
+
+def _scaled(value):
+    return [1.2 * v for v in value] if isinstance(value, list) else 1.2 * value
 
 
 def test_a_contexts_kinematic_gains_are_checked_as_the_constructors_check_them():

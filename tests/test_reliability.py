@@ -99,6 +99,20 @@ def test_a_name_that_is_not_one_folder_name_is_refused_when_read(tmp_path, capsy
     assert list(base.iterdir()) == []                    # nothing written, not even --out
 
 
+@pytest.mark.parametrize("name", ["report.md", "metrics.json"])
+def test_a_run_named_as_a_file_the_command_writes_is_refused_before_any_run(tmp_path, capsys, name):
+    path = _file(tmp_path, JOINT_DIRECT, name)
+    _refused(capsys, ["reproduce", path, "--out", tmp_path / "out", *SHORT],
+             f"the run {name} would be a folder where this command writes its {name}")
+    assert not (tmp_path / "out" / name).exists()
+
+
+def test_an_empty_out_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _refused(capsys, ["reproduce", "joint_direct_kinematic", "--out", "", *SHORT], "--out: an empty path")
+    assert list(tmp_path.iterdir()) == []                # nothing written in the working directory
+
+
 @pytest.mark.parametrize("key", ['"x/../../esc"', '"../x"', "_hidden"])
 def test_an_extra_run_or_alias_key_is_a_folder_name_too(key):
     text = JOINT_DIRECT.replace("\nextra_runs:\n", f"\nextra_runs:\n  {key}: {{description: e}}\n", 1)

@@ -394,6 +394,22 @@ def test_a_connection_dropped_at_start_is_one_line(behaviour, capfd):
     assert "Traceback" not in err and took < 5.0
 
 
+def test_a_rate_the_controller_refuses_is_one_line_in_seconds():
+    """A CB3 (125 Hz) asked for RTDE data at 500 Hz (the e-Series' default
+    period) refuses the output setup: the connection fails at once, saying
+    which period to give; before, ur_rtde's control interface retried the
+    refused setup for ever and ignored Ctrl-C."""
+    with URSimProcess(VELOCITY, "--version", "3.15") as ur:
+        start = time.monotonic()
+        with pytest.raises(ConnectionFailed, match=r"refused RTDE data at 500 Hz .* \(give --period 0.008\)"):
+            connect("127.0.0.1", period=PERIOD["5.11"])
+        assert time.monotonic() - start < 10.0
+        ur.wait_for(r"output setup refused: frequency 500 Hz", 5.0)
+        control, receive = connect("127.0.0.1", period=PERIOD["3.15"])      # the CB3's own rate connects
+        assert receive.isConnected()
+        disconnect(control, receive)
+
+
 def test_a_port_already_taken_is_a_clear_error():
     taken = socket.socket()
     taken.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

@@ -75,12 +75,20 @@ def _resolve(names):
                 raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
                                  f"{valid[name][0].name}")
             valid[name] = (path, exp, run_name)
-    plan = {}                  # path -> [whole experiment?, runs named]
+    given = []                 # the scenario files named: their runs (on-demand ones, aliases) are named too
     for name in names:
         if _is_path(name):
             path = Path(name)
-            load_scenario(path)                 # a missing, unreadable or bad file: its own message
-            plan.setdefault(path.resolve(), [False, []])[0] = True
+            scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
+            given.append(path.resolve())
+            for run_name, target in [(r, r) for r in scenario_runs(path)] + list(scn.aliases.items()):
+                # a shipped run of that name stays the shipped one (a file of a shipped experiment's
+                # name in the same command is then refused: two files of one name)
+                valid.setdefault(run_name, (path.resolve(), scn.name, target))
+    plan = {}                  # path -> [whole experiment?, runs named]
+    for name in names:
+        if _is_path(name):
+            plan.setdefault(given.pop(0), [False, []])[0] = True
             continue
         if name not in valid:
             raise UsageError(f"unknown experiment {name!r}; valid: {', '.join(sorted(valid))} "
@@ -204,6 +212,9 @@ def _check_names(out, experiments, tasks):
         if t.key in studies:
             raise InputError(f"--out {out}: the run {t.key} would write where dynmod {studies[t.key]} writes; "
                              "rename the experiment")
+        if t.key in REPORT_FILES:
+            raise InputError(f"--out {out}: the run {t.key} would be a folder where this command writes its "
+                             f"{t.key}; rename the experiment")
 
 
 def _keep_failure(out):
@@ -300,7 +311,7 @@ def cmd_convert(args):
         loads_scenario(converted, source=str(where), name=path.stem, folder=path.parent)
     except InputError as e:
         hint = ""
-        if any(new.startswith("schedule.adaptation_period") for _, new in moves):
+        if "adaptation_period" in str(e) and any(new.startswith("schedule.adaptation_period") for _, new in moves):
             hint = ("; gains.law_substeps: N gave N laws per outer period to every run, the _fast run's too, "
                     "and its conversion, schedule.adaptation_period, is one period in seconds for every run: "
                     "keep it in the runs it is meant for (retuned, extra_runs)")
@@ -818,7 +829,7 @@ def main(argv=None):
                      help="the controller: 3.15 a CB3 at 125 Hz, 5.11 an e-Series at 500 Hz (default)")
     urs.add_argument("--protective-stop-at", type=_seconds, default=None, metavar="S",
                      help="raise a protective stop S seconds after the arm starts")
-    urs.add_argument("--joint-speed-limit", type=_seconds, default=None, metavar="W",
+    urs.add_argument("--joint-speed-limit", type=_positive, default=None, metavar="W",
                      help="safety limit of every joint's speed, rad/s (default: the model file's velocity limits): "
                           "above it, a protective stop")
     urs.set_defaults(func=cmd_ursim)

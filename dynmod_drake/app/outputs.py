@@ -35,6 +35,8 @@ _CLAIMED = {}                    # resolved folder -> the open lock file of this
 def writable_dir(path, flag="--out"):
     """``path`` as a folder that exists (created) and can be written, checked
     by writing a file in it; else an InputError, before any work."""
+    if isinstance(path, str) and not path.strip():
+        raise InputError(f"{flag}: an empty path (give a folder; '.' for the working directory)")
     path = Path(path)
     if path.is_symlink() and not path.is_dir() or path.exists() and not path.is_dir():
         raise InputError(f"{flag} {path}: is a file, not a folder (give a folder)")

@@ -22,7 +22,6 @@ own runs (``harness.recipes``) do without.
 """
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, System
@@ -38,7 +37,7 @@ from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_ch
 from .regressors import DynamicRegressor
 from .schedule import SampledBlock, TickSchedule
 from .trajectories import Sinusoid, desired_source
-from ..validation import (DivergedError, GainConditionWarning, check_diagnostics, check_gains, check_law,
+from ..validation import (DivergedError, check_diagnostics, check_gains, check_law,
                           check_observer_gains, check_schedule, check_sinusoid, per_joint, positive_scalar)
 
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
@@ -445,7 +444,7 @@ class OuterLoop:
                              "composite adaptation)")
         built, gains = self._gains, check_gains("gains", gains, self.n)
         fixed = [f.name for f in dataclasses.fields(gains)       # (PID_GAINS unused over a PI vendor)
-                 if f.name not in names and f.name not in PID_GAINS
+                 if f.name not in names and not (f.name in PID_GAINS and not self._pid)
                  and getattr(gains, f.name) != getattr(built, f.name)]
         if fixed:
             raise ValueError(f"gains {fixed} are the controller's structure (build it with them); "
@@ -473,14 +472,11 @@ class OuterLoop:
             return None
         g = {name: block.gains(block.GetMyContextFromRoot(context))[name]
              for name, block in self._kinematic_gains.items()}
-        with warnings.catch_warnings():
-            if not warn:
-                warnings.simplefilter("ignore", GainConditionWarning)
-            if "beta" in g:
-                return sampled_data_check(period=self.schedule.period, beta=g["beta"], gamma=g["gamma"],
-                                          J_hat=self._J0, stacklevel=4)
-            return filter_sampled_data_check(period=self.schedule.period, K1=g["K1"], K2=g["K2"], J_hat=self._J0,
-                                             stacklevel=4)
+        if "beta" in g:
+            return sampled_data_check(period=self.schedule.period, beta=g["beta"], gamma=g["gamma"],
+                                      J_hat=self._J0, warn=warn, stacklevel=4)
+        return filter_sampled_data_check(period=self.schedule.period, K1=g["K1"], K2=g["K2"], J_hat=self._J0,
+                                         warn=warn, stacklevel=4)
 
     def set_missed_seed(self, context, seed):
         """Use missed-tick seed ``seed`` in the root context ``context`` for
@@ -573,8 +569,10 @@ class OuterLoopController(Diagram):
     schedule sized from the model (``dynmod_drake.control.sizing``).
 
     Attributes: ``dynamic_loop`` (or None), ``regressor``, ``kinematics``,
-    ``schedule``, ``n``, ``sampled_data_index`` (at ``check_at``),
-    ``log_splitters`` (output name -> function splitting its samples).
+    ``schedule``, ``n``, ``sampled_data_index`` (the kinematic loop's
+    sampled-data index at ``check_at`` with the gains it was built with; a
+    context's: :meth:`kinematic_index`), ``log_splitters`` (output name ->
+    function splitting its samples).
     """
 
     def __init__(self, *, controller, model, desired, gains=None, law=None, schedule=None, diagnostics=None,

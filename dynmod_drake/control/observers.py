@@ -143,12 +143,12 @@ class TaskSpaceObserver(SampledBlock):
         discrete_state.get_mutable_vector(self._x_o).SetFromVector(new)
 
 
-def sampled_data_check(*, period, beta, gamma, J_hat, stacklevel=2):
+def sampled_data_check(*, period, beta, gamma, J_hat, warn=True, stacklevel=2):
     """The observer's sampled-data condition T (beta + gamma) lambda_max(J_hat J_hat^T) < 2
-    (docs/sampled_data.md). Returns the index; warns when it is not met."""
+    (docs/sampled_data.md). Returns the index; warns (``warn``) when it is not met."""
     lam = float(np.linalg.eigvalsh(J_hat @ J_hat.T).max())
     index = period * (beta + gamma) * lam
-    if index >= 2.0:
+    if index >= 2.0 and warn:
         warnings.warn(f"observer sampled-data condition violated: T (beta + gamma) "
                       f"lambda_max(J_hat J_hat^T) = {index:.3g} >= 2 (T = {period}, "
                       f"beta = {beta}, gamma = {gamma}, lambda_max = {lam:.3g})",
@@ -156,20 +156,20 @@ def sampled_data_check(*, period, beta, gamma, J_hat, stacklevel=2):
     return index
 
 
-def filter_sampled_data_check(*, period, K1, K2, J_hat, stacklevel=2):
+def filter_sampled_data_check(*, period, K1, K2, J_hat, warn=True, stacklevel=2):
     """The filter-based kinematic loop's sampled-data condition (Sec. III-A at
     an outer period T, docs/sampled_data.md). With the vendor settled
     within a tick (q' ~ q_r' = -K2 y), the loop y' = -K1 y + K1 J_hat^T Dx,
     Dx' = -J K2 y has the poles s^2 + K1 s + K1 K2 lambda = 0 for each
     eigenvalue lambda of J_hat J_hat^T (J_hat standing in for the unknown J);
     forward Euler maps them to 1 + T s. Returns max |1 + T s| (stable below
-    1; for complex poles the condition is T K2 lambda < 1) and warns when it
-    is not met."""
+    1; for complex poles the condition is T K2 lambda < 1) and warns
+    (``warn``) when it is not met."""
     K1, K2 = float(np.max(K1)), float(np.max(K2))
     lam = float(np.linalg.eigvalsh(J_hat @ J_hat.T).max())
     roots = np.roots([1.0, K1, K1 * K2 * lam])
     index = float(np.max(np.abs(1.0 + period * roots)))
-    if index >= 1.0:
+    if index >= 1.0 and warn:
         warnings.warn(f"filter sampled-data condition violated: max |1 + T s| = {index:.3g} >= 1 "
                       f"(T = {period}, K1 = {K1}, K2 = {K2}, lambda_max(J_hat J_hat^T) = {lam:.3g}; "
                       f"for complex poles it needs T K2 lambda < 1)", GainConditionWarning, stacklevel=stacklevel)

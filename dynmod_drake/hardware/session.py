@@ -13,6 +13,8 @@ from ..models import RobotModel
 from ..validation import InputError
 from .loop import check_periods, run_on_robot
 
+#: the most robot periods one ``dynmod run`` takes (5.6 h at 2 ms): its timing log is allocated at the start
+MAX_ROBOT_PERIODS = 10_000_000
 #: rad/s^2: the largest speedJ acceleration ur_rtde takes (its wrapper raises above it, on the first command)
 UR_SPEED_ACCELERATION_MAX = 40.0
 
@@ -37,6 +39,12 @@ def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
     scn = override(scn, changes, where="")
     where = f"--period {period:g}" if period else "hardware.robot_period"
     dt, sc = scn.hardware.robot_period, scn.schedule
+    periods = scn.duration / dt
+    if not periods <= MAX_ROBOT_PERIODS:
+        length = f"--duration {duration:g}" if duration is not None else f"duration {scn.duration:g}"
+        rate = f"--period {period:g}" if period else f"hardware.robot_period {dt:g}"
+        raise InputError(f"{length} s at {rate} s is {periods:.3g} robot periods; a run takes at most "
+                         f"{MAX_ROBOT_PERIODS} (its timing log is kept in memory, 32 bytes a period)")
     if TickSchedule.from_config(sc).adaptation_ratio and sc.adaptation_period != dt:     # two rates
         scn = override(scn, {"schedule": {"adaptation_period": dt}}, where="")
         notes.append(f"schedule.adaptation_period set to the robot period {dt:g} s (the laws adapt on every "

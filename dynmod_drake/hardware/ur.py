@@ -82,14 +82,28 @@ def connect(host, *, period, dry_run=False):
     frequency = 1.0 / period
     try:
         receive = rtde_receive.RTDEReceiveInterface(host, frequency)
-        control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
     except Exception as e:                         # noqa: BLE001  ur_rtde raises RuntimeError (and others)
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise _cannot_connect(host, e) from None
+    if not receive.isConnected():
+        # the controller refused the output setup (a CB3 at 500 Hz): ur_rtde's receive interface
+        # returns unconnected, and its control interface would retry the same setup for ever
+        receive.disconnect()
         raise ConnectionFailed(
-            f"cannot connect to the UR at {host} ({first}): check the address, the network "
-            "(ping it), that the robot is on, in Remote Control and not protective-stopped") from None
+            f"the UR at {host} refused RTDE data at {frequency:g} Hz (the robot period {period:g} s): "
+            "a CB3 controller runs at 125 Hz (give --period 0.008), an e-Series at up to 500 Hz")
+    try:
+        control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
+    except Exception as e:                         # noqa: BLE001
+        receive.disconnect()
+        raise _cannot_connect(host, e) from None
     no_delay()
     return control, receive
+
+
+def _cannot_connect(host, error):
+    first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return ConnectionFailed(f"cannot connect to the UR at {host} ({first}): check the address, the network "
+                            "(ping it), that the robot is on, in Remote Control and not protective-stopped")
 
 
 _ABANDONED = []
