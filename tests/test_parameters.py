@@ -171,18 +171,19 @@ def test_the_kinematic_loops_gains_in_a_context_give_the_run_of_its_own_diagram(
     dynamic loop's) shares the diagram of the first; its context gives the
     log and the metrics of a diagram built for it, bit for bit, the
     kinematic loop's sampled-data index included."""
-    first, cell = task_scenario(experiment), task_scenario(experiment, scale=scale)
+    first, cell = (task_scenario(experiment, set={"duration": 0.5}),
+                   task_scenario(experiment, set={"duration": 0.5}, scale=scale))
     assert runner.structure_key(first) == runner.structure_key(cell)
     runner.clear_built()
-    runner.run(first, reuse=True)
+    base = runner.run(first, reuse=True)
     again, fresh = runner.run(cell, reuse=True), runner.run(cell)
     assert runner.built_for(cell) is runner.built_for(first)
     assert {k: v for k, v in again.metrics.items() if "wall" not in k} == \
         {k: v for k, v in fresh.metrics.items() if "wall" not in k}
     for name in fresh.log:
         np.testing.assert_array_equal(again.log[name], fresh.log[name])
-    assert not np.array_equal(again.log["error"], runner.run(first, reuse=True).log["error"])
-    assert fresh.metrics["kinematic_sampled_data_index"] != runner.run(first).metrics["kinematic_sampled_data_index"]
+    assert not np.array_equal(again.log["error"], base.log["error"])
+    assert fresh.metrics["kinematic_sampled_data_index"] != base.metrics["kinematic_sampled_data_index"]
 
 
 def test_what_a_task_space_context_takes():

@@ -358,3 +358,24 @@ def test_one_identity_of_a_run_for_every_store():
     assert cell_config(text, "joint_direct", {"schedule.period": 0.01}) == "cfg-" + config_hash(cell_scenario(cell))
     assert cell_config(text, "joint_direct", {"schedule.period": 0.01}) != cell_config(text, "joint_direct")
     assert cell_config(text, "joint_direct", {"gains.nothing": 1.0}).startswith("cfg-unresolved-")
+
+
+def test_a_model_file_beside_the_scenario_is_found_from_any_working_directory(tmp_path, monkeypatch):
+    """robot.model and robot.packages given by a relative path are taken
+    from the scenario file's folder when they are there (as an extra run's
+    include); a path that is not there keeps its meaning (the working
+    directory, then the project's models/)."""
+    import shutil
+    own = tmp_path / "my_robot"
+    (own / "urdf").mkdir(parents=True)
+    shutil.copy(Path(__file__).parent / "data" / "two_link.urdf", own / "urdf" / "arm2.urdf")
+    path = own / "arm2.yaml"
+    path.write_text("name: arm2\nq0: [0.1, 0.1]\nrobot:\n  model: urdf/arm2.urdf\n  packages: {mine: .}\n"
+                    "  vendor: {type: pi_velocity, bandwidth: 5.0}\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    scn = scenarios.load_scenario(path)
+    assert scn.robot.model == str((own / "urdf" / "arm2.urdf").resolve())
+    assert scn.robot.packages == {"mine": str(own.resolve())}
+    assert scenarios.load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml").robot.model == "models/arm3.sdf"

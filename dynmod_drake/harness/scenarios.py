@@ -630,10 +630,27 @@ def _from_document(text, data, source, name, folder=None):
         raise InputError(f"{source}: {e}") from None
     if not scn.name:
         scn.name = name
+    if folder is not None:
+        _beside_the_file(scn, Path(folder))
     from .defaults import apply_defaults     # what the file left out, from its model
     apply_defaults(scn, data if isinstance(data, dict) else {}, source)
     validate(scn, source)
     return scn, included
+
+
+def _beside_the_file(scn, folder):
+    """The model files and package folders a scenario names by a relative
+    path, made absolute where they exist relative to the scenario's own
+    ``folder`` (as ``extra_runs.X.include``); the others keep their path
+    (found from the working directory or the project's models/)."""
+    def beside(value, exists):
+        if not value or Path(value).is_absolute() or value.startswith(("package://", "model://", "$", "~")):
+            return value
+        candidate = folder / value
+        return str(candidate.resolve()) if exists(candidate) else value
+    scn.robot.model = beside(scn.robot.model, Path.is_file)
+    scn.faults.controller_model = beside(scn.faults.controller_model, Path.is_file)
+    scn.robot.packages = {name: beside(path, Path.is_dir) for name, path in scn.robot.packages.items()}
 
 
 #: the largest scenario file read (a scenario is a description; the shipped ones are below 30 kB)
