@@ -379,3 +379,18 @@ def test_a_model_file_beside_the_scenario_is_found_from_any_working_directory(tm
     assert scn.robot.model == str((own / "urdf" / "arm2.urdf").resolve())
     assert scn.robot.packages == {"mine": str(own.resolve())}
     assert scenarios.load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml").robot.model == "models/arm3.sdf"
+
+
+def test_an_own_model_without_q0_starts_at_zero_and_without_a_motor_gain_is_told_what_to_give(tmp_path):
+    """The paper arm's defaults do not pass for another model's: q0 left out
+    is the model's zero configuration (its own number of joints), and the
+    motor gain left out (with hand-given vendor gains) is refused saying it
+    was not given and what to give."""
+    model = str(Path(__file__).parent / "data" / "two_link.urdf")
+    path = tmp_path / "arm2.yaml"
+    path.write_text(f"name: arm2\nrobot:\n  model: {model}\n  vendor: {{type: pi_velocity, bandwidth: 5.0}}\n")
+    assert scenarios.load_scenario(path).q0 == [0.0, 0.0]
+    path.write_text(f"name: arm2\nq0: [0.1, 0.1]\nrobot:\n  model: {model}\n")
+    with pytest.raises(scenarios.InputError, match=r"robot.motor_gain is not given and its default, the paper "
+                                                   r"arm's \[60.0, 30.0, 10.0\], does not fit the 2 joints"):
+        scenarios.load_scenario(path)

@@ -1,6 +1,7 @@
 """What a scenario leaves out, filled in from its model (one place, called by
 the scenario loader): the vendor's gains sized for ``robot.vendor.bandwidth``
-(the gains left empty, the motor gain 1), the default swing of every driven
+(the gains left empty, the motor gain 1), q0 at the model's zero
+configuration when the file gives none, the default swing of every driven
 joint when there is no ``desired`` either (joint space), and the outer loop's
 gains and law sized from the model and the period when the file gives none of
 ``gains``, ``law`` and ``retuned`` (:mod:`dynmod_drake.control.sizing`; the
@@ -34,6 +35,15 @@ def apply_defaults(scn, data, source):
         scn.robot.vendor.K_P, scn.robot.vendor.K_I, scn.robot.vendor.K_D = [], [], []
         if "motor_gain" not in robot:
             scn.robot.motor_gain = [1.0]
+    if "q0" not in data or ("motor_gain" not in robot and len(scn.robot.motor_gain) > 1):
+        n = scenario_plant(scn, source).num_velocities()
+        if "q0" not in data:              # the model's zero configuration, whatever its joints
+            scn.q0 = [0.0] * n
+        if "motor_gain" not in robot and len(scn.robot.motor_gain) not in (1, n):
+            raise InputError(f"{source}: robot.motor_gain is not given and its default, the paper arm's "
+                             f"{scn.robot.motor_gain}, does not fit the {n} joints of {scn.robot.model}: give "
+                             "robot.motor_gain, or robot.vendor.bandwidth (the vendor sized from the model, "
+                             "motor gain 1)")
     joint_space = scn.controller in JOINT_CONTROLLERS
     # a file that configures no controller gets all of it: the swing and the sized gains
     unconfigured = not {"gains", "law", "retuned"} & set(data)
