@@ -1,5 +1,6 @@
 """ClosedArchitectureRobot's user ports and the recipes' choice of sensors."""
 import numpy as np
+import pytest
 
 from dynmod_drake.models import ARM3_SDF, load_plant
 from dynmod_drake.robot.closed import ClosedArchitectureRobot
@@ -39,3 +40,19 @@ def test_recipes_never_split_the_joint_sensors():
     assert not has_split("joint_direct.yaml", "joint_direct_kinematic")
     assert not has_split("joint_pid.yaml", "joint_pid")
     assert not has_split("joint_pid.yaml", "joint_pid_kinematic")
+
+
+@pytest.mark.parametrize("vendor, message", [
+    (dict(type="pi_velocity", bandwidth=float("nan")), "vendor bandwidth must be a finite number of Hz > 0"),
+    (dict(type="pi_velocity", bandwidth=-5.0), "vendor bandwidth must be a finite number of Hz > 0"),
+    (dict(type="pi_velocity", bandwidth=True), "vendor bandwidth must be a finite number of Hz > 0"),
+    (dict(type="pi_velocity", bandwidth=0.0), "give its bandwidth .* or its gains K_P, K_I; missing K_P, K_I"),
+    (dict(type="pid_position", K_P=[30.0], K_I=[15.0]), "or its gains K_D, K_P, K_I; missing K_D"),
+    (dict(type="pi_velocity", bandwith=5.0), r"unknown settings \['bandwith'\] of a pi_velocity vendor"),
+])
+def test_the_vendor_settings_of_the_python_api_are_checked_in_one_message(vendor, message):
+    """ClosedArchitectureRobot(vendor=dict): what a scenario file's loader
+    refuses is refused here too, naming the setting (not a KeyError of
+    another one, a LinAlgError or a math domain error)."""
+    with pytest.raises(ValueError, match=message):
+        ClosedArchitectureRobot(load_plant(ARM3_SDF), motor_gain=[60.0, 30.0, 10.0], vendor=vendor)

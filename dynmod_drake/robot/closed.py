@@ -6,6 +6,9 @@ exports only the command input and the measurements; the vendor gains and K
 stay inside (tests may read them through ``hidden_truth()`` to check
 estimates, controllers never do).
 """
+import inspect
+import math
+import numbers
 import warnings
 
 import numpy as np
@@ -85,6 +88,7 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
     kind, period = args.get("type"), args.get("period", 5e-4)
     if kind not in VENDORS:
         raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(VENDORS)}")
+    _check_vendor_settings(kind, args)
     if args.get("bandwidth"):
         given = [k for k in ("K_P", "K_I", "K_D") if args.get(k) is not None and len(np.atleast_1d(args[k]))]
         if given:
@@ -105,6 +109,28 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
                          + (joints or f"all joints together (at most {check['margin']:.3g} times these gains)")
                          + " (with its other gains scaled alike and the motor gain as given)")
     return args, None
+
+
+def _check_vendor_settings(kind, args):
+    """A vendor's settings as a dict: known keys, a bandwidth that is a
+    number of Hz (> 0; 0 or None: the gains are given), and the gains where
+    there is no bandwidth; else a ValueError naming the setting."""
+    allowed = (set(inspect.signature(VENDORS[kind].__init__).parameters) - {"self", "output_gain"}) \
+        | {"type", "bandwidth"}
+    unknown = sorted(set(args) - allowed)
+    if unknown:
+        raise ValueError(f"vendor: unknown settings {unknown} of a {kind} vendor; valid: {sorted(allowed)}")
+    bandwidth = args.get("bandwidth")
+    if bandwidth is not None and (isinstance(bandwidth, bool) or not isinstance(bandwidth, numbers.Real)
+                                  or not (bandwidth == 0 or math.isfinite(bandwidth) and bandwidth > 0)):
+        raise ValueError(f"vendor bandwidth must be a finite number of Hz > 0 (0 or none: the gains are given), "
+                         f"got {bandwidth!r}")
+    if not bandwidth:
+        needed = ["K_D", "K_P", "K_I"] if kind == "pid_position" else ["K_P", "K_I"]
+        missing = [k for k in needed if args.get(k) is None or not len(np.atleast_1d(args[k]))]
+        if missing:
+            raise ValueError(f"vendor: give its bandwidth (Hz: the gains sized from the model) or its gains "
+                             f"{', '.join(needed)}; missing {', '.join(missing)}")
 
 
 def export_user_ports(builder, plant, vendor, task_frame, joint_sensors=True, command=None):
