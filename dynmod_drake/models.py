@@ -13,6 +13,7 @@ joint, a closed kinematic loop, a joint type the regressor does not support)
 is refused before any simulation, with the joint named.
 """
 import logging
+import re
 import math
 import os
 import warnings
@@ -312,15 +313,26 @@ def add_model(plant, model, *, held_joints=None):
     _add_enclosing_package(pm, path)
     parser = Parser(plant)
     parser.package_map().AddMap(pm)
-    drake_log = logging.getLogger("drake")
-    level = drake_log.level
-    drake_log.setLevel(logging.ERROR)   # the parser's notes on tags it ignores (safety_controller, ...)
+    # the parser's notes on tags it ignores (safety_controller, ...) are kept quiet; what it says of
+    # an inertia it found physically invalid (and replaced by its own) is a ModelWarning
+    drake_log, noted = logging.getLogger("drake"), []
+    saved = drake_log.level, drake_log.propagate, list(drake_log.handlers)
+    collect = logging.Handler(logging.WARNING)
+    collect.emit = noted.append
+    drake_log.handlers, drake_log.propagate = [collect], False
+    drake_log.setLevel(logging.WARNING)
     try:
         parser.AddModels(str(path))
     except RuntimeError as e:
         raise ModelError("model", f"Drake cannot parse {model.file}: {' '.join(str(e).split())[:400]}") from None
     finally:
-        drake_log.setLevel(level)
+        drake_log.setLevel(saved[0])
+        drake_log.propagate, drake_log.handlers = saved[1], saved[2]
+    for record in noted:
+        text = re.sub(r"Failure at \S+ in ", "", " ".join(record.getMessage().split()).split("warning: ", 1)[-1])
+        if "inertia" in text.lower():
+            warnings.warn(f"{model.file}: Drake found an inertia physically invalid and uses its own in its "
+                          f"place (check the file's <inertial>): {text[:400]}", ModelWarning, stacklevel=2)
     efforts, mimics = _urdf_facts(path)
     joints = {j.name(): j for j in _joints(plant)}
     movable = [j.name() for j in _joints(plant) if j.type_name() != "weld"]

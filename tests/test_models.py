@@ -2,6 +2,7 @@
 written here and on arms of example-robot-data (a test dependency), against
 Drake's own parse of the same file (the oracle: the same bodies, joints and
 dynamics where nothing was changed, the held joints' poses, the welds)."""
+import re
 import warnings
 from pathlib import Path
 
@@ -197,3 +198,25 @@ def test_a_closed_kinematic_loop_is_refused(tmp_path):
     path.write_text(LOOP)
     with pytest.raises(ModelError, match="'closing' closes a kinematic loop"):
         load_plant(str(path))
+
+
+@pytest.mark.parametrize("inertial, drake_says", [
+    ('<mass value="-1.0"/>', "mass > 0"),
+    ('<inertia ixx="0.001" iyy="0.001" izz="0.5" ixy="0" ixz="0" iyz="0"/>', "triangle inequality"),
+])
+def test_an_inertia_drake_replaces_is_a_model_warning(tmp_path, inertial, drake_says):
+    """Drake replaces a physically invalid inertia of a file with its own and
+    says so in its log; loading the model passes that on as a ModelWarning
+    (before, the parser's log was silenced and the run used Drake's values
+    without a word)."""
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    old = '<mass value="1.0"/>' if "mass" in inertial else \
+        '<inertia ixx="0.02" iyy="0.02" izz="0.005" ixy="0" ixz="0" iyz="0"/>'
+    assert text.count(old) == 1
+    (tmp_path / "arm.urdf").write_text(text.replace(old, inertial))
+    with pytest.warns(ModelWarning, match=r"Drake found an inertia physically invalid .*" + re.escape(drake_says)):
+        load_plant(RobotModel(str(tmp_path / "arm.urdf")))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_plant(RobotModel(str(Path(__file__).parent / "data" / "two_link.urdf")))   # a valid file: none
+    assert not [w for w in caught if "inertia physically invalid" in str(w.message)]
