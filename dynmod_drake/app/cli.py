@@ -75,12 +75,10 @@ def _resolve(names):
                 raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
                                  f"{valid[name][0].name}")
             valid[name] = (path, exp, run_name)
-    given = []                 # the scenario files named: their runs (on-demand ones, aliases) are named too
-    for name in names:
+    for name in names:         # the scenario files named: their runs (on-demand ones, aliases) are named too
         if _is_path(name):
             path = Path(name)
             scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
-            given.append(path.resolve())
             for run_name, target in [(r, r) for r in scenario_runs(path)] + list(scn.aliases.items()):
                 # a shipped run of that name stays the shipped one (a file of a shipped experiment's
                 # name in the same command is then refused: two files of one name)
@@ -88,7 +86,7 @@ def _resolve(names):
     plan = {}                  # path -> [whole experiment?, runs named]
     for name in names:
         if _is_path(name):
-            plan.setdefault(given.pop(0), [False, []])[0] = True
+            plan.setdefault(Path(name).resolve(), [False, []])[0] = True
             continue
         if name not in valid:
             raise UsageError(f"unknown experiment {name!r}; valid: {', '.join(sorted(valid))} "

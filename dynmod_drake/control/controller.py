@@ -170,7 +170,6 @@ class OuterLoop:
         self._J0 = None                            # J_hat at check_at: the kinematic loop's index
         self.log_splitters = {}
         self._pid = vendor == "pid_position"
-        self._composite = controller in ("joint_composite", "joint_composite_cf")   # its gains are states
         self._context_gains = dict(controller=controller, vendor=vendor, kinematic_baseline=kinematic_baseline,
                                    kinematics=kinematics, task_feedback=task_feedback)
         self._baseline = bool(kinematic_baseline)
@@ -449,11 +448,11 @@ class OuterLoop:
         if fixed:
             raise ValueError(f"gains {fixed} are the controller's structure (build it with them); "
                              f"a context takes {list(names)}")
-        dyn = self.dynamic_loop
-        if dyn is not None and not self._composite:
-            values = {name: getattr(gains, name) for name in OUTER_GAINS + (PID_GAINS if self._pid else ())}
-            if self._pid:       # as the constructor gives them
+        values = {name: getattr(gains, name) for name in names if name in OUTER_GAINS + PID_GAINS}
+        if values:          # the dynamic loop's (none: the kinematic controller, composite adaptation)
+            if "K_c" in values:       # as the constructor gives it
                 values["K_c"] = per_joint("gains.K_c", gains.K_c, self.n)
+            dyn = self.dynamic_loop
             dyn.set_gains(dyn.GetMyMutableContextFromRoot(context), **values)
         if "beta" in self._kinematic_gains or "gamma" in self._kinematic_gains:
             check_observer_gains("gains", gains.beta, gains.gamma)
