@@ -116,6 +116,31 @@ def test_ctrl_c_in_a_stored_run_raises_interrupted_with_the_finished_tasks(tmp_p
     assert stop.value.done[0].value == {"x": 1, "twice": 2} and CALLS == [1, "stop"]
 
 
+def _stop_asked(how):
+    from dynmod_drake.harness import stopping
+    stopping.request(2)                 # as dynmod's handler records a Ctrl-C (SIGINT)
+    if how == "raised as another exception":
+        raise RuntimeError("a library turned the KeyboardInterrupt into its own error")
+    return "finished"                   # the KeyboardInterrupt itself was dropped
+
+
+@pytest.mark.parametrize("how", ["raised as another exception", "dropped"])
+def test_a_stop_asked_for_during_a_task_ends_the_command_after_it(tmp_path, how):
+    from dynmod_drake.harness import stopping
+    tasks = [Task("first", _stop_asked, (how,), cost=3.0), Task("never", _counted, (3,), cost=1.0)]
+    CALLS.clear()
+    try:
+        with pytest.raises(engine.Interrupted) as stop:
+            engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)
+    finally:
+        stopping.clear()
+    assert CALLS == []                  # the next task did not start
+    finished = [d.task.key for d in stop.value.done]
+    # a task that finished is kept; one that a Ctrl-C made fail is not a failed result
+    assert finished == (["first"] if how == "dropped" else [])
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["first.json"] if how == "dropped" else [])
+
+
 def test_without_resume_nothing_of_an_earlier_command_is_mixed_in(tmp_path):
     tasks = [Task("first", _counted, (1,), cost=3.0), Task("stop", _counted, ("stop",), cost=2.0),
              Task("old", _counted, (3,), cost=1.0)]

@@ -191,6 +191,22 @@ def test_ctrl_c_sends_a_stop():
     assert result.log["t"][-1] == pytest.approx(hook.done[0] * scn.hardware.robot_period, abs=0.05)
 
 
+def test_a_ctrl_c_the_loop_acted_on_does_not_stop_what_follows():
+    """With dynmod's own handlers (which keep a stop that Python drops), the
+    rehearsal's Ctrl-C ends the run, and the lockstep comparison that
+    ``dynmod run --lockstep`` simulates afterwards still runs."""
+    from dynmod_drake.app.cli import _catch_signals, _restore_signals
+    from dynmod_drake.hardware.session import compare_with_lockstep
+    scn = joint_direct(1.0)
+    previous = _catch_signals()
+    try:
+        result, _, _ = rehearse(scn, on_period=once_from(200, lambda: signal.raise_signal(signal.SIGINT)))
+        assert result.reason == "interrupted (Ctrl-C)"
+        assert compare_with_lockstep(scn, result)["max_abs_difference"] >= 0
+    finally:
+        _restore_signals(previous)
+
+
 def test_protective_stop_ends_the_run():
     scn = joint_direct(2.0)
     result, calls, _ = rehearse(scn, faults={"protective_stop_at": 0.6})

@@ -291,6 +291,62 @@ def test_sigterm_is_ctrl_c_one_line_the_runs_kept_and_the_report_exit_143(tmp_pa
     assert all(f"| {name} |" in (out / "report.md").read_text() for name in kept)
 
 
+def _ctrl_c_in_a_weakref_callback():
+    """Ctrl-C at a moment Python cannot raise it: inside a weakref callback
+    (where the garbage collector runs them), whose exception Python prints
+    as "Exception ignored" and drops."""
+    import weakref
+
+    class Collected:
+        pass
+    thing = Collected()
+    weakref.finalize(thing, signal.raise_signal, signal.SIGINT)
+    del thing
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_ctrl_c_dropped_in_a_weakref_callback_still_stops_the_command(tmp_path, capsys, monkeypatch):
+    from dynmod_drake.harness import runner
+    real, calls = runner.compute_metrics, []
+
+    def metrics_then_ctrl_c(*args, **kwargs):       # after the first run's simulation
+        calls.append(1)
+        if len(calls) == 1:
+            _ctrl_c_in_a_weakref_callback()
+        return real(*args, **kwargs)
+    monkeypatch.setattr(runner, "compute_metrics", metrics_then_ctrl_c)
+    out = tmp_path / "out"
+    assert main(["reproduce", "joint_direct", "--out", str(out), *SHORT]) == 130
+    kept = sorted(p.parent.name for p in out.glob("*/metrics.json"))
+    assert len(calls) == len(kept) == 1          # the run it came in finished; no other started
+    assert f"dynmod: interrupted; 1 of {len(default_runs(load_scenario(EXPERIMENTS_DIR / 'joint_direct.yaml')))}" \
+        in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_ctrl_c_dropped_during_a_simulation_stops_it_at_the_next_sample():
+    from dynmod_drake.app.cli import _catch_signals, _restore_signals
+    from dynmod_drake.harness.runner import build, make_simulator, simulate
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct_fast"]
+    built = build(scn)
+    seen = []
+
+    def hook(t, _samples):
+        seen.append(t)
+        if len(seen) == 3:
+            _ctrl_c_in_a_weakref_callback()
+    sim = make_simulator(scn, built, on_sample=hook)
+    previous = _catch_signals()       # dynmod's handlers, as main installs them
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            simulate(sim, built, 1.0)
+    finally:
+        _restore_signals(previous)
+    assert len(seen) == 3 and sim.get_context().get_time() < seen[-1] + 2 * built.signals.period
+    again = build(scn)
+    simulate(make_simulator(scn, again), again, 0.05)      # the stop was for that command only
+
+
 def test_a_full_disk_fails_the_run_naming_its_file_and_the_others_go_on(tmp_path, capsys, monkeypatch):
     import errno
     from dynmod_drake.app import cli

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
 from ..harness.scenarios import (config_hash, default_runs, experiment_files, load_scenario, names_in,
@@ -864,20 +865,23 @@ def main(argv=None):
 #: SIGTERM (a service manager, ``kill``) and SIGHUP (the terminal closed) end a command as Ctrl-C
 #: (SIGINT) does: the finished runs kept, one line; the exit code is 128 + the signal's number
 #: (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)
-STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _STOPPED_BY = [0]
 
 
 def _stop(signum, _frame):
-    if _STOPPED_BY[0]:              # once: the cleanup that follows is not interrupted again
-        return
-    _STOPPED_BY[0] = signum
+    if _STOPPED_BY[0] and signum != signal.SIGINT:   # once: the cleanup that follows is not
+        return                                       # interrupted again (a second Ctrl-C does)
+    _STOPPED_BY[0] = _STOPPED_BY[0] or signum
+    stopping.request(signum)        # kept, if the exception below is dropped (harness/stopping.py)
     raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
 
 def _catch_signals():
-    """Catch the stop signals, but not one this process was started ignoring (``nohup``)."""
+    """Catch the stop signals, but not one this process was started ignoring
+    (``nohup``; SIGINT in a shell's background job)."""
     _STOPPED_BY[0] = 0
+    stopping.clear()
     if threading.current_thread() is not threading.main_thread():
         return {}
     return {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS if signal.getsignal(sig) != signal.SIG_IGN}
@@ -886,6 +890,7 @@ def _catch_signals():
 def _restore_signals(previous):
     for sig, handler in previous.items():
         signal.signal(sig, handler)
+    stopping.clear()
 
 
 if __name__ == "__main__":

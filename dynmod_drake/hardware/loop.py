@@ -39,6 +39,7 @@ from pydrake.systems.primitives import PassThrough
 
 from ..control.controller import TASK_CONTROLLERS, OuterLoopController
 from ..control.schedule import TickSchedule
+from ..harness import stopping
 from ..harness.metrics import compute_metrics
 from ..harness.recipes import ERROR_KIND, LOG_PERIOD, controller_model
 from ..harness.recording import add_signal_log
@@ -343,6 +344,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     except DivergedError as e:
         reason, diverged, diverged_at = f"diverged: {e.reason}", True, e.time
     except KeyboardInterrupt:
+        stopping.clear()        # acted on: the outputs and the lockstep comparison that follow run
         reason = "interrupted (Ctrl-C)"
     except Exception as e:                    # noqa: BLE001  (stop the arm whatever happened)
         reason = f"exception: {type(e).__name__}: {e}"

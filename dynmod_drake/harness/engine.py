@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from . import stopping
 from .files import write_json
 
 
@@ -93,7 +94,8 @@ def call(fn, args):
     start = time.perf_counter()
     try:
         return fn(*args), "", time.perf_counter() - start
-    except Exception as e:      # a failed task is a result
+    except Exception as e:      # a failed task is a result,
+        stopping.raise_if_requested()   # unless a Ctrl-C made it fail (stopping.py): then the command stops
         return None, error_message(e), time.perf_counter() - start
 
 
@@ -137,6 +139,7 @@ class Engine:
                 bar.write(f"{d.task.key:{width}s}  {head}{wall}{sep}{rest}", file=sys.stdout)
             bar.set_postfix_str(f"{len(done)}/{len(tasks)} {unit}s, {failed} failed", refresh=False)
             bar.update(d.task.cost)
+            stopping.raise_if_requested()       # a Ctrl-C whose exception was dropped (stopping.py)
 
         try:
             if self.client is None:

@@ -26,6 +26,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
+from . import stopping
+
 
 class SampleHookError(Exception):
     """An ``on_sample`` hook of :func:`sample_monitor` raised (not a
@@ -96,6 +98,7 @@ class SignalLog(LeafSystem):
         A time already sampled (a new Simulator initialized at a sample time)
         is not sampled again; a time before the last sample fails (clear the
         log to simulate a context again from the start)."""
+        stopping.raise_if_requested()       # a Ctrl-C whose exception was dropped (stopping.py)
         record = self._samples.Eval(context)
         t = context.get_time()
         if record.times and t <= record.times[-1]:

@@ -1,0 +1,38 @@
+"""A stop asked for by a signal (Ctrl-C, SIGTERM, SIGHUP), kept until it is acted on.
+
+Python runs a signal's handler in the main thread, between two bytecodes,
+wherever that thread is. When it is inside a weakref callback or a
+``__del__`` (the garbage collector runs them at any allocation), the
+KeyboardInterrupt the handler raises is printed as "Exception ignored" and
+dropped, and the command would go on as if Ctrl-C had not been pressed.
+So the command line's handler also records the stop here (:func:`request`),
+and the places a command passes through often look at it
+(:func:`raise_if_requested`): the engine between two tasks, and each run's
+:class:`~dynmod_drake.harness.recording.SignalLog` at each sample. Nothing
+records a stop unless a handler was installed (``dynmod``'s); a library
+user's Python keeps its own Ctrl-C.
+"""
+import signal
+
+_requested = [0]      # the signal's number, 0: no stop asked for
+
+
+def request(signum):
+    """Record that signal ``signum`` asked the command to stop."""
+    _requested[0] = int(signum)
+
+
+def requested():
+    """The number of the signal that asked for a stop, 0 if none did."""
+    return _requested[0]
+
+
+def clear():
+    """Forget the stop (a new command starts)."""
+    _requested[0] = 0
+
+
+def raise_if_requested():
+    """Raise KeyboardInterrupt if a signal asked for a stop."""
+    if _requested[0]:
+        raise KeyboardInterrupt(f"signal {signal.Signals(_requested[0]).name}")
