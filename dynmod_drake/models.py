@@ -295,6 +295,19 @@ def _hold(plant, joint, position):
     return plant.AddJoint(WeldJoint(name=name, frame_on_parent_F=F, frame_on_child_M=M, X_FM=X_FM))
 
 
+def _check_held_position(file, joint, position):
+    """A ModelWarning if ``joint`` (revolute or prismatic) is held outside
+    the position limits of the file (a q0 outside them is flagged by the
+    run; a held joint is not in the run's state)."""
+    if joint.type_name() not in DRIVEN_TYPES:
+        return
+    low, high = float(joint.position_lower_limits()[0]), float(joint.position_upper_limits()[0])
+    if not low <= position <= high:
+        unit = "rad" if joint.type_name() == "revolute" else "m"
+        warnings.warn(f"{file}: robot.hold holds joint {joint.name()!r} at {position:g} {unit}, outside its "
+                      f"limits [{low:g}, {high:g}] {unit} in the file", ModelWarning, stacklevel=3)
+
+
 def add_model(plant, model, *, held_joints=None):
     """Parse a model (a :class:`RobotModel` or a file name; ``held_joints``:
     more held joints) into a plant that is not finalized yet, and make it the
@@ -382,6 +395,8 @@ def add_model(plant, model, *, held_joints=None):
         if name not in driven:
             position = hold.get(name, float(joints[name].default_positions()[0])
                                 if joints[name].num_positions() == 1 else 0.0)
+            if name in hold:
+                _check_held_position(model.file, joints[name], position)
             _hold(plant, joints[name], position)
             held[name] = position
     joints = {j.name(): j for j in _joints(plant)}

@@ -319,6 +319,14 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
     assert main(["convert", str(new)]) == 0
     captured = capsys.readouterr()
     assert "is in the current layout: nothing to convert" in captured.err and captured.out == ""
+    for text in ("", "duration: [\n"):         # not a scenario at all: refused as reproduce refuses it
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(text)
+        assert main(["convert", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"dynmod: error: {bad}") and "nothing to convert" not in err
+        assert main(["reproduce", str(bad), "--out", str(tmp_path / "r2")]) == 2
+        assert capsys.readouterr().err == err
 
 
 def test_convert_says_why_law_substeps_of_every_run_needs_a_change_by_hand(tmp_path, capsys):

@@ -198,6 +198,7 @@ def test_a_ctrl_c_the_loop_acted_on_does_not_stop_what_follows():
     from dynmod_drake.app.cli import _catch_signals, _restore_signals
     from dynmod_drake.hardware.session import compare_with_lockstep
     scn = joint_direct(1.0)
+    terminal = signal.signal(signal.SIGINT, signal.default_int_handler)    # CI's shell ignores SIGINT
     previous = _catch_signals()
     try:
         result, _, _ = rehearse(scn, on_period=once_from(200, lambda: signal.raise_signal(signal.SIGINT)))
@@ -205,6 +206,7 @@ def test_a_ctrl_c_the_loop_acted_on_does_not_stop_what_follows():
         assert compare_with_lockstep(scn, result)["max_abs_difference"] >= 0
     finally:
         _restore_signals(previous)
+        signal.signal(signal.SIGINT, terminal)
 
 
 def test_protective_stop_ends_the_run():

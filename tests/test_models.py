@@ -220,3 +220,15 @@ def test_an_inertia_drake_replaces_is_a_model_warning(tmp_path, inertial, drake_
         warnings.simplefilter("always")
         load_plant(RobotModel(str(Path(__file__).parent / "data" / "two_link.urdf")))   # a valid file: none
     assert not [w for w in caught if "inertia physically invalid" in str(w.message)]
+
+
+def test_a_joint_held_outside_its_limits_is_a_model_warning():
+    """A held joint is welded, so no limit check of the run sees it (a q0
+    outside the limits is flagged by the run); loading says so instead."""
+    urdf = str(Path(__file__).parent / "data" / "two_link.urdf")          # both joints in [-3, 3] rad
+    with pytest.warns(ModelWarning, match=re.escape("holds joint 'elbow' at 10 rad, outside its limits [-3, 3] rad")):
+        load_plant(RobotModel(urdf, hold={"elbow": 10.0}))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_plant(RobotModel(urdf, hold={"elbow": 3.0}))                 # on the limit: inside
+    assert not [w for w in caught if "outside its limits" in str(w.message)]

@@ -215,6 +215,22 @@ def test_a_run_of_dynmod_run_and_one_of_reproduce_never_share_a_folder(tmp_path,
     assert (out / "joint_direct_kinematic" / "metrics.json").read_bytes() == before
 
 
+def test_an_out_that_is_or_lies_in_a_run_folder_is_refused_and_the_run_kept(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["reproduce", "joint_direct_fast", "--out", str(out), *SHORT]) == 0
+    run = out / "joint_direct_fast"
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    capsys.readouterr()
+    for inside, where in ((run, "is"), (run / "sub", "lies in")):
+        for argv in (["reproduce", "joint_direct_kinematic", *SHORT], ["map", "outer_rate", "--quick"],
+                     ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim"]):
+            _refused(capsys, argv + ["--out", inside],
+                     f"--out {inside}: {where} the folder of the run joint_direct_fast", f"{out}, or another --out")
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
+    assert not (run / "sub").exists() and not (run / ".dynmod.lock").exists()
+    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT]) == 0   # the result folder is fine
+
+
 # --- 3. a run that was interrupted or could not be written does not block its rerun ----------
 
 def test_a_run_folder_is_replaced_whole_or_not_at_all(tmp_path):
@@ -304,6 +320,16 @@ def _ctrl_c_in_a_weakref_callback():
     del thing
 
 
+@pytest.fixture
+def ctrl_c_as_on_a_terminal():
+    """Python's own Ctrl-C handler in this process: a test run started in the
+    background of a shell (CI) ignores SIGINT, and dynmod then leaves it ignored."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.usefixtures("ctrl_c_as_on_a_terminal")
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_ctrl_c_dropped_in_a_weakref_callback_still_stops_the_command(tmp_path, capsys, monkeypatch):
     from dynmod_drake.harness import runner
@@ -323,6 +349,7 @@ def test_a_ctrl_c_dropped_in_a_weakref_callback_still_stops_the_command(tmp_path
         in capsys.readouterr().err
 
 
+@pytest.mark.usefixtures("ctrl_c_as_on_a_terminal")
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_ctrl_c_dropped_during_a_simulation_stops_it_at_the_next_sample():
     from dynmod_drake.app.cli import _catch_signals, _restore_signals

@@ -49,6 +49,27 @@ def test_rms_per_period_against_a_hand_computation():
                                                          sim_seconds=7.0, **kw)
 
 
+def test_a_period_the_log_samples_too_coarsely_gives_no_rms_and_no_figure(tmp_path, recwarn):
+    """A desired period shorter than two log samples (omega = 1e6 rad/s
+    against samples every 0.5 s) has no RMS over a period: the list is
+    empty, not the one sample at t = 0, and the figure (log scale) is not drawn."""
+    from types import SimpleNamespace
+    from dynmod_drake.app.plotting import plot_rms_per_period
+    t = np.arange(0.0, 7.01, 0.5)
+    err = np.c_[np.zeros_like(t), np.ones_like(t)]
+    err[0] = 0.0
+    kw = dict(error_kind="task", duration=7.0, wall_seconds=1.0, sim_seconds=7.0, diverged=False)
+    assert compute_metrics({"t": t, "error": err}, first_period=2 * np.pi / 1e6, **kw)["rms_error_per_period"] == []
+    assert compute_metrics({"t": t, "error": err}, first_period=1.0, **kw)["rms_error_per_period"][0] \
+        == pytest.approx(np.sqrt(0.5))                # two samples in [0, 1): |e| = 0 and 1
+    zero = SimpleNamespace(name="zero", metrics={"rms_error_per_period": [0.0, None], "diverged": False})
+    assert plot_rms_per_period([zero], title="x", error_kind="task", period=1.0, outfile=tmp_path / "r.png") is None
+    one = SimpleNamespace(name="one", metrics={"rms_error_per_period": [0.0, 0.5], "diverged": False})
+    assert plot_rms_per_period([zero, one], title="x", error_kind="task", period=1.0,
+                               outfile=tmp_path / "r.png") == "r.png"
+    assert not [w for w in recwarn if "log" in str(w.message)]
+
+
 def test_each_kinematic_run_is_compared_with_its_own_proposed_run():
     runs = variants(loads_scenario("""
 name: x

@@ -369,15 +369,20 @@ def test_a_model_file_beside_the_scenario_is_found_from_any_working_directory(tm
     own = tmp_path / "my_robot"
     (own / "urdf").mkdir(parents=True)
     shutil.copy(Path(__file__).parent / "data" / "two_link.urdf", own / "urdf" / "arm2.urdf")
+    shutil.copy(Path(__file__).parent / "data" / "two_link.urdf", own / "urdf" / "arm2b.urdf")
     path = own / "arm2.yaml"
     path.write_text("name: arm2\nq0: [0.1, 0.1]\nrobot:\n  model: urdf/arm2.urdf\n  packages: {mine: .}\n"
-                    "  vendor: {type: pi_velocity, bandwidth: 5.0}\n")
+                    "  vendor: {type: pi_velocity, bandwidth: 5.0}\n"
+                    "extra_runs:\n  other: {robot: {model: urdf/arm2b.urdf, packages: {theirs: urdf}}}\n")
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     scn = scenarios.load_scenario(path)
     assert scn.robot.model == str((own / "urdf" / "arm2.urdf").resolve())
     assert scn.robot.packages == {"mine": str(own.resolve())}
+    other = scenarios.variants(scn)["arm2_other"].robot          # an extra run's own model, too
+    assert other.model == str((own / "urdf" / "arm2b.urdf").resolve())
+    assert other.packages == {"mine": str(own.resolve()), "theirs": str((own / "urdf").resolve())}
     assert scenarios.load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml").robot.model == "models/arm3.sdf"
 
 

@@ -291,7 +291,8 @@ def cmd_convert(args):
     if out is not None and not out.parent.is_dir():
         raise InputError(f"--out {out}: no folder {out.parent} to write it in")
     converted, moves = convert_earlier_layout(text, source=str(path))
-    if converted is None:
+    if converted is None:           # a scenario of the current layout, or not a scenario: the loader says
+        loads_scenario(text, source=str(path), name=path.stem, folder=path.parent)
         print(f"dynmod: {path} is in the current layout: nothing to convert", file=sys.stderr)
         return 0
     converted = (f"# {path.name} in the sectioned layout (dynmod convert; its comments are not kept)\n"

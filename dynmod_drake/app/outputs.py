@@ -61,11 +61,37 @@ def writable_file(path, flag="--out"):
     return path
 
 
+def run_folder_around(path):
+    """The folder of one run that ``path`` is or lies in (its
+    ``metrics.json`` or ``failed.json`` is one run's: it has the run's
+    ``config_hash``), or None. A result folder's own ``metrics.json`` (the
+    runs by name) is not one run's."""
+    here = Path(path).absolute()
+    for folder in (here, *here.parents):
+        for name in (RUN_METRICS, RUN_FAILED):
+            try:
+                data = json.loads((folder / name).read_text())
+            except (OSError, ValueError):
+                continue
+            if isinstance(data, dict) and isinstance(data.get("config_hash"), str):
+                return folder
+    return None
+
+
 def claim(path, flag="--out", *, files=(), folders=()):
     """:func:`writable_dir` ``path``, locked for this process until
     :func:`release` (another command writing there: an InputError naming
     it). ``files`` and ``folders``: names in it that the command writes, each
-    absent or of that kind (checked now, not after the runs)."""
+    absent or of that kind (checked now, not after the runs). A ``path``
+    that is or lies in one run's folder is refused: that run's files would
+    be overwritten, or removed with the folder when the run is written again."""
+    if not (isinstance(path, str) and not path.strip()):
+        run = run_folder_around(path)
+        if run is not None:
+            where = "is" if run == Path(path).absolute() else "lies in"
+            raise InputError(f"{flag} {path}: {where} the folder of the run {run.name} (its own files; a rerun "
+                             f"replaces that folder whole): give the result folder that holds it, {run.parent}, "
+                             f"or another {flag}")
     path = writable_dir(path, flag)
     key = str(path.resolve())
     if key not in _CLAIMED:

@@ -109,14 +109,19 @@ def plot_error_panels(results, *, title, error_kind, outfile):
 def plot_rms_per_period(results, *, title, error_kind, period, outfile):
     """RMS error over each period of a periodic desired trajectory, one line
     per run (metrics ``rms_error_per_period``): whether the accuracy improves
-    as the estimates adapt. Returns None when no run has a complete period."""
-    kept = [r for r in results if r.metrics.get("rms_error_per_period")]
+    as the estimates adapt (a logarithmic scale: values that are not
+    positive are left out). Returns None when no run has a complete period
+    with a positive RMS."""
+    def positive(values):
+        rms = np.array([np.nan if x is None else x for x in values], float)
+        return np.where(rms > 0, rms, np.nan)
+    kept = [r for r in results if np.any(positive(r.metrics.get("rms_error_per_period") or []) > 0)]
     if not kept:
         return None
     fig, ax = plt.subplots(figsize=(10, 4.2))
     colors = plt.get_cmap("tab20")(np.linspace(0.0, 1.0, 20))
     for i, r in enumerate(kept):
-        rms = np.array([np.nan if x is None else x for x in r.metrics["rms_error_per_period"]])
+        rms = positive(r.metrics["rms_error_per_period"])
         label = r.name + (f" (diverged at {r.metrics['diverged_at']:.1f} s)" if r.metrics["diverged"] else "")
         ax.semilogy(period * np.arange(1, len(rms) + 1), rms, marker="o", markersize=3, label=label,
                     color=colors[(2 * i) % 20 + (2 * i) // 20 % 2])

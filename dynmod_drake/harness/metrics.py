@@ -47,12 +47,13 @@ def rms_per_period(t, norms, period, t_end):
     """RMS of the error norm over each complete period [k P, (k+1) P) of the
     desired trajectory that ended by ``t_end`` (a diverged run: the periods
     before it diverged): how the accuracy evolves while the estimates adapt.
-    A period with a non-finite sample gives None."""
+    A period with a non-finite sample gives None; one with fewer than two
+    samples ends the list (the log samples too coarsely for that period)."""
     out = []
     k = 0
     while (k + 1) * period <= t_end + 1e-9:
         sel = (t >= k * period) & (t < (k + 1) * period)
-        if not np.any(sel):
+        if np.count_nonzero(sel) < 2:
             break
         with np.errstate(over="ignore", invalid="ignore"):
             out.append(_finite_or_none(np.sqrt(np.mean(norms[sel] ** 2))))

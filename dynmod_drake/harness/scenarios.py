@@ -602,6 +602,8 @@ def loads_scenario(text, *, source="<string>", name="", folder=None):
 def _from_document(text, data, source, name, folder=None):
     """(loads_scenario of ``text`` whose YAML document ``data`` is parsed,
     the files it included: [(path, mtime_ns, size)])."""
+    if data is None:
+        raise InputError(f"{source}: the scenario file is empty (it gives no field)")
     moves = _earlier_layout(data) if isinstance(data, dict) else []
     if moves:
         shown_moves = ", ".join(f"{old} to {new}" for old, new in moves[:MOVES_SHOWN])
@@ -640,17 +642,22 @@ def _from_document(text, data, source, name, folder=None):
 
 def _beside_the_file(scn, folder):
     """The model files and package folders a scenario names by a relative
-    path, made absolute where they exist relative to the scenario's own
-    ``folder`` (as ``extra_runs.X.include``); the others keep their path
-    (found from the working directory or the project's models/)."""
+    path (its own, its main run's changes and each extra run's), made
+    absolute where they exist relative to the scenario's own ``folder`` (as
+    ``extra_runs.X.include``); the others keep their path (found from the
+    working directory or the project's models/)."""
     def beside(value, exists):
         if not value or Path(value).is_absolute() or value.startswith(("package://", "model://", "$", "~")):
             return value
         candidate = folder / value
         return str(candidate.resolve()) if exists(candidate) else value
-    scn.robot.model = beside(scn.robot.model, Path.is_file)
-    scn.faults.controller_model = beside(scn.faults.controller_model, Path.is_file)
-    scn.robot.packages = {name: beside(path, Path.is_dir) for name, path in scn.robot.packages.items()}
+    for part in (scn, scn.retuned, *scn.extra_runs.values()):
+        robot, faults = part.robot, part.faults
+        if robot is not None:
+            robot.model = beside(robot.model, Path.is_file)
+            robot.packages = {name: beside(path, Path.is_dir) for name, path in robot.packages.items()}
+        if faults is not None:
+            faults.controller_model = beside(faults.controller_model, Path.is_file)
 
 
 #: the largest scenario file read (a scenario is a description; the shipped ones are below 30 kB)
@@ -712,8 +719,6 @@ def _loaded(path):
         except UnicodeDecodeError as e:
             raise InputError(f"{path}: is not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start})") from None
         data = _parse(text, path)
-        if data is None:
-            raise InputError(f"{path}: the scenario file is empty (it gives no field)")
         if len(_LOADED) >= 64:
             _LOADED.clear()
         _LOADED[key] = _from_document(text, data, str(path), path.stem, path.parent)
