@@ -330,7 +330,7 @@ def ctrl_c_as_on_a_terminal():
 
 
 @pytest.mark.usefixtures("ctrl_c_as_on_a_terminal")
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")
 def test_a_ctrl_c_dropped_in_a_weakref_callback_still_stops_the_command(tmp_path, capsys, monkeypatch):
     from dynmod_drake.harness import runner
     real, calls = runner.compute_metrics, []
@@ -345,8 +345,9 @@ def test_a_ctrl_c_dropped_in_a_weakref_callback_still_stops_the_command(tmp_path
     assert main(["reproduce", "joint_direct", "--out", str(out), *SHORT]) == 130
     kept = sorted(p.parent.name for p in out.glob("*/metrics.json"))
     assert len(calls) == len(kept) == 1          # the run it came in finished; no other started
-    assert f"dynmod: interrupted; 1 of {len(default_runs(load_scenario(EXPERIMENTS_DIR / 'joint_direct.yaml')))}" \
-        in capsys.readouterr().err
+    err = capsys.readouterr().err                # one line: no "Exception ignored" report either
+    assert err.count("\n") == 1 and err.startswith(
+        f"dynmod: interrupted; 1 of {len(default_runs(load_scenario(EXPERIMENTS_DIR / 'joint_direct.yaml')))}"), err
 
 
 @pytest.mark.usefixtures("ctrl_c_as_on_a_terminal")

@@ -885,12 +885,24 @@ def _catch_signals():
     stopping.clear()
     if threading.current_thread() is not threading.main_thread():
         return {}
-    return {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS if signal.getsignal(sig) != signal.SIG_IGN}
+    previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS if signal.getsignal(sig) != signal.SIG_IGN}
+    report = previous["unraisablehook"] = sys.unraisablehook
+
+    def quiet(unraisable):
+        """Python's "Exception ignored" report, but not of the KeyboardInterrupt of a
+        stop that was recorded (harness/stopping.py): the command stops, in one line."""
+        if not (issubclass(unraisable.exc_type, KeyboardInterrupt) and stopping.requested()):
+            report(unraisable)
+    sys.unraisablehook = quiet
+    return previous
 
 
 def _restore_signals(previous):
     for sig, handler in previous.items():
-        signal.signal(sig, handler)
+        if sig == "unraisablehook":
+            sys.unraisablehook = handler
+        else:
+            signal.signal(sig, handler)
     stopping.clear()
 
 
