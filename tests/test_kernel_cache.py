@@ -3,6 +3,8 @@ control package: an edit of one file (laws.py) clears the cached kernels of
 the others (dynamic.py calls into it), which numba alone would keep."""
 from pathlib import Path
 
+import pytest
+
 from dynmod_drake.control import kernel_cache, laws
 
 
@@ -125,3 +127,36 @@ def test_building_a_dynamic_loop_compiles_under_the_lock_of_the_package_cache(ar
     DynamicLoop(regressor=DynamicRegressor(arm3), period=0.02, Lambda=0.5, Gamma_d=0.5, Lambda_I=100.0)
     assert seen[:1] == ["held"]
     assert _lock_state(lock) == "free"
+
+
+_COLD_BUILD = """
+import json
+from dynmod_drake.control import laws, regressors
+from dynmod_drake.control.dynamic import DynamicLoop
+from dynmod_drake.control.regressors import DynamicRegressor
+from dynmod_drake.models import ARM3_SDF, load_plant
+laws.compile_tick_laws = lambda: None       # the laws compiled as the tick asks for them
+DynamicLoop(regressor=DynamicRegressor(load_plant(ARM3_SDF)), period=0.02, Lambda=0.5, Gamma_d=0.5, Lambda_I=100.0)
+stats = regressors.regressor_kernel.stats
+print(json.dumps(dict(
+    asked={name: sorted(map(str, getattr(laws, name).signatures)) for name in laws.TICK_SIGNATURES},
+    declared={name: sorted(str(tuple(s)) for s in sigs) for name, sigs in laws.TICK_SIGNATURES.items()},
+    kernel_hits=sum(stats.cache_hits.values()), kernel_misses=sum(stats.cache_misses.values()))))
+"""
+
+
+@pytest.mark.slow
+def test_a_cold_cache_compiles_the_regressor_kernel_in_a_helper_and_the_laws_the_tick_asks_for(tmp_path):
+    """With an empty cache, a helper process compiles the regressor kernel
+    (this process loads it: a cache hit, no miss), and the laws that
+    compile_tick_laws compiles beforehand are exactly those the tick asks for."""
+    import json
+    import os
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", _COLD_BUILD], capture_output=True, text=True, timeout=600,
+                         env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
+    assert out.returncode == 0, out.stderr
+    seen = json.loads(out.stdout.splitlines()[-1])
+    assert seen["asked"] == seen["declared"]
+    assert (seen["kernel_hits"], seen["kernel_misses"]) == (1, 0)

@@ -17,10 +17,18 @@ reproduce``, pytest's) would each compile the same kernels, each at the
 speed of a shared core: :func:`compiling` lets one process at a time
 compile (a lock file in the cache folder), so that the next one loads what
 the first wrote.
+
+numba compiles one function at a time in a process (its compiler lock), so
+a first run with a cold cache compiled the regressor kernel, then the laws,
+then the tick, on one core. :func:`in_a_helper` starts a process that
+compiles the regressor kernel into the cache while this one compiles the
+laws; this one then loads the kernel (the timings: README, "First run").
 """
 import contextlib
 import hashlib
 import os
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -35,6 +43,8 @@ STAMP = "dynmod_sources.sha256"
 LOCK = "dynmod_compile.lock"
 #: the modules of this package with compiled functions (numba's cache files start with their name)
 MODULES = ("dynamic", "laws", "regressors", "trajectories")
+#: the longest a helper process of :func:`in_a_helper` is waited for, s (it compiles one kernel: seconds)
+HELPER_TIMEOUT = 300.0
 FOLDER = Path(__file__).parent
 _checked = []
 _folder = []          # the cache folder found by check (none: no cache)
@@ -121,3 +131,46 @@ def compiling(folder=None):
         _held.on = False
         fcntl.flock(handle, fcntl.LOCK_UN)
         handle.close()
+
+
+def cached(module, function):
+    """Whether the cache folder :func:`check` found holds numba's index of
+    ``module.function`` (its file ``MODULE.FUNCTION-LINE.pyXY.nbi``); False
+    without a cache folder."""
+    if not _folder:
+        return False
+    try:
+        return any(_folder[0].glob(f"{module}.{function}-*.nbi"))
+    except OSError:
+        return False
+
+
+def in_a_helper(statement):
+    """A process (``subprocess.Popen``) that runs the Python ``statement``
+    beside this one, meant to compile kernels into the cache folder, with
+    this package first on its path; None without a cache folder (nothing
+    it compiled would reach this process) or if it cannot start. Its output
+    is discarded: what it compiled, this process loads from the cache, and
+    what it did not, this process compiles."""
+    if not _folder:
+        return None
+    package_parent = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [package_parent] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    try:
+        return subprocess.Popen([sys.executable, "-c", statement], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def wait_for(helper, timeout=HELPER_TIMEOUT):
+    """Wait for a helper of :func:`in_a_helper` (None: nothing); one that
+    takes longer than ``timeout`` s is ended. Returns its exit code."""
+    if helper is None:
+        return None
+    try:
+        return helper.wait(timeout)
+    except subprocess.TimeoutExpired:
+        helper.kill()
+        return helper.wait()

@@ -383,4 +383,26 @@ def cf_gain_step(T, c, bars, Lambda, Lambda_I, Gamma_d, Yf_a, h_f, Y_f):
     return Lambda, Lambda_I, Gamma_d
 
 
+_V, _M, _F, _I, _NONE = numba.float64[::1], numba.float64[:, ::1], numba.float64, numba.int64, numba.types.none
+#: the argument types the dynamic loop's tick (``dynamic._update``) calls the compiled laws with
+#: (tests/test_kernel_cache.py checks them against what a compile of the tick asks for)
+TICK_SIGNATURES = {
+    "_matvec": [(_M, _V)], "_matvec_T": [(_M, _V)], "_matmul": [(_M, _M)],
+    "adaptation_rates": [(_M, _V, _V, _V, _V, _M, _V, _V, _V, _NONE),          # over a PID position vendor
+                         (_M, _V, _V, _V, _V, _M, _V, _NONE, _NONE, _NONE)],   # over a PI velocity vendor
+    "solve_small": [(_M, _V)], "index_matrix": [(_M, _V, _V, _M, _V, _V)], "largest_eigenvalue": [(_M,)],
+    "robust_signal": [(_V, _F, _M, _V, _I)], "applied_index": [(_F, _F, _I)], "project_ball": [(_V, _F)],
+}
+
+
+def compile_tick_laws():
+    """Compile (or load from numba's cache) the laws for the tick's
+    argument types (:data:`TICK_SIGNATURES`), before the tick: on a cold
+    cache, while a helper process compiles the regressor kernel
+    (``regressors._compile_kernel``)."""
+    for name, signatures in TICK_SIGNATURES.items():
+        for signature in signatures:
+            globals()[name].compile(signature)
+
+
 kernel_cache.check(_matvec)      # numba's cache holds the kernels of these sources (kernel_cache)

@@ -456,11 +456,24 @@ _KERNEL_SIGNATURE = numba.float64[:, ::1](
     _INPUT, _INPUT, _INPUT, _INPUT)                           # q, v, zeta, zeta_dot
 
 
+#: what a helper process runs to compile the kernel into the cache (kernel_cache.in_a_helper)
+_COMPILE_ELSEWHERE = ("from dynmod_drake.control.regressors import regressor_kernel, _KERNEL_SIGNATURE; "
+                      "regressor_kernel.compile(_KERNEL_SIGNATURE)")
+
+
 def _compile_kernel():
     """Compile (or load from numba's cache) the kernel for its one signature,
-    and forbid any other (a call with other types raises TypeError)."""
+    and forbid any other (a call with other types raises TypeError). With a
+    cache that does not hold it, a helper process compiles it while this
+    one compiles the laws of the tick, which comes next; this one then
+    loads it (kernel_cache)."""
     if not regressor_kernel.signatures:
         with kernel_cache.compiling():
+            if not kernel_cache.cached("regressors", "regressor_kernel"):
+                from .laws import compile_tick_laws
+                helper = kernel_cache.in_a_helper(_COMPILE_ELSEWHERE)
+                compile_tick_laws()
+                kernel_cache.wait_for(helper)
             regressor_kernel.compile(_KERNEL_SIGNATURE)
         regressor_kernel.disable_compile()
 
