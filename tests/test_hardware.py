@@ -209,6 +209,23 @@ def test_a_ctrl_c_the_loop_acted_on_does_not_stop_what_follows():
         signal.signal(signal.SIGINT, terminal)
 
 
+def test_a_stop_turned_into_another_error_in_the_loop_is_an_interruption_and_acted_on():
+    """A Ctrl-C that a library turned into its own error (the stop recorded by
+    dynmod's handler, harness/stopping.py) ends the run as an interruption,
+    and the stop is cleared for what follows (the outputs, the lockstep run)."""
+    from dynmod_drake.harness import stopping
+
+    def converted():
+        stopping.request(signal.SIGINT)
+        raise RuntimeError("a library's own error for the KeyboardInterrupt")
+    try:
+        result, calls, _ = rehearse(joint_direct(1.0), on_period=once_from(100, converted))
+        assert result.reason == "interrupted (Ctrl-C)" and not stopping.requested()
+        assert names(calls)[-3:] == ["speedStop", "stopScript", "script stopped"]
+    finally:
+        stopping.clear()
+
+
 def test_protective_stop_ends_the_run():
     scn = joint_direct(2.0)
     result, calls, _ = rehearse(scn, faults={"protective_stop_at": 0.6})

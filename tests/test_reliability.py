@@ -215,7 +215,7 @@ def test_a_run_of_dynmod_run_and_one_of_reproduce_never_share_a_folder(tmp_path,
     assert (out / "joint_direct_kinematic" / "metrics.json").read_bytes() == before
 
 
-def test_an_out_that_is_or_lies_in_a_run_folder_is_refused_and_the_run_kept(tmp_path, capsys):
+def test_an_out_that_is_or_lies_in_a_run_folder_is_refused_and_the_run_kept(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     assert main(["reproduce", "joint_direct_fast", "--out", str(out), *SHORT]) == 0
     run = out / "joint_direct_fast"
@@ -226,9 +226,14 @@ def test_an_out_that_is_or_lies_in_a_run_folder_is_refused_and_the_run_kept(tmp_
                      ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim"]):
             _refused(capsys, argv + ["--out", inside],
                      f"--out {inside}: {where} the folder of the run joint_direct_fast", f"{out}, or another --out")
+    (tmp_path / "link").symlink_to(run)
+    _refused(capsys, ["reproduce", "joint_direct_kinematic", *SHORT, "--out", tmp_path / "link"],
+             f"--out {tmp_path / 'link'}: is the folder of the run joint_direct_fast")
     assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
     assert not (run / "sub").exists() and not (run / ".dynmod.lock").exists()
-    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT]) == 0   # the result folder is fine
+    monkeypatch.chdir(run)                       # the result folder, named from inside a run's: fine
+    assert main(["reproduce", "joint_direct_kinematic", "--out", "..", *SHORT]) == 0
+    assert (out / "joint_direct_kinematic" / "metrics.json").is_file()
 
 
 # --- 3. a run that was interrupted or could not be written does not block its rerun ----------

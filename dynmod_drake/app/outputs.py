@@ -66,7 +66,7 @@ def run_folder_around(path):
     ``metrics.json`` or ``failed.json`` is one run's: it has the run's
     ``config_hash``), or None. A result folder's own ``metrics.json`` (the
     runs by name) is not one run's."""
-    here = Path(path).absolute()
+    here = Path(path).resolve()
     for folder in (here, *here.parents):
         for name in (RUN_METRICS, RUN_FAILED):
             try:
@@ -88,7 +88,7 @@ def claim(path, flag="--out", *, files=(), folders=()):
     if not (isinstance(path, str) and not path.strip()):
         run = run_folder_around(path)
         if run is not None:
-            where = "is" if run == Path(path).absolute() else "lies in"
+            where = "is" if run == Path(path).resolve() else "lies in"
             raise InputError(f"{flag} {path}: {where} the folder of the run {run.name} (its own files; a rerun "
                              f"replaces that folder whole): give the result folder that holds it, {run.parent}, "
                              f"or another {flag}")

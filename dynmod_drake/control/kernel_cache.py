@@ -154,11 +154,9 @@ def in_a_helper(statement):
     what it did not, this process compiles."""
     if not _folder:
         return None
-    package_parent = str(Path(__file__).resolve().parents[2])
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [package_parent] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    first = f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r}); "   # not the cwd's
     try:
-        return subprocess.Popen([sys.executable, "-c", statement], env=env, stdin=subprocess.DEVNULL,
+        return subprocess.Popen([sys.executable, "-c", first + statement], stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None
@@ -174,3 +172,11 @@ def wait_for(helper, timeout=HELPER_TIMEOUT):
     except subprocess.TimeoutExpired:
         helper.kill()
         return helper.wait()
+
+
+def end(helper):
+    """End a helper of :func:`in_a_helper` that is not waited for (this
+    process stops, or failed before it waited): none is left behind."""
+    if helper is not None and helper.poll() is None:
+        helper.kill()
+        helper.wait()

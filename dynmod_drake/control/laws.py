@@ -399,10 +399,14 @@ def compile_tick_laws():
     """Compile (or load from numba's cache) the laws for the tick's
     argument types (:data:`TICK_SIGNATURES`), before the tick: on a cold
     cache, while a helper process compiles the regressor kernel
-    (``regressors._compile_kernel``)."""
+    (``regressors._compile_kernel``). Only a head start: a signature the
+    laws no longer take is skipped (the tick compiles what it asks for)."""
     for name, signatures in TICK_SIGNATURES.items():
         for signature in signatures:
-            globals()[name].compile(signature)
+            try:
+                globals()[name].compile(signature)
+            except numba.core.errors.NumbaError:
+                pass
 
 
 kernel_cache.check(_matvec)      # numba's cache holds the kernels of these sources (kernel_cache)

@@ -472,8 +472,11 @@ def _compile_kernel():
             if not kernel_cache.cached("regressors", "regressor_kernel"):
                 from .laws import compile_tick_laws
                 helper = kernel_cache.in_a_helper(_COMPILE_ELSEWHERE)
-                compile_tick_laws()
-                kernel_cache.wait_for(helper)
+                try:
+                    compile_tick_laws()
+                    kernel_cache.wait_for(helper)
+                finally:
+                    kernel_cache.end(helper)
             regressor_kernel.compile(_KERNEL_SIGNATURE)
         regressor_kernel.disable_compile()
 

@@ -344,7 +344,6 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     except DivergedError as e:
         reason, diverged, diverged_at = f"diverged: {e.reason}", True, e.time
     except KeyboardInterrupt:
-        stopping.clear()        # acted on: the outputs and the lockstep comparison that follow run
         reason = "interrupted (Ctrl-C)"
     except Exception as e:                    # noqa: BLE001  (stop the arm whatever happened)
         reason = f"exception: {type(e).__name__}: {e}"
@@ -357,6 +356,10 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
                 hold_robot(control, position_mode, hw, list(q_full) + pad)
             else:
                 stop_robot(control, position_mode, hw)
+    if stopping.requested():    # acted on (also one dropped, or turned into another error): the
+        stopping.clear()        # outputs and the lockstep comparison that follow run
+        if not diverged:
+            reason = "interrupted (Ctrl-C)"
     wall = time.perf_counter() - wall0
     log = runner.log()
     metrics = compute_metrics(log, error_kind=ERROR_KIND[scn.controller], duration=duration,
