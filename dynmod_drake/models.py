@@ -72,6 +72,21 @@ def _pairs(value, what):
         raise ValueError(f"{what} must be a mapping, got {value!r}") from None
 
 
+def _is_sequence(value):
+    try:
+        iter(value)
+    except TypeError:
+        return False
+    return not hasattr(value, "items")
+
+
+def _number(where, value, field):
+    """``value`` as a float (a ModelError of ``field`` naming ``where`` if it is not a number)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ModelError(field, f"{where} must be a number, got {value!r}")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class RobotModel:
     """What to load from a model file, and how (:func:`load_plant`).
@@ -107,11 +122,17 @@ class RobotModel:
 
     def __post_init__(self):
         object.__setattr__(self, "file", str(self.file))
+        if isinstance(self.joints, str) or not _is_sequence(self.joints):
+            raise ModelError("joints", f"joints must be a list of joint names, got {self.joints!r}")
         object.__setattr__(self, "joints", tuple(str(j) for j in self.joints))
-        object.__setattr__(self, "hold", tuple((k, float(v)) for k, v in _pairs(self.hold, "hold")))
+        object.__setattr__(self, "hold", tuple((k, _number(f"hold.{k}", v, "hold")) for k, v in
+                                               _pairs(self.hold, "hold")))
         object.__setattr__(self, "packages", tuple((k, str(v)) for k, v in _pairs(self.packages, "packages")))
-        object.__setattr__(self, "base_pose", tuple(float(v) for v in self.base_pose))
-        object.__setattr__(self, "rotor_inertia", tuple(float(v) for v in self.rotor_inertia))
+        for name in ("base_pose", "rotor_inertia"):
+            values = getattr(self, name)
+            if isinstance(values, str) or not _is_sequence(values):
+                raise ModelError(name, f"{name} must be a list of numbers, got {values!r}")
+            object.__setattr__(self, name, tuple(_number(f"{name}[{i}]", v, name) for i, v in enumerate(values)))
 
     @classmethod
     def of(cls, model, held_joints=None):
@@ -177,6 +198,57 @@ def model_path(model):
     ``package://`` URI through its packages)."""
     model = RobotModel.of(model)
     return resolve_model_path(model.file, _package_map(model.packages))
+
+
+def _gives_rotor_inertia(path):
+    """Whether a model file gives a rotor inertia anywhere: an element
+    ``<drake:rotor_inertia>`` or an MJCF ``armature`` attribute (not a
+    comment or a name that mentions them)."""
+    import xml.etree.ElementTree as ET
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):         # e.g. a drake: prefix the file does not declare
+        text = Path(path).read_text(errors="replace")
+        return "<drake:rotor_inertia" in text or "armature=" in text
+    return any(e.tag.rsplit("}", 1)[-1].rsplit(":", 1)[-1] == "rotor_inertia" or "armature" in e.attrib
+               for e in root.iter())
+
+
+def included_files(model):
+    """The files an SDFormat model file ``<include>``s (``<uri>``: a path
+    relative to the including file, or ``package://`` / ``model://``
+    through the model's packages), resolved, recursively; those that
+    cannot be resolved here are left out (Drake's parser says what it
+    could not load)."""
+    import xml.etree.ElementTree as ET
+    model = RobotModel.of(model)
+    pm, top = _package_map(model.packages), model_path(model)
+    for folder in top.parents:                     # the package.xml files above it, as Drake's parser finds them
+        if (folder / "package.xml").is_file():
+            try:
+                pm.AddPackageXml(str(folder / "package.xml"))
+            except RuntimeError:                   # a package of that name already
+                pass
+    found, todo = [], [top]
+    while todo:
+        path = todo.pop()
+        try:
+            uris = [e.text.strip() for e in ET.parse(path).getroot().iter("uri")
+                    if e.text and e.text.strip()] if path.suffix.lower() == ".sdf" else []
+        except (OSError, ET.ParseError):
+            continue
+        for uri in uris:
+            try:
+                target = (resolve_model_path(uri, pm) if uri.startswith(("package://", "model://"))
+                          else (path.parent / uri).resolve())
+            except (FileNotFoundError, OSError):
+                continue
+            if target.is_dir():
+                target = target / "model.sdf"
+            if target.is_file() and target not in found and target != path:
+                found.append(target)
+                todo.append(target)
+    return found
 
 
 def _package_map(packages):
@@ -417,8 +489,11 @@ def add_model(plant, model, *, held_joints=None):
                 for i in plant.GetJointActuatorIndices()}
     added = [name for name in driven if name not in actuated]
     for name in added:
-        actuated[name] = plant.AddJointActuator(f"{name}_actuator", joints[name],
-                                                efforts.get(name, math.inf))
+        effort = efforts.get(name, math.inf)
+        if not effort > 0:
+            raise ModelError("model", f"joint {name!r} has <limit effort=\"{effort:g}\"> and no actuator in "
+                                      f"{model.file}: the actuator dynmod adds needs an effort limit > 0 (or none)")
+        actuated[name] = plant.AddJointActuator(f"{name}_actuator", joints[name], effort)
     if added:
         warnings.warn(f"{model.file}: joints {added} have no actuator in the file: each got one (effort limit "
                       f"from the file's <limit effort>, or none)", ModelWarning, stacklevel=2)
@@ -429,7 +504,7 @@ def add_model(plant, model, *, held_joints=None):
         raise ModelError("rotor_inertia", f"rotor_inertia must be finite numbers >= 0, got {list(model.rotor_inertia)}")
     rotor = {}
     # a file that gives rotor inertia anywhere (<drake:rotor_inertia>, MJCF armature) is taken as it is
-    gives_rotors = any(tag in path.read_text(errors="replace") for tag in ("rotor_inertia", "armature"))
+    gives_rotors = _gives_rotor_inertia(path)
     for k, name in enumerate(driven):
         actuator = actuated[name]
         ratio = actuator.default_gear_ratio()
@@ -466,6 +541,8 @@ def load_plant(model_file, *, time_step=0.0, builder=None, held_joints=None):
 def load_model(model_file, *, time_step=0.0, builder=None, held_joints=None):
     """As :func:`load_plant`; returns (plant, what :func:`add_model` returned)."""
     model = RobotModel.of(model_file, held_joints)
+    if isinstance(time_step, bool) or not isinstance(time_step, (int, float)) or not 0 <= time_step < math.inf:
+        raise ValueError(f"time_step must be a finite number of seconds >= 0 (0: continuous), got {time_step!r}")
     plant = MultibodyPlant(time_step)
     if builder is not None:
         builder.AddSystem(plant)
@@ -544,9 +621,12 @@ def scaled_model(model_file, mass_scale=1.0, length_scale=1.0, folder=None):
     ``<inertia ixx= ...>``) and every translation of a pose times
     ``length_scale`` (SDFormat ``<pose>`` x y z, URDF ``<origin xyz>``: link
     lengths, centres of mass, the task frame; visual geometry sizes are
-    kept), written to ``folder`` (default: a folder of the system's
-    temporary directory) under a name that says the scales; returns its
-    path. For a controller whose model differs from the plant."""
+    kept), written to ``folder`` (default: the folder ``dynmod_models`` of
+    the system's temporary directory: a derived input, not a result) under a
+    name that says the scales and ends in a digest of its content, so that
+    processes never overwrite each other's copy of another file of the same
+    name; returns its path. For a controller whose model differs from the plant."""
+    import hashlib
     import re
     import tempfile
     for name, x in (("mass", mass_scale), ("length", length_scale)):
@@ -567,7 +647,8 @@ def scaled_model(model_file, mass_scale=1.0, length_scale=1.0, folder=None):
     text = re.sub(r"(<origin[^>]*\bxyz=\")([^\"]*)(\")", lambda m: m.group(1) + xyz(m.group(2)) + m.group(3), text)
     folder = Path(folder or Path(tempfile.gettempdir()) / "dynmod_models")
     folder.mkdir(parents=True, exist_ok=True)
-    out = folder / f"{path.stem}_mass_x{mass_scale:g}_length_x{length_scale:g}{path.suffix}"
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    out = folder / f"{path.stem}_mass_x{mass_scale:g}_length_x{length_scale:g}_{digest}{path.suffix}"
     if not out.is_file() or out.read_text() != text:
         tmp = out.with_suffix(out.suffix + f".{os.getpid()}")
         tmp.write_text(text)

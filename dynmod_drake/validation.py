@@ -450,6 +450,15 @@ def check_observer_gains(where, beta, gamma):
                          f"got beta = {beta:g} with gamma = {gamma:g}")
 
 
+def check_kinematics(kinematics, n, model="the robot"):
+    """``kinematics: arm3`` is the paper's 3-DOF arm with tool (a_k = [l2,
+    l3, lE] estimated): a robot of 3 driven joints."""
+    if kinematics == "arm3" and n != 3:
+        raise InputError(f"kinematics: 'arm3' is the paper's 3-DOF arm with tool (a_k = [l2, l3, lE]); "
+                         f"{model} drives {n} joints: give kinematics: known (x and J of robot.task_frame "
+                         "from the model)")
+
+
 SINUSOID_RULES = Rules("Sinusoid", {
     "bias": numbers_of(optional=True), "amplitude": numbers_of(optional=True),
     "omega": number(**NON_NEGATIVE), "phase": numbers_of(optional=True), "degrees": flag(),

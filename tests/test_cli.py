@@ -26,10 +26,12 @@ def test_list_names_every_experiment(capsys):
         assert run not in [r for s in map(load_scenario, experiment_files().values()) for r in default_runs(s)]
 
 
-def test_unknown_name_exits_2_and_lists_valid_names(capsys):
+def test_unknown_name_exits_2_and_names_the_close_ones(capsys):
     assert main(["reproduce", "no_such_experiment"]) == 2
     err = capsys.readouterr().err
-    assert "no_such_experiment" in err and "joint_direct_kinematic" in err
+    assert "no_such_experiment" in err and "dynmod list shows every experiment" in err
+    assert main(["reproduce", "joint_direct_kinematc"]) == 2
+    assert "did you mean joint_direct_kinematic" in capsys.readouterr().err
 
 
 def test_a_broken_file_the_report_reads_is_refused_before_the_runs(tmp_path, monkeypatch, capsys):

@@ -232,3 +232,39 @@ def test_a_joint_held_outside_its_limits_is_a_model_warning():
         warnings.simplefilter("always")
         load_plant(RobotModel(urdf, hold={"elbow": 3.0}))                 # on the limit: inside
     assert not [w for w in caught if "outside its limits" in str(w.message)]
+
+
+def test_the_files_an_sdformat_model_includes_are_its_input_files(tmp_path):
+    """A run's configuration hash covers the files its model <include>s (here
+    through a package.xml above it): editing one is another configuration,
+    as editing the model file is."""
+    from dynmod_drake.harness.scenarios import config_hash, input_files, loads_scenario
+    from dynmod_drake.models import included_files
+    arm = Path(__file__).resolve().parents[1] / "models" / "arm3.sdf"
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "arm.sdf").write_text(arm.read_text())
+    (tmp_path / "package.xml").write_text('<?xml version="1.0"?><package format="2"><name>mine</name></package>')
+    for uri in ("package://mine/parts/arm.sdf",):
+        top = tmp_path / "top.sdf"
+        top.write_text(f'<?xml version="1.0"?><sdf version="1.9"><model name="top"><include><uri>{uri}</uri>'
+                       '<name>arm</name></include></model></sdf>')
+        assert included_files(RobotModel(str(top))) == [tmp_path / "parts" / "arm.sdf"]
+        scn = loads_scenario(f"name: t\nrobot:\n  model: {top}\n")
+        assert input_files(scn) == [top, tmp_path / "parts" / "arm.sdf"]
+        before = config_hash(scn)
+        part = tmp_path / "parts" / "arm.sdf"
+        part.write_text(part.read_text().replace("<mass>", "<mass>2", 1))         # a link 2x (and more) heavier
+        assert config_hash(scn) != before
+    assert included_files(RobotModel(str(arm))) == []          # the shipped model includes nothing
+
+
+def test_scaled_copies_of_two_files_of_one_name_do_not_overwrite_each_other(tmp_path):
+    from dynmod_drake.models import scaled_model
+    a, b = tmp_path / "a" / "arm.urdf", tmp_path / "b" / "arm.urdf"
+    for path, mass in ((a, "1.0"), (b, "2.0")):
+        path.parent.mkdir()
+        path.write_text((Path(__file__).parent / "data" / "two_link.urdf").read_text()
+                        .replace('<mass value="1.0"/>', f'<mass value="{mass}"/>', 1))
+    out_a, out_b = (scaled_model(p, length_scale=1.1, folder=tmp_path / "copies") for p in (a, b))
+    assert out_a != out_b and out_a.read_text() != out_b.read_text()
+    assert scaled_model(a, length_scale=1.1, folder=tmp_path / "copies") == out_a

@@ -531,6 +531,52 @@ def test_a_model_no_run_can_use_is_refused_when_read(tmp_path):
         loads_scenario(JOINT_DIRECT.replace("models/arm3.sdf", str(free)), source="f.yaml")
 
 
+TWO_LINK = Path(__file__).parent / "data" / "two_link.urdf"
+OWN = f"name: own\nduration: 0.2\nq0: [0.1, 0.2]\nrobot:\n  model: {TWO_LINK}\n  vendor: {{type: pi_velocity, bandwidth: 5.0}}\n"
+
+
+def test_an_extra_runs_own_model_is_checked_where_the_file_is_read(tmp_path, capsys):
+    missing = tmp_path / "a.yaml"
+    missing.write_text(OWN + f"extra_runs:\n  other: {{robot: {{model: {tmp_path / 'nothere.urdf'}}}}}\n")
+    _refused(capsys, ["reproduce", missing, "--out", tmp_path / "out", *SHORT],
+             "extra_runs.other.robot.model: cannot load", "nothere.urdf", "(in the run own_other)")
+    joints = tmp_path / "b.yaml"
+    joints.write_text(OWN + "extra_runs:\n  other: {robot: {model: models/arm3.sdf}}\n")
+    _refused(capsys, ["reproduce", joints, "--out", tmp_path / "out", *SHORT],
+             "extra_runs.other.robot.model: models/arm3.sdf drives 3 joints", "must drive as many joints")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_task_space_controller_on_another_model_takes_its_known_kinematics(tmp_path, capsys):
+    """kinematics left out: the model's own (x and J of robot.task_frame); the
+    paper arm's a_k = [l2, l3, lE] given for a robot of other joints: refused."""
+    text = (f"name: own\nduration: 0.2\ncontroller: observer_tracking\nq0: [0.1, 0.2]\nrobot:\n  model: {TWO_LINK}\n"
+            "  task_frame: lower\n  vendor: {type: pi_velocity, bandwidth: 5.0}\n"
+            "desired: {bias: [0.3, 0.0, 0.8], amplitude: [0.05, 0.0, 0.05], omega: 1.0, phase: [0.0, 0.0, 1.57]}\n")
+    assert loads_scenario(text).kinematics == "known"
+    assert load_scenario(EXPERIMENTS_DIR / "observer_tracking.yaml").kinematics == "arm3"     # the paper arm's
+    path = tmp_path / "own.yaml"
+    path.write_text(text + "kinematics: arm3\n")
+    _refused(capsys, ["reproduce", path, "--out", tmp_path / "out", *SHORT],
+             "kinematics: 'arm3' is the paper's 3-DOF arm", "drives 2 joints", "give kinematics: known")
+
+
+def test_dynmod_run_of_a_run_without_a_robot_is_refused(tmp_path, capsys):
+    _refused(capsys, ["run", EXPERIMENTS_DIR / "ur10_tracking.yaml", "--name", "ur10_tracking_kinematic_ideal",
+                      "--robot", "sim", "--dry-run", "--duration", "0.2", "--out", tmp_path / "out"],
+             "robot.ideal_inner_loop: the run ur10_tracking_kinematic_ideal replaces the robot")
+
+
+def test_an_effort_limit_of_zero_without_an_actuator_is_refused_naming_the_joint(tmp_path, capsys):
+    model = tmp_path / "zero.urdf"
+    text = TWO_LINK.read_text()
+    model.write_text(re.sub(r"<transmission.*?</transmission>", "", text, flags=re.S)
+                     .replace('effort="100"', 'effort="0"', 1))
+    for argv in (["robots", model], ["reproduce", _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "own"),
+                                     "--out", tmp_path / "out", *SHORT]):
+        _refused(capsys, argv, "joint 'shoulder' has <limit effort=\"0\"> and no actuator")
+
+
 # --- 5. dynmod run: its numbers, and no safety function that a number switches off -----------
 
 @pytest.mark.parametrize("argv, message", [
@@ -675,6 +721,41 @@ def test_run_of_a_scenario_checks_it_as_the_loader(tmp_path):
         run(scn)
 
 
+def test_the_python_api_of_the_robot_and_its_model_names_what_is_wrong():
+    """What a user builds by hand (README, "Your own robot") is checked as the
+    loader checks a file, each error naming the argument."""
+    from dynmod_drake import ClosedArchitectureRobot, RobotModel, load_plant
+    from dynmod_drake.control.sizing import sized_controller
+    from dynmod_drake.control.trajectories import Sinusoid, swing
+    from dynmod_drake.models import ModelError
+    with pytest.raises(ModelError, match="joints must be a list of joint names, got 'shoulder'"):
+        RobotModel(str(TWO_LINK), joints="shoulder")
+    with pytest.raises(ModelError, match="rotor_inertia must be a list of numbers, got 0.5"):
+        RobotModel(str(TWO_LINK), rotor_inertia=0.5)
+    with pytest.raises(ModelError, match="hold.elbow must be a number, got 'abc'"):
+        RobotModel(str(TWO_LINK), hold={"elbow": "abc"})
+    with pytest.raises(ValueError, match="time_step must be a finite number of seconds >= 0"):
+        load_plant(str(TWO_LINK), time_step=-1.0)
+    for vendor, text in (({"K_P": ["30"], "K_I": [15.0]}, "vendor K_P must be 1 or 2 finite numbers >= 0"),
+                         ({"K_P": [30.0] * 5, "K_I": [15.0]}, "vendor K_P must be 1 or 2 finite numbers"),
+                         ({"K_P": [30.0], "K_I": [15.0], "period": 0.0}, "vendor period must be a positive finite")):
+        with pytest.raises(ValueError, match=re.escape(text)):
+            ClosedArchitectureRobot(load_plant(str(TWO_LINK)), vendor=dict(type="pi_velocity", **vendor))
+    desired = swing([0.1, 0.2])
+    with pytest.raises(ValueError, match="period must be a positive finite number, got 0"):
+        sized_controller(str(TWO_LINK), desired, period=0)
+    with pytest.raises(ValueError, match="desired gives 3 joints, the model drives 2"):
+        sized_controller(str(TWO_LINK), Sinusoid(bias=[0.0] * 3, amplitude=[0.1] * 3, omega=1.0))
+    with pytest.raises(ValueError, match="swing: lower must have one entry per joint of q0 \\(2\\), got 3"):
+        swing([0.1, 0.2], lower=[-1.0] * 3)
+
+
+def test_from_scenario_of_a_path_says_it_takes_a_scenario():
+    from dynmod_drake.control.controller import OuterLoopController
+    with pytest.raises(TypeError, match="from_scenario takes a Scenario .*load_scenario"):
+        OuterLoopController.from_scenario(str(EXPERIMENTS_DIR / "joint_direct.yaml"))
+
+
 # --- 8. one line naming the file or the option, exit 2, no traceback --------------------------
 
 @pytest.mark.parametrize("content, message", [
@@ -727,6 +808,53 @@ def test_the_rehearsal_robot_reports_its_failure_without_a_traceback(capfd):
         calls = ur.close()
     assert not running and "NaN" in server_error(calls)
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_a_lock_file_that_is_a_folder_and_a_dangling_link_are_one_line(tmp_path, capsys):
+    (tmp_path / "out" / ".dynmod.lock").mkdir(parents=True)
+    _refused(capsys, ["reproduce", "joint_direct_kinematic", *SHORT, "--out", tmp_path / "out"],
+             f"cannot open its lock file {tmp_path / 'out' / '.dynmod.lock'} (Is a directory)")
+    (tmp_path / "link").symlink_to(tmp_path / "missing")
+    _refused(capsys, ["reproduce", "joint_direct_kinematic", *SHORT, "--out", tmp_path / "link"],
+             f"is a symbolic link to {tmp_path / 'missing'}, which does not exist")
+
+
+def test_a_scenario_file_named_in_the_working_directory_is_a_file_whatever_its_suffix(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for name in ("my.YAML", "myscenario"):
+        _file(tmp_path, JOINT_DIRECT, "mine", file=name)
+        assert main(["reproduce", name, "mine_kinematic", "--out", f"out_{name}", *SHORT]) == 0
+        assert (tmp_path / f"out_{name}" / "mine_kinematic" / "metrics.json").is_file()
+
+
+def test_an_unknown_name_is_one_short_line_with_the_close_ones(capsys):
+    _refused(capsys, ["reproduce", "joint_drect"], "unknown experiment 'joint_drect'; did you mean joint_direct",
+             "dynmod list")
+    assert len(capsys.readouterr().err) < 400
+
+
+def test_convert_of_an_earlier_period_that_is_not_a_number_is_one_line(tmp_path, capsys):
+    old = (Path(__file__).parent / "data" / "earlier_layout_joint_direct.yaml").read_text()
+    path = tmp_path / "old.yaml"
+    path.write_text(old.replace("  period: 0.02\n", "  period: abc\n  law_substeps: 4\n", 1))
+    _refused(capsys, ["convert", path], "schedule.period (a period of the earlier layout's gains) must be a finite "
+                                        "number > 0, got 'abc'")
+
+
+@pytest.mark.slow
+def test_a_reader_that_stops_reading_loses_nothing(tmp_path):
+    """``dynmod reproduce ... | head -1``: the pipe closed after the first line;
+    the command goes on, writes every run, metrics.json and report.md, no error."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "dynmod_drake.app.cli", "reproduce", "joint_direct", "--out", str(out),
+                             *SHORT], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    proc.stdout.readline()
+    proc.stdout.close()
+    with proc.stderr:
+        err = proc.stderr.read()
+    assert proc.wait(240) == 0 and err == ""
+    assert (out / "report.md").is_file() and len(json.loads((out / "metrics.json").read_text())) >= 6
 
 
 # --- 9. a large file -----------------------------------------------------------------------------

@@ -132,6 +132,20 @@ def test_a_replay_starts_no_meshcat_that_stays_and_prints_no_listening_line(tmp_
     assert [r for r in caplog.records if "Meshcat listening" in r.getMessage()]
 
 
+def test_the_live_view_logs_no_listening_line_of_its_own(caplog):
+    """``--meshcat`` prints the live view's address itself: Drake's "Meshcat
+    listening" line would say it a second time."""
+    import logging
+    caplog.set_level(logging.INFO, logger="drake")
+    live = replay._meshcat
+    replay._meshcat = None
+    try:
+        assert replay.meshcat().web_url().startswith("http://127.0.0.1:")
+    finally:
+        replay._meshcat = live
+    assert not [r for r in caplog.records if "Meshcat listening" in r.getMessage()]
+
+
 def test_the_metrics_and_the_report_name_the_replay(results):
     metrics = json.loads((results / "metrics.json").read_text())
     report = (results / "report.md").read_text()

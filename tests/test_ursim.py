@@ -563,3 +563,13 @@ def _read(sock, n):
         assert chunk, "the controller closed the connection"
         data += chunk
     return data
+
+
+def test_ctrl_c_ends_the_controller_with_exit_code_130():
+    """``dynmod ursim`` ended by Ctrl-C exits as every dynmod command does:
+    128 + the signal's number (130; SIGTERM 143)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        ur = URSimProcess(VELOCITY)
+        ur.process.send_signal(sig)
+        assert ur.process.wait(30) == 128 + sig, ur.text()
+        ur.stop()

@@ -56,8 +56,12 @@ def _write_json(path, data):
     write_json(path, data, indent=2, sort_keys=True)
 
 
-def _is_path(name):
-    return Path(name).suffix in (".yaml", ".yml") or os.sep in name
+def _is_path(name, known=()):
+    """Whether a name on the command line is a scenario file: a .yaml/.yml
+    suffix (any case), a path with a folder, or a file that exists and is
+    not the name of a shipped run."""
+    return Path(name).suffix.lower() in (".yaml", ".yml") or os.sep in name or (
+        name not in known and Path(name).is_file())
 
 
 def _resolve(names):
@@ -76,8 +80,9 @@ def _resolve(names):
                 raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
                                  f"{valid[name][0].name}")
             valid[name] = (path, exp, run_name)
+    shipped = set(valid)
     for name in names:         # the scenario files named: their runs (on-demand ones, aliases) are named too
-        if _is_path(name):
+        if _is_path(name, shipped):
             path = Path(name)
             scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
             for run_name, target in [(r, r) for r in scenario_runs(path)] + list(scn.aliases.items()):
@@ -86,12 +91,15 @@ def _resolve(names):
                 valid.setdefault(run_name, (path.resolve(), scn.name, target))
     plan = {}                  # path -> [whole experiment?, runs named]
     for name in names:
-        if _is_path(name):
+        if _is_path(name, shipped):
             plan.setdefault(Path(name).resolve(), [False, []])[0] = True
             continue
         if name not in valid:
-            raise UsageError(f"unknown experiment {name!r}; valid: {', '.join(sorted(valid))} "
-                             "(or the path of a scenario .yaml file)")
+            import difflib
+            close = difflib.get_close_matches(name, sorted(valid), n=5, cutoff=0.6)
+            raise UsageError(f"unknown experiment {name!r}" + (f"; did you mean {', '.join(close)}?" if close else "")
+                             + " (dynmod list shows every experiment and run; or give the path of a scenario "
+                             ".yaml file)")
         path, exp, run_name = valid[name]
         entry = plan.setdefault(path, [False, []])
         if run_name == exp:
@@ -839,6 +847,7 @@ def main(argv=None):
     cv.set_defaults(func=cmd_convert)
     args = parser.parse_args(argv)
     previous = _catch_signals()
+    stdout, sys.stdout = sys.stdout, _ClosedPipeSafe(sys.stdout)
     try:
         code = args.func(args)
         return 128 + _STOPPED_BY[0] if code == 130 and _STOPPED_BY[0] else code
@@ -861,6 +870,40 @@ def main(argv=None):
     finally:
         release()
         _restore_signals(previous)
+        sys.stdout = stdout
+
+
+class _ClosedPipeSafe:
+    """``sys.stdout`` for a command whose reader may stop reading
+    (``dynmod reproduce | head -1``): once the pipe is closed, what the
+    command prints goes nowhere and the command goes on (its runs, its
+    metrics.json and report.md), instead of failing at its next line."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _closed(self):
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())   # the buffer's flush too
+        except (OSError, ValueError, AttributeError):
+            pass
+        self._stream = open(os.devnull, "w")
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._closed()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._closed()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 #: SIGTERM (a service manager, ``kill``) and SIGHUP (the terminal closed) end a command as Ctrl-C

@@ -38,7 +38,10 @@ def writable_dir(path, flag="--out"):
     if isinstance(path, str) and not path.strip():
         raise InputError(f"{flag}: an empty path (give a folder; '.' for the working directory)")
     path = Path(path)
-    if path.is_symlink() and not path.is_dir() or path.exists() and not path.is_dir():
+    if path.is_symlink() and not path.exists():
+        raise InputError(f"{flag} {path}: is a symbolic link to {os.readlink(path)}, which does not exist "
+                         "(give a folder)")
+    if path.exists() and not path.is_dir():
         raise InputError(f"{flag} {path}: is a file, not a folder (give a folder)")
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -95,7 +98,11 @@ def claim(path, flag="--out", *, files=(), folders=()):
     path = writable_dir(path, flag)
     key = str(path.resolve())
     if key not in _CLAIMED:
-        lock = open(path / LOCK_FILE, "a+")
+        try:
+            lock = open(path / LOCK_FILE, "a+")
+        except OSError as e:
+            raise InputError(f"{flag} {path}: cannot open its lock file {path / LOCK_FILE} ({e.strerror or e}): "
+                             f"remove it or give another {flag}") from None
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

@@ -52,11 +52,13 @@ _meshcat = None
 
 def meshcat():
     """This process's Meshcat for a live view (created on first use,
-    listening on 127.0.0.1 only)."""
+    listening on 127.0.0.1 only; its address is ``web_url()``: the command
+    prints it, Drake's own log line is dropped)."""
     global _meshcat
     if _meshcat is None:
         from pydrake.geometry import Meshcat, MeshcatParams
-        _meshcat = Meshcat(MeshcatParams(host="127.0.0.1"))
+        with _without_listening_line():
+            _meshcat = Meshcat(MeshcatParams(host="127.0.0.1"))
     return _meshcat
 
 

@@ -37,7 +37,7 @@ from .observers import AdaptiveFilter, TaskSpaceObserver, filter_sampled_data_ch
 from .regressors import DynamicRegressor
 from .schedule import SampledBlock, TickSchedule
 from .trajectories import Sinusoid, desired_source
-from ..validation import (DivergedError, check_diagnostics, check_gains, check_law,
+from ..validation import (DivergedError, check_diagnostics, check_gains, check_kinematics, check_law,
                           check_observer_gains, check_schedule, check_sinusoid, per_joint, positive_scalar)
 
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
@@ -96,6 +96,9 @@ def controller_arguments(scn, *, kinematic_baseline=None, **options):
     trajectory, the robot's model and vendor type, its ``divergence_limit``
     as the error limit; ``options``: further keyword arguments (e.g. missed
     ticks)."""
+    if not hasattr(scn, "robot") or not hasattr(scn, "controller"):
+        raise TypeError(f"from_scenario takes a Scenario (harness.scenarios.load_scenario(path) of a file), got "
+                        f"{type(scn).__name__} {scn!r:.80}")
     options.setdefault("error_limit", scn.divergence_limit)
     return dict(controller=scn.controller, model=RobotModel.from_config(scn.robot), gains=scn.gains, law=scn.law,
                 schedule=scn.schedule, diagnostics=scn.diagnostics, desired=scn.desired,
@@ -258,6 +261,7 @@ class OuterLoop:
         if observer:
             check_observer_gains("gains", g.beta, g.gamma)
         if kinematics == "arm3":
+            check_kinematics(kinematics, n)
             kin = Arm3Kinematics()
         elif kinematics == "known":
             kin = KnownKinematics(PlantKinematics(self._model, task_frame))

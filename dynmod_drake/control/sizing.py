@@ -37,6 +37,7 @@ import numpy as np
 
 from .config import Gains, LawConfig, ScheduleConfig
 from .regressors import DynamicRegressor
+from ..validation import positive_scalar
 
 #: The sampled-data index T Lambda_i tau_i^2 the sized Lambda gives on the desired trajectory.
 INDEX_TARGET = 0.3
@@ -99,9 +100,12 @@ def sized_controller(model, desired, *, period=None):
     from .trajectories import Sinusoid
     if not isinstance(desired, Sinusoid):
         raise ValueError("sized_controller sizes along a Sinusoid desired trajectory (joint space)")
-    period = ScheduleConfig().period if period is None else float(period)
+    period = ScheduleConfig().period if period is None else positive_scalar("period", period)
     with warnings.catch_warnings():        # what the model needed: the robot's own load says it
         warnings.simplefilter("ignore")
         plant = load_plant(RobotModel.of(model))
+    if desired.size != plant.num_velocities():
+        raise ValueError(f"sized_controller: desired gives {desired.size} joints, the model drives "
+                         f"{plant.num_velocities()} (a joint-space Sinusoid of one entry per driven joint)")
     fields, _ = size_gains(regressor=DynamicRegressor(plant), desired=desired, period=period)
     return dict(gains=Gains(**fields["gains"]), law=LawConfig(**fields["law"]), schedule=ScheduleConfig(period=period))

@@ -29,6 +29,9 @@ def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
     of robot periods, the tick grid set to the robot period (each a note;
     the lockstep comparison must use the same scenario). Every change goes
     through ``harness.scenarios.override``; ``scn`` is left as it was."""
+    if scn.robot.ideal_inner_loop:
+        raise InputError(f"robot.ideal_inner_loop: the run {scn.name} replaces the robot by the vendor's "
+                         "reference (an analysis in simulation); dynmod run needs a run with a robot")
     notes, changes = [], {}
     if period:
         changes["hardware"] = {"robot_period": float(period)}

@@ -581,10 +581,16 @@ class URSim:
 
 def run_ursim(scn, *, version, protective_stop_at=None, joint_speed_limit=None, duration=None):
     """``dynmod ursim``: serve until SIGINT / SIGTERM (or the dashboard's
-    ``shutdown``); PortTaken if a port is taken."""
+    ``shutdown``); PortTaken if a port is taken. Returns the exit code: 0
+    (shutdown, ``duration``), 128 + the signal's number (130 Ctrl-C, 143 SIGTERM)."""
     import signal
     server = URSim(scn, version=version, protective_stop_at=protective_stop_at, joint_speed_limit=joint_speed_limit)
-    previous = {s: signal.signal(s, lambda *_: server.shutdown()) for s in (signal.SIGINT, signal.SIGTERM)}
+    stopped_by = [0]
+
+    def stop(signum, _frame):
+        stopped_by[0] = stopped_by[0] or signum
+        server.shutdown()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     server.log(f"UR controller {'.'.join(map(str, server.version))} ({server.rate:g} Hz) of {scn.name} listening "
                f"on {HOST}: RTDE {RTDE_PORT}, dashboard {DASHBOARD_PORT}, script {SCRIPT_PORT}")
     try:
@@ -592,4 +598,4 @@ def run_ursim(scn, *, version, protective_stop_at=None, joint_speed_limit=None, 
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-    return 0
+    return 128 + stopped_by[0] if stopped_by[0] else 0

@@ -1,7 +1,8 @@
 """What a scenario leaves out, filled in from its model (one place, called by
 the scenario loader): the vendor's gains sized for ``robot.vendor.bandwidth``
 (the gains left empty, the motor gain 1), q0 at the model's zero
-configuration when the file gives none, the default swing of every driven
+configuration when the file gives none, ``kinematics: known`` for a
+task-space controller on another model than the paper's arm, the default swing of every driven
 joint when there is no ``desired`` either (joint space), and the outer loop's
 gains and law sized from the model and the period when the file gives none of
 ``gains``, ``law`` and ``retuned`` (:mod:`dynmod_drake.control.sizing`; the
@@ -45,6 +46,8 @@ def apply_defaults(scn, data, source):
                              "robot.motor_gain, or robot.vendor.bandwidth (the vendor sized from the model, "
                              "motor gain 1)")
     joint_space = scn.controller in JOINT_CONTROLLERS
+    if not joint_space and "kinematics" not in data and not _is_paper_arm(scn):
+        scn.kinematics = "known"          # the paper arm's a_k = [l2, l3, lE] means nothing for another model
     # a file that configures no controller gets all of it: the swing and the sized gains
     unconfigured = not {"gains", "law", "retuned"} & set(data)
     if joint_space and unconfigured and "desired" not in data:
@@ -57,6 +60,15 @@ def apply_defaults(scn, data, source):
     if joint_space and unconfigured and scn.desired.size == len(scn.q0):
         fields, report = sized_gains(scn, source)
         scn.retuned = yaml_load_typed(schema=Retune, data=yaml.safe_dump(dict(fields, reason=sizing_reason(report))))
+
+
+def _is_paper_arm(scn):
+    """Whether the scenario's robot is the paper's 3-DOF arm (models/arm3.sdf)."""
+    from ..models import ARM3_SDF, resolve_model_path
+    try:
+        return resolve_model_path(scn.robot.model).resolve() == ARM3_SDF.resolve()
+    except Exception:           # not found: the loader says so
+        return True
 
 
 def _key(scn):

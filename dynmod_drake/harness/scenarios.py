@@ -41,7 +41,8 @@ from ..control.trajectories import Sinusoid
 from ..models import data_dir
 from ..validation import (DIAGNOSTICS_RULES, GAIN_RULES, LAW_RULES, NON_NEGATIVE, POSITIVE, PROBABILITY,
                           ROBUST_LAW_RULES, SCHEDULE_RULES, SINUSOID_RULES, InputError, Rules, check_diagnostics,
-                          check_fields, check_gains, check_law, check_observer_gains, check_robust_diagnostics,
+                          check_fields, check_gains, check_kinematics, check_law, check_observer_gains,
+                          check_robust_diagnostics,
                           check_schedule, check_sinusoid, check_tick_grid, checked_choice, checked_multiple,
                           checked_name, checked_number, choice, flag, number, numbers_of, seed, shown, text)
 
@@ -544,12 +545,14 @@ def convert_earlier_layout(text, *, source="<string>"):
         if isinstance(count, bool) or not (isinstance(count, int) and count >= 1):
             raise InputError(f"{source}: {old} must be a whole number >= 1, got {shown(count)}")
         scope = target[: -len("schedule.adaptation_period")]       # "", "retuned." or "extra_runs.X."
-        period = next((value for value in (_get_path(data, scope + "schedule.period"),
-                                           _get_path(data, "retuned.schedule.period") if scope.startswith("extra_runs")
-                                           else None,
-                                           _get_path(data, "schedule.period")) if value is not None),
-                      ScheduleConfig().period)
+        paths = [scope + "schedule.period"] + (["retuned.schedule.period"] if scope.startswith("extra_runs") else []) \
+            + ["schedule.period"]
+        given, period = next(((path, _get_path(data, path)) for path in paths if _get_path(data, path) is not None),
+                             (None, ScheduleConfig().period))
         if count > 1:
+            if isinstance(period, bool) or not isinstance(period, (int, float)) or not 0 < period < float("inf"):
+                raise InputError(f"{source}: {given} (a period of the earlier layout's gains) must be a finite "
+                                 f"number > 0, got {shown(period)}")
             _set_path(data, target, float(period) / count, source)
     _drop_emptied_gains(data, moves)
     return yaml.dump(data, Dumper=_FlowListDumper, sort_keys=False, default_flow_style=False, width=100,
@@ -1119,7 +1122,16 @@ def _validate(scn, source, resolved):
             if scn.name and not resolved:
                 checked_name("the run name", name, max_length=200)
             if run is not scn:
-                _check_run_fields(run, n, facts)
+                run_facts = facts
+                if robot_model(run) != robot_model(scn):      # a run of its own model
+                    key = next((k for k in scn.extra_runs if name == f"{scn.name}_{k}"), None)
+                    where = f"extra_runs.{key}.robot.model" if key is not None else "retuned.robot.model"
+                    run_facts = model_facts(robot_model(run), where)
+                    if run_facts.n != n:
+                        raise InputError(f"{where}: {run.robot.model} drives {run_facts.n} joints, the "
+                                         f"scenario's robot {scn.robot.model} {n}: a run's own model must "
+                                         "drive as many joints")
+                _check_run_fields(run, n, run_facts)
             _check_run(run)
         except InputError as e:
             raise InputError(str(e) if resolved else f"{e} (in the run {name})") from None
@@ -1195,6 +1207,8 @@ def _check_run(run):
     check_tick_grid("schedule", sc.period, sc.jitter, sc.grid)
     if run.controller in TASK_CONTROLLERS and run.controller != "filter_regulation":
         check_observer_gains("gains", g.beta, g.gamma)
+    if run.controller in TASK_CONTROLLERS:
+        check_kinematics(run.kinematics, _model_facts(robot_model(run)).n, run.robot.model)
     if run.task_feedback == "measured" and run.controller == "filter_regulation":
         raise InputError("task_feedback: 'measured' replaces the observer (observer_tracking, observer_regulation)")
     if run.kinematic_baseline and run.baseline_q_r == "eq45" and vendor.type != "pid_position":
@@ -1255,12 +1269,13 @@ def _parameter_count(model, coulomb, columns):
 
 def input_files(scn):
     """The files a run reads besides its scenario: the robot's model file
-    and the controller's own (``faults.controller_model``), resolved."""
-    from ..models import model_path
+    and the controller's own (``faults.controller_model``), resolved, each
+    followed by the files it ``<include>``s."""
+    from ..models import included_files, model_path
     model = robot_model(scn)
     files = [model] + ([dataclasses.replace(model, file=scn.faults.controller_model)]
                        if scn.faults.controller_model else [])
-    return [model_path(f) for f in files]
+    return [path for f in files for path in [model_path(f)] + included_files(f)]
 
 
 @functools.lru_cache(maxsize=64)
