@@ -567,6 +567,27 @@ def test_dynmod_run_of_a_run_without_a_robot_is_refused(tmp_path, capsys):
              "robot.ideal_inner_loop: the run ur10_tracking_kinematic_ideal replaces the robot")
 
 
+def test_a_run_without_a_replay_says_so_on_its_line(tmp_path, capsys):
+    """A visual mesh the replay cannot load: the run stands (its model's
+    dynamics do not need it), and its console line says it has no replay."""
+    model = tmp_path / "meshy.urdf"
+    model.write_text(TWO_LINK.read_text().replace(
+        '<link name="upper">', '<link name="upper"><visual><geometry><mesh filename="missing_box.obj"/></geometry>'
+        '</visual>', 1))
+    path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "own")
+    assert main(["reproduce", str(path), "--out", str(tmp_path / "out"), "--jobs", "1", "--duration", "0.05"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    run = next(i for i, line in enumerate(lines) if line.startswith("own "))
+    assert lines[run + 1].strip().startswith("no replay: ")
+    assert json.loads((tmp_path / "out" / "own" / "metrics.json").read_text())["replay"]["file"] is None
+
+
+def test_a_dry_run_with_a_lockstep_comparison_is_refused(tmp_path, capsys):
+    _refused(capsys, ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim", "--dry-run", "--lockstep",
+                      "--out", tmp_path / "out"], "--lockstep compares the tracking", "a --dry-run moves nothing")
+    assert not (tmp_path / "out").exists()
+
+
 def test_an_effort_limit_of_zero_without_an_actuator_is_refused_naming_the_joint(tmp_path, capsys):
     model = tmp_path / "zero.urdf"
     text = TWO_LINK.read_text()

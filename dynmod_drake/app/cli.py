@@ -168,6 +168,9 @@ def _run_line(result):
         line += "; " + "; ".join(flags)
     if m.get("warnings"):
         line += f"\n    warning{'s' if len(m['warnings']) > 1 else ''}: " + " | ".join(m["warnings"])
+    skipped = (m.get("replay") or {}).get("skipped")
+    if skipped:
+        line += f"\n    {skipped}"
     return line
 
 
@@ -609,6 +612,9 @@ def cmd_run(args):
     from ..harness.scenarios import validate
     if args.robot == "ur" and not args.host:
         raise UsageError("--robot ur needs --host ADDRESS (the robot's IP address)")
+    if args.dry_run and args.lockstep:
+        raise UsageError("--lockstep compares the tracking with a simulation of it; a --dry-run moves nothing "
+                         "(it checks the connection, the start check and the timing): give one of them")
     if args.robot == "sim" and args.host:
         raise UsageError("--host is the address of a real robot (--robot ur); the rehearsal (--robot sim) "
                          "runs on this machine")
