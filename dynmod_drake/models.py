@@ -15,6 +15,7 @@ is refused before any simulation, with the joint named.
 import logging
 import re
 import math
+import numbers
 import os
 import warnings
 from dataclasses import dataclass, field
@@ -82,7 +83,8 @@ def _is_sequence(value):
 
 def _number(where, value, field):
     """``value`` as a float (a ModelError of ``field`` naming ``where`` if it is not a number)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) and not (
+            isinstance(value, np.ndarray) and value.ndim == 0 and np.issubdtype(value.dtype, np.number)):
         raise ModelError(field, f"{where} must be a number, got {value!r}")
     return float(value)
 
@@ -223,12 +225,7 @@ def included_files(model):
     import xml.etree.ElementTree as ET
     model = RobotModel.of(model)
     pm, top = _package_map(model.packages), model_path(model)
-    for folder in top.parents:                     # the package.xml files above it, as Drake's parser finds them
-        if (folder / "package.xml").is_file():
-            try:
-                pm.AddPackageXml(str(folder / "package.xml"))
-            except RuntimeError:                   # a package of that name already
-                pass
+    _add_enclosing_package(pm, top)                # the packages load_plant resolves the model's URIs with
     found, todo = [], [top]
     while todo:
         path = todo.pop()
@@ -541,7 +538,7 @@ def load_plant(model_file, *, time_step=0.0, builder=None, held_joints=None):
 def load_model(model_file, *, time_step=0.0, builder=None, held_joints=None):
     """As :func:`load_plant`; returns (plant, what :func:`add_model` returned)."""
     model = RobotModel.of(model_file, held_joints)
-    if isinstance(time_step, bool) or not isinstance(time_step, (int, float)) or not 0 <= time_step < math.inf:
+    if isinstance(time_step, bool) or not isinstance(time_step, numbers.Real) or not 0 <= time_step < math.inf:
         raise ValueError(f"time_step must be a finite number of seconds >= 0 (0: continuous), got {time_step!r}")
     plant = MultibodyPlant(time_step)
     if builder is not None:

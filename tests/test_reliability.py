@@ -543,7 +543,12 @@ def test_an_extra_runs_own_model_is_checked_where_the_file_is_read(tmp_path, cap
     joints = tmp_path / "b.yaml"
     joints.write_text(OWN + "extra_runs:\n  other: {robot: {model: models/arm3.sdf}}\n")
     _refused(capsys, ["reproduce", joints, "--out", tmp_path / "out", *SHORT],
-             "extra_runs.other.robot.model: models/arm3.sdf drives 3 joints", "must drive as many joints")
+             "extra_runs.other.robot.model: the run's robot (models/arm3.sdf) drives 3 joints",
+             "must drive as many joints")
+    held = tmp_path / "c.yaml"                   # the same file, a joint held: named as what changed
+    held.write_text(OWN + "extra_runs:\n  other: {robot: {hold: {elbow: 0.1}}}\n")
+    _refused(capsys, ["reproduce", held, "--out", tmp_path / "out", *SHORT],
+             "extra_runs.other.robot.joints/hold: the run's robot", "drives 1 joints")
     assert not (tmp_path / "out").exists()
 
 
@@ -554,6 +559,9 @@ def test_a_task_space_controller_on_another_model_takes_its_known_kinematics(tmp
             "  task_frame: lower\n  vendor: {type: pi_velocity, bandwidth: 5.0}\n"
             "desired: {bias: [0.3, 0.0, 0.8], amplitude: [0.05, 0.0, 0.05], omega: 1.0, phase: [0.0, 0.0, 1.57]}\n")
     assert loads_scenario(text).kinematics == "known"
+    by_package = text.replace(f"  model: {TWO_LINK}\n", f"  model: package://mine/{TWO_LINK.name}\n"
+                                                           f"  packages: {{mine: {TWO_LINK.parent}}}\n")
+    assert loads_scenario(by_package).kinematics == "known"          # the same file, named through a package
     assert load_scenario(EXPERIMENTS_DIR / "observer_tracking.yaml").kinematics == "arm3"     # the paper arm's
     path = tmp_path / "own.yaml"
     path.write_text(text + "kinematics: arm3\n")
@@ -767,8 +775,9 @@ def test_the_python_api_of_the_robot_and_its_model_names_what_is_wrong():
         sized_controller(str(TWO_LINK), desired, period=0)
     with pytest.raises(ValueError, match="desired gives 3 joints, the model drives 2"):
         sized_controller(str(TWO_LINK), Sinusoid(bias=[0.0] * 3, amplitude=[0.1] * 3, omega=1.0))
-    with pytest.raises(ValueError, match="swing: lower must have one entry per joint of q0 \\(2\\), got 3"):
+    with pytest.raises(ValueError, match="swing: lower must have 1 or one entry per joint of q0 \\(2\\), got 3"):
         swing([0.1, 0.2], lower=[-1.0] * 3)
+    assert swing([0.1, 0.2], lower=-1.0, upper=1.0) == swing([0.1, 0.2], lower=[-1.0] * 2, upper=[1.0] * 2)
 
 
 def test_from_scenario_of_a_path_says_it_takes_a_scenario():
@@ -860,6 +869,24 @@ def test_convert_of_an_earlier_period_that_is_not_a_number_is_one_line(tmp_path,
     path.write_text(old.replace("  period: 0.02\n", "  period: abc\n  law_substeps: 4\n", 1))
     _refused(capsys, ["convert", path], "schedule.period (a period of the earlier layout's gains) must be a finite "
                                         "number > 0, got 'abc'")
+
+
+def test_a_pipe_closed_before_the_buffered_output_is_written_loses_nothing(tmp_path, monkeypatch):
+    """stdout a buffered pipe whose reader is gone (a shell's ``| head -1``
+    that has exited): the command goes on, and neither its lines nor what is
+    still buffered when it returns fail it (Python's flush at exit included)."""
+    read, write = os.pipe()
+    os.close(read)
+    stream = open(write, "w", buffering=1 << 16)
+    monkeypatch.setattr(sys, "stdout", stream)
+    out = tmp_path / "out"
+    assert main(["reproduce", "joint_direct", "--out", str(out), *SHORT]) == 0
+    assert sys.stdout is stream
+    stream.write("more than the buffer held\n" * 100)
+    stream.flush()                                # the pipe's descriptor now leads nowhere: no BrokenPipeError
+    monkeypatch.undo()
+    stream.close()
+    assert (out / "report.md").is_file() and len(json.loads((out / "metrics.json").read_text())) >= 6
 
 
 @pytest.mark.slow

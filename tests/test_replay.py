@@ -144,6 +144,9 @@ def test_the_live_view_logs_no_listening_line_of_its_own(caplog):
     finally:
         replay._meshcat = live
     assert not [r for r in caplog.records if "Meshcat listening" in r.getMessage()]
+    from pydrake.geometry import Meshcat, MeshcatParams
+    Meshcat(MeshcatParams(host="localhost", port=0))           # the oracle: an unfiltered one logs it
+    assert [r for r in caplog.records if "Meshcat listening" in r.getMessage()]
 
 
 def test_the_metrics_and_the_report_name_the_replay(results):

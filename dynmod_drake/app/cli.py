@@ -876,6 +876,7 @@ def main(argv=None):
     finally:
         release()
         _restore_signals(previous)
+        sys.stdout.flush()          # what is still buffered, while a closed pipe is still caught
         sys.stdout = stdout
 
 
@@ -889,13 +890,22 @@ class _ClosedPipeSafe:
         self._stream = stream
 
     def _closed(self):
+        """The stream's descriptor made /dev/null (its own flush at exit goes
+        there too); without one, what it is given is dropped here."""
         try:
-            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())   # the buffer's flush too
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            try:
+                os.dup2(devnull, self._stream.fileno())
+            finally:
+                os.close(devnull)
         except (OSError, ValueError, AttributeError):
-            pass
-        self._stream = open(os.devnull, "w")
+            self._dropping = True
+
+    _dropping = False
 
     def write(self, text):
+        if self._dropping:
+            return len(text)
         try:
             return self._stream.write(text)
         except BrokenPipeError:
@@ -903,10 +913,16 @@ class _ClosedPipeSafe:
             return len(text)
 
     def flush(self):
+        if self._dropping:
+            return
         try:
             self._stream.flush()
         except BrokenPipeError:
             self._closed()
+            try:
+                self._stream.flush()        # what was buffered, into /dev/null now
+            except (OSError, ValueError):
+                self._dropping = True
 
     def __getattr__(self, name):
         return getattr(self._stream, name)

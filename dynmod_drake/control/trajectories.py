@@ -184,12 +184,14 @@ def swing(q0, *, lower=None, upper=None, prismatic=None, amplitude=SWING_AMPLITU
     joint's upper limit, shrunk to fit between the limits if neither fits."""
     q0 = np.asarray(q0, float).ravel()
     n = q0.size
-    lower = np.full(n, -np.inf) if lower is None else np.asarray(lower, float).ravel()
-    upper = np.full(n, np.inf) if upper is None else np.asarray(upper, float).ravel()
-    for name, v in (("lower", lower), ("upper", upper)) + ((("prismatic", np.asarray(prismatic).ravel()),)
-                                                           if prismatic is not None else ()):
-        if v.size != n:
-            raise ValueError(f"swing: {name} must have one entry per joint of q0 ({n}), got {v.size}")
+
+    def per_joint(name, value, default):
+        v = np.full(n, default) if value is None else np.asarray(value).ravel()
+        if v.size not in (1, n):
+            raise ValueError(f"swing: {name} must have 1 or one entry per joint of q0 ({n}), got {v.size}")
+        return np.broadcast_to(v, (n,))
+    lower, upper = per_joint("lower", lower, -np.inf).astype(float), per_joint("upper", upper, np.inf).astype(float)
+    prismatic = per_joint("prismatic", prismatic, False)
     a = np.where(np.asarray(prismatic if prismatic is not None else np.zeros(n), bool), SWING_PRISMATIC, amplitude)
     room_up, room_down = (upper - q0) / 2, (q0 - lower) / 2
     a = np.where(room_up >= a, a, np.where(room_down >= a, -a, np.where(room_up >= room_down, room_up, -room_down)))

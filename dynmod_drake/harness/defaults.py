@@ -64,9 +64,10 @@ def apply_defaults(scn, data, source):
 
 def _is_paper_arm(scn):
     """Whether the scenario's robot is the paper's 3-DOF arm (models/arm3.sdf)."""
-    from ..models import ARM3_SDF, resolve_model_path
+    from ..models import ARM3_SDF, model_path
+    from .scenarios import robot_model
     try:
-        return resolve_model_path(scn.robot.model).resolve() == ARM3_SDF.resolve()
+        return model_path(robot_model(scn)).resolve() == ARM3_SDF.resolve()      # package:// too
     except Exception:           # not found: the loader says so
         return True
 

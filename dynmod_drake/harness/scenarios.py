@@ -1125,12 +1125,16 @@ def _validate(scn, source, resolved):
                 run_facts = facts
                 if robot_model(run) != robot_model(scn):      # a run of its own model
                     key = next((k for k in scn.extra_runs if name == f"{scn.name}_{k}"), None)
-                    where = f"extra_runs.{key}.robot.model" if key is not None else "retuned.robot.model"
+                    own = scn.extra_runs[key].robot if key is not None else None
+                    scope = f"extra_runs.{key}" if own is not None and any(
+                        getattr(own, f, None) for f in ("model", "joints", "hold", "packages")) else "retuned"
+                    changed = scn.retuned.robot if scope == "retuned" else own
+                    where = f"{scope}.robot." + ("model" if changed is not None and changed.model else "joints/hold")
                     run_facts = model_facts(robot_model(run), where)
                     if run_facts.n != n:
-                        raise InputError(f"{where}: {run.robot.model} drives {run_facts.n} joints, the "
-                                         f"scenario's robot {scn.robot.model} {n}: a run's own model must "
-                                         "drive as many joints")
+                        raise InputError(f"{where}: the run's robot ({run.robot.model}) drives {run_facts.n} "
+                                         f"joints, the scenario's ({scn.robot.model}) {n}: a run's own model "
+                                         "must drive as many joints")
                 _check_run_fields(run, n, run_facts)
             _check_run(run)
         except InputError as e:
