@@ -887,7 +887,7 @@ class _ClosedPipeSafe:
     metrics.json and report.md), instead of failing at its next line."""
 
     def __init__(self, stream):
-        self._stream = stream
+        self._stream, self._dropping = stream, False
 
     def _closed(self):
         """The stream's descriptor made /dev/null (its own flush at exit goes
@@ -900,8 +900,6 @@ class _ClosedPipeSafe:
                 os.close(devnull)
         except (OSError, ValueError, AttributeError):
             self._dropping = True
-
-    _dropping = False
 
     def write(self, text):
         if self._dropping:

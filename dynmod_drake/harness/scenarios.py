@@ -547,12 +547,10 @@ def convert_earlier_layout(text, *, source="<string>"):
         scope = target[: -len("schedule.adaptation_period")]       # "", "retuned." or "extra_runs.X."
         paths = [scope + "schedule.period"] + (["retuned.schedule.period"] if scope.startswith("extra_runs") else []) \
             + ["schedule.period"]
-        given, period = next(((path, _get_path(data, path)) for path in paths if _get_path(data, path) is not None),
-                             (None, ScheduleConfig().period))
+        given = [(path, value) for path in paths for value in [_get_path(data, path)] if value is not None]
+        where, period = given[0] if given else (None, ScheduleConfig().period)
         if count > 1:
-            if isinstance(period, bool) or not isinstance(period, (int, float)) or not 0 < period < float("inf"):
-                raise InputError(f"{source}: {given} (a period of the earlier layout's gains) must be a finite "
-                                 f"number > 0, got {shown(period)}")
+            checked_number(f"{source}: {where} (a period of the earlier layout's gains)", period, **POSITIVE)
             _set_path(data, target, float(period) / count, source)
     _drop_emptied_gains(data, moves)
     return yaml.dump(data, Dumper=_FlowListDumper, sort_keys=False, default_flow_style=False, width=100,
@@ -1124,12 +1122,7 @@ def _validate(scn, source, resolved):
             if run is not scn:
                 run_facts = facts
                 if robot_model(run) != robot_model(scn):      # a run of its own model
-                    key = next((k for k in scn.extra_runs if name == f"{scn.name}_{k}"), None)
-                    own = scn.extra_runs[key].robot if key is not None else None
-                    scope = f"extra_runs.{key}" if own is not None and any(
-                        getattr(own, f, None) for f in ("model", "joints", "hold", "packages")) else "retuned"
-                    changed = scn.retuned.robot if scope == "retuned" else own
-                    where = f"{scope}.robot." + ("model" if changed is not None and changed.model else "joints/hold")
+                    where = _own_model_field(scn, name)
                     run_facts = model_facts(robot_model(run), where)
                     if run_facts.n != n:
                         raise InputError(f"{where}: the run's robot ({run.robot.model}) drives {run_facts.n} "
@@ -1139,6 +1132,18 @@ def _validate(scn, source, resolved):
             _check_run(run)
         except InputError as e:
             raise InputError(str(e) if resolved else f"{e} (in the run {name})") from None
+
+
+def _own_model_field(scn, run_name):
+    """The field that gives the run ``run_name`` a model of its own: an extra
+    run's ``robot`` changes, else the main run's (``retuned``)."""
+    key = next((k for k in scn.extra_runs if run_name == f"{scn.name}_{k}"), None)
+    own = scn.extra_runs[key].robot if key is not None else None
+    if own is not None and any(getattr(own, f, None) for f in ("model", "joints", "hold", "packages")):
+        scope, changed = f"extra_runs.{key}", own
+    else:
+        scope, changed = "retuned", scn.retuned.robot
+    return f"{scope}.robot." + ("model" if changed is not None and changed.model else "joints/hold")
 
 
 def _check_faults(scn, facts):

@@ -19,7 +19,7 @@ from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
-from ..validation import positive_scalar
+from ..validation import NON_NEGATIVE, checked_numbers, positive_scalar
 from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 from .vendor_sizing import size_vendor, vendor_stability
 
@@ -95,11 +95,7 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
     for name in ("K_P", "K_I", "K_D"):
         value = args.get(name)
         if value is not None and len(np.atleast_1d(value)):
-            values = list(np.atleast_1d(value))
-            if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) for v in values) \
-                    or len(values) not in (1, n) or not all(math.isfinite(v) and v >= 0 for v in values):
-                raise ValueError(f"vendor {name} must be 1 or {n} finite numbers >= 0 (one per driven joint), "
-                                 f"got {value!r}")
+            checked_numbers(f"vendor {name}", list(np.atleast_1d(value)), lengths=(1, n), **NON_NEGATIVE)
     if args.get("bandwidth"):
         given = [k for k in ("K_P", "K_I", "K_D") if args.get(k) is not None and len(np.atleast_1d(args[k]))]
         if given:
