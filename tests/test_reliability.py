@@ -464,6 +464,8 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
     (JOINT_DIRECT + "faults: {missed_tick_probability: 1.0}\n", "faults.missed_tick_probability"),
     (JOINT_DIRECT + "faults: {drop_probability: 0.1, drop_burst: 0}\n", "faults.drop_burst must be an integer >= 1"),
     (JOINT_DIRECT + "faults: {command_delay_max: 0.05}\n", "faults.command_delay_max (0.05 s) must be below"),
+    (JOINT_DIRECT.replace("    period: 0.0005", "    period: 0.0005\n    command_delay_steps: 40000"),
+     "robot.vendor.command_delay_steps (40000 vendor ticks = 20 s) must be below the run's duration (20 s)"),
     (JOINT_DIRECT + "faults: {payload_mass: 1.0, payload_body: nobody}\n", "faults.payload_body"),
     (JOINT_DIRECT + "faults: {controller_model: missing.sdf}\n", "faults.controller_model: cannot load"),
     (JOINT_DIRECT + "faults: {controller_mass_scale: 0.0}\n", "faults.controller_mass_scale must be"),
@@ -504,6 +506,16 @@ def test_what_would_fail_every_run_is_refused_when_read(text, message):
         loads_scenario(text, source="f.yaml")
     assert str(e.value).startswith("f.yaml: ") and message in str(e.value)
     assert "\n" not in str(e.value)
+
+
+def test_a_command_delay_as_long_as_the_shortened_run_is_refused_before_any_run(tmp_path, capsys):
+    """A vendor command delay of 0.5 s runs in a 1 s run and is refused, naming --duration, in a 0.3 s one."""
+    path = _file(tmp_path, JOINT_DIRECT.replace("    period: 0.0005", "    period: 0.0005\n    command_delay_steps: 1000"))
+    loads_scenario(path.read_text(), source="f.yaml")
+    _refused(capsys, ["reproduce", path, "--out", tmp_path / "out", "--jobs", "1", "--duration", "0.3"],
+             "bad.yaml: robot.vendor.command_delay_steps (1000 vendor ticks = 0.5 s) must be below the run's "
+             "--duration (0.3 s)", "(in the run bad)")
+    assert not (tmp_path / "out" / "bad").exists()
 
 
 def test_gamma_d_is_one_gain_per_base_parameter():

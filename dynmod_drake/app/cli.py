@@ -40,8 +40,8 @@ import numpy as np
 from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import (config_hash, default_runs, experiment_files, load_scenario, names_in,
-                                 override, scenario_runs)
+from ..harness.scenarios import (check_command_delay, config_hash, default_runs, experiment_files, load_scenario,
+                                 names_in, override, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
                       replace_run_folder, run_hash, run_state, writable_file)
@@ -178,6 +178,10 @@ def _run_task(path, run, run_name, out, duration, live=False):
     """The task of one run (``run``: the run's scenario; ``duration``: --duration)."""
     if duration is not None:
         run = override(run, {"duration": duration}, where="")
+        try:
+            check_command_delay(run, "--duration")
+        except InputError as e:
+            raise InputError(f"{Path(path).name}: {e} (in the run {run_name})") from None
     return Task(run_name, _run_one, (str(path), run_name, str(out), duration, config_hash(run), live),
                 cost=scenario_cost(run), line=_run_line)
 

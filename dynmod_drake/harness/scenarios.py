@@ -1210,6 +1210,18 @@ def _vendor_check(model, vendor, motor_gain, configurations):
     return sized_vendor(_model_plant(model), dict(vendor), np.asarray(motor_gain), np.array(configurations))
 
 
+def check_command_delay(run, duration_field="duration"):
+    """Refuse (InputError) a vendor command delay as long as the run or longer:
+    no command would reach the joints (and the delay line, one sample per
+    vendor tick, would cost its length at every tick)."""
+    vendor = run.robot.vendor
+    delay = vendor.command_delay_steps * vendor.period
+    if delay >= run.duration:
+        raise InputError(f"robot.vendor.command_delay_steps ({vendor.command_delay_steps} vendor ticks = {delay:g} s) "
+                         f"must be below the run's {duration_field} ({run.duration:g} s): no command would reach "
+                         "the joints")
+
+
 def _check_run(run):
     """What one run (a variant with its overrides) needs of its fields together."""
     g, sc, robot, vendor, f = run.gains, run.schedule, run.robot, run.robot.vendor, run.faults
@@ -1230,6 +1242,7 @@ def _check_run(run):
             raise InputError("robot.ideal_inner_loop is a rigid-joint analysis (no flexible joints)")
         if f.payload_mass:
             raise InputError("faults.payload_mass needs a plant (not robot.ideal_inner_loop)")
+    check_command_delay(run)
     if f.drop_probability or f.command_delay_max:
         shortest = sc.period * (1.0 - sc.jitter)
         if f.command_delay_max >= shortest:
