@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from dynmod_drake.app.cli import _resolve, main
+from dynmod_drake.app.report import _counterpart
 from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, Gains, config_hash, default_runs, load_scenario,
                                             loads_scenario, variants)
 from dynmod_drake.validation import InputError
@@ -579,6 +580,34 @@ def test_a_task_space_controller_on_another_model_takes_its_known_kinematics(tmp
     path.write_text(text + "kinematics: arm3\n")
     _refused(capsys, ["reproduce", path, "--out", tmp_path / "out", *SHORT],
              "kinematics: 'arm3' is the paper's 3-DOF arm", "drives 2 joints", "give kinematics: known")
+
+
+def test_an_extra_run_that_switches_to_a_task_space_controller_takes_its_models_kinematics(tmp_path, capsys):
+    """The default is each run's: a joint-space file on another model whose extra runs are task space;
+    their errors (m) get figures of their own and are compared with each other only."""
+    task = ("    controller: observer_tracking\n    robot: {task_frame: lower}\n"
+            "    desired: {bias: [0.3, 0.0, 0.8], amplitude: [0.05, 0.0, 0.05], omega: 1.0, phase: [0.0, 0.0, 1.57]}\n")
+    text = OWN + "extra_runs:\n  task:\n" + task + "  task_kinematic:\n" + task + "    kinematic_baseline: true\n"
+    runs = variants(loads_scenario(text))
+    assert runs["own_task"].kinematics == runs["own_task_kinematic"].kinematics == "known"
+    assert runs["own"].kinematics == "arm3"               # a joint-space run: not read
+    with pytest.raises(InputError, match="kinematics: 'arm3' is the paper's 3-DOF arm.*in the run own_task"):
+        loads_scenario(text.replace("robot: {task_frame: lower}", "robot: {task_frame: lower}\n    kinematics: arm3", 1))
+    path = tmp_path / "own.yaml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["reproduce", str(path), "own", "own_kinematic", "own_task", "own_task_kinematic", "--out", str(out),
+                 *SHORT]) == 0
+    for run in ("own_task", "own_task_kinematic"):
+        assert json.loads((out / run / "metrics.json").read_text())["units"] == "m"
+    assert (out / "own" / "comparison.png").is_file() and (out / "own" / "comparison_task.png").is_file()
+    report = (out / "report.md").read_text()
+    assert "own/comparison_task.png" in report and "| own_task | ok; errors in m |" in report
+    # a kinematic baseline is compared with the proposed run of its own kind of error only
+    assert _counterpart("own", "own_task_kinematic", runs) == "own_task"
+    assert _counterpart("own", "own_kinematic", runs) == "own"
+    alone = variants(loads_scenario(OWN + "extra_runs:\n  task_kinematic:\n" + task + "    kinematic_baseline: true\n"))
+    assert _counterpart("own", "own_task_kinematic", alone) is None
 
 
 def test_dynmod_run_of_a_run_without_a_robot_is_refused(tmp_path, capsys):

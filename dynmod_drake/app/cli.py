@@ -408,25 +408,30 @@ def cmd_reproduce(args):
     metrics = {}
     by_name = {r.name: r for r in results}
     for path, scn in experiments:
-        runs = [by_name[n] for n in scenario_runs(path) if n in by_name]
-        if len(runs) > 1:
+        all_runs = [by_name[n] for n in scenario_runs(path) if n in by_name]
+        # one set of figures per kind of error (a joint-space file's task-space extra run: its own)
+        kind = ERROR_KIND[scn.controller]
+        kinds = sorted({r.metrics["error_kind"] for r in all_runs}, key=lambda k: k != kind)
+        for error_kind in kinds:
+            runs = [r for r in all_runs if r.metrics["error_kind"] == error_kind]
+            if len(runs) < 2:
+                continue
+            tag = "" if error_kind == kind else f"_{error_kind}"
             (out / scn.name).mkdir(parents=True, exist_ok=True)   # absent when only variants ran
-            metrics.setdefault("_comparisons", {})[scn.name] = plot_comparison(
-                runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
-                outfile=out / scn.name / "comparison.png")
+            metrics.setdefault("_comparisons", {}).setdefault(scn.name, []).append(plot_comparison(
+                runs, title=scn.name, error_kind=error_kind, outfile=out / scn.name / f"comparison{tag}.png"))
             # one figure per duration (a 450 s run would squeeze the 20 s ones)
             main_duration = args.duration if args.duration is not None else scn.duration
-            panels = []
+            panels = metrics.setdefault("_error_panels", {}).setdefault(scn.name, [])
             for d in sorted({r.metrics["duration"] for r in runs}, key=lambda d: (d != main_duration, d)):
                 suffix = "" if d == main_duration else f"_{d:g}s"
                 panels.append(plot_error_panels(
-                    [r for r in runs if r.metrics["duration"] == d], title=scn.name,
-                    error_kind=ERROR_KIND[scn.controller],
-                    outfile=out / scn.name / f"errors_same_scale{suffix}.png"))
-            metrics.setdefault("_error_panels", {})[scn.name] = [p for p in panels if p]
-            if scn.desired.period() is not None:
+                    [r for r in runs if r.metrics["duration"] == d], title=scn.name, error_kind=error_kind,
+                    outfile=out / scn.name / f"errors_same_scale{tag}{suffix}.png"))
+            panels[:] = [p for p in panels if p]
+            if error_kind == kind and scn.desired.period() is not None:
                 metrics.setdefault("_rms_per_period", {})[scn.name] = plot_rms_per_period(
-                    runs, title=scn.name, error_kind=ERROR_KIND[scn.controller],
+                    runs, title=scn.name, error_kind=error_kind,
                     period=scn.desired.period(), outfile=out / scn.name / "rms_per_period.png")
     metrics = rebuild_metrics(out, metrics)
     metrics_file = out / "metrics.json"

@@ -2,6 +2,7 @@
 six runs side by side."""
 from pathlib import Path
 
+from ..control.controller import JOINT_CONTROLLERS
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
 from ..harness.scenarios import experiment_files, load_scenario, names_in, variants
@@ -20,17 +21,22 @@ def _counterpart(name, run, all_runs):
     run named without ``_kinematic`` (``NAME_X_kinematic`` -> ``NAME_X``,
     ``NAME_kinematic_X`` -> ``NAME_X``) if the experiment has one, else the
     main run ``NAME`` if it runs as long and at the same outer period, else
-    None (nothing to compare with)."""
+    None (nothing to compare with); only a run whose error is of the same kind."""
     candidates = []
     if run.endswith("_kinematic"):
         candidates.append(run[:-len("_kinematic")])
     if run.startswith(name + "_kinematic_"):
         candidates.append(name + "_" + run[len(name + "_kinematic_"):])
+    kin = all_runs[run]
+
+    def alike(c):       # a proposed run whose error is of the same kind (joint or task space)
+        return (c in all_runs and not all_runs[c].kinematic_baseline
+                and (all_runs[c].controller in JOINT_CONTROLLERS) == (kin.controller in JOINT_CONTROLLERS))
     for c in candidates:
-        if c in all_runs and not all_runs[c].kinematic_baseline:
+        if alike(c):
             return c
-    main, kin = all_runs[name], all_runs[run]
-    if main.duration == kin.duration and main.schedule.period == kin.schedule.period:
+    main = all_runs[name]
+    if alike(name) and main.duration == kin.duration and main.schedule.period == kin.schedule.period:
         return name
     return None
 
@@ -106,9 +112,10 @@ def write_report(out, metrics, extra_scenarios=()):
         lines += [f"## {name} ({scn.figures})", "", scn.description, ""]
         if scn.retuned.reason:
             lines += [f"Main-run gains: {scn.retuned.reason}", ""]
-        comparison = metrics.get("_comparisons", {}).get(name)
-        if comparison and (out / name / comparison).is_file():
-            lines += [f"![{name}: all runs]({name}/{comparison})", ""]
+        comparisons = metrics.get("_comparisons", {}).get(name) or []
+        for comparison in [comparisons] if isinstance(comparisons, str) else comparisons:
+            if (out / name / comparison).is_file():
+                lines += [f"![{name}: all runs]({name}/{comparison})", ""]
         panels = metrics.get("_error_panels", {}).get(name) or []
         for panel in [panels] if isinstance(panels, str) else panels:
             if (out / name / panel).is_file():
@@ -123,7 +130,8 @@ def write_report(out, metrics, extra_scenarios=()):
         for run in runs:
             m = metrics[run]
             status = f"diverged at {m['diverged_at']:.3f} s" if m["diverged"] else "ok"
-            status = "; ".join([status] + physics_flags(m))
+            status = "; ".join([status] + physics_flags(m) + ([f"errors in {m['units']}"] if m["units"] != units
+                                                               else []))
             lines.append(f"| {run} | {status} | " + " | ".join(fmt_number(m.get(k)) for k, _ in _COLUMNS) + " |")
         lines.append("")
         ratios = _kinematic_ratios(name, all_runs, runs, metrics)

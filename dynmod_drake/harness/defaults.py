@@ -1,13 +1,14 @@
 """What a scenario leaves out, filled in from its model (one place, called by
 the scenario loader): the vendor's gains sized for ``robot.vendor.bandwidth``
 (the gains left empty, the motor gain 1), q0 at the model's zero
-configuration when the file gives none, ``kinematics: known`` for a
-task-space controller on another model than the paper's arm, the default swing of every driven
+configuration when the file gives none, ``kinematics: known`` for each
+task-space run on another model than the paper's arm, the default swing of every driven
 joint when there is no ``desired`` either (joint space), and the outer loop's
 gains and law sized from the model and the period when the file gives none of
 ``gains``, ``law`` and ``retuned`` (:mod:`dynmod_drake.control.sizing`; the
 sized values are the main run's ``retuned`` with the reason, so that
 ``NAME_paper_gains`` keeps the paper's gains)."""
+import copy
 import functools
 import warnings
 
@@ -46,8 +47,8 @@ def apply_defaults(scn, data, source):
                              "robot.motor_gain, or robot.vendor.bandwidth (the vendor sized from the model, "
                              "motor gain 1)")
     joint_space = scn.controller in JOINT_CONTROLLERS
-    if not joint_space and "kinematics" not in data and not _is_paper_arm(scn):
-        scn.kinematics = "known"          # the paper arm's a_k = [l2, l3, lE] means nothing for another model
+    if "kinematics" not in data:
+        _default_kinematics(scn)
     # a file that configures no controller gets all of it: the swing and the sized gains
     unconfigured = not {"gains", "law", "retuned"} & set(data)
     if joint_space and unconfigured and "desired" not in data:
@@ -60,6 +61,33 @@ def apply_defaults(scn, data, source):
     if joint_space and unconfigured and scn.desired.size == len(scn.q0):
         fields, report = sized_gains(scn, source)
         scn.retuned = yaml_load_typed(schema=Retune, data=yaml.safe_dump(dict(fields, reason=sizing_reason(report))))
+
+
+def _default_kinematics(scn):
+    """``kinematics`` of each run that leaves it out, a task-space run's:
+    ``known`` on another model than the paper's arm (the arm's a_k = [l2,
+    l3, lE] means nothing there), ``arm3`` on the arm; the main run and each
+    extra run by the controller and model they run, not only the file's."""
+    from .scenarios import Retune, changes_of, override
+
+    def wanted(run):
+        return "arm3" if _is_paper_arm(run) else "known"
+    if scn.controller not in JOINT_CONTROLLERS:
+        scn.kinematics = wanted(scn)
+    paper = copy.copy(scn)
+    paper.retuned, paper.extra_runs = Retune(), {}
+    try:
+        main = override(paper, changes_of(scn.retuned), where="retuned")
+        if scn.retuned.kinematics is None and main.controller not in JOINT_CONTROLLERS \
+                and wanted(main) != main.kinematics:
+            scn.retuned.kinematics = main.kinematics = wanted(main)
+        for extra in scn.extra_runs.values():
+            if extra.kinematics is None:
+                run = override(main, changes_of(extra))
+                if run.controller not in JOINT_CONTROLLERS and wanted(run) != run.kinematics:
+                    extra.kinematics = wanted(run)
+    except (InputError, ValueError):            # a field the checks name
+        pass
 
 
 def _is_paper_arm(scn):
