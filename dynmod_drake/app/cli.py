@@ -417,16 +417,17 @@ def cmd_reproduce(args):
             if len(runs) < 2:
                 continue
             tag = "" if error_kind == kind else f"_{error_kind}"
+            title = scn.name if error_kind == kind else f"{scn.name}, its {error_kind}-space runs"
             (out / scn.name).mkdir(parents=True, exist_ok=True)   # absent when only variants ran
             metrics.setdefault("_comparisons", {}).setdefault(scn.name, []).append(plot_comparison(
-                runs, title=scn.name, error_kind=error_kind, outfile=out / scn.name / f"comparison{tag}.png"))
+                runs, title=title, error_kind=error_kind, outfile=out / scn.name / f"comparison{tag}.png"))
             # one figure per duration (a 450 s run would squeeze the 20 s ones)
             main_duration = args.duration if args.duration is not None else scn.duration
             panels = metrics.setdefault("_error_panels", {}).setdefault(scn.name, [])
             for d in sorted({r.metrics["duration"] for r in runs}, key=lambda d: (d != main_duration, d)):
                 suffix = "" if d == main_duration else f"_{d:g}s"
                 panels.append(plot_error_panels(
-                    [r for r in runs if r.metrics["duration"] == d], title=scn.name, error_kind=error_kind,
+                    [r for r in runs if r.metrics["duration"] == d], title=title, error_kind=error_kind,
                     outfile=out / scn.name / f"errors_same_scale{tag}{suffix}.png"))
             panels[:] = [p for p in panels if p]
             if error_kind == kind and scn.desired.period() is not None:
