@@ -55,7 +55,9 @@ def test_connecting_to_loopback_with_nothing_listening_fails_fast(dry_run, loopb
     assert "\n" not in message and "127.0.0.1" in message
 
 
-def test_cli_run_ur_on_loopback_fails_with_one_line(capsys, loopback_ur_ports):
+def test_cli_run_ur_on_loopback_fails_with_one_line(capfd, loopback_ur_ports):
+    """One line on the process's stderr: ur_rtde's own C++ line (``connect:
+    Connection refused``) goes into dynmod's."""
     from dynmod_drake.app.cli import main
     from dynmod_drake.harness.scenarios import load_scenario
     scenario = "experiments/examples/ur10_joint_direct.yaml"     # a model with joint limits (a real UR's)
@@ -63,5 +65,6 @@ def test_cli_run_ur_on_loopback_fails_with_one_line(capsys, loopback_ur_ports):
     start = time.monotonic()
     assert main(["run", scenario, "--robot", "ur", "--host", "127.0.0.1", "--duration", "1"]) == 1
     assert time.monotonic() - start < 2.0        # it connects before building the controller
-    err = capsys.readouterr().err.strip().splitlines()
-    assert any(line.startswith("dynmod: cannot connect to the UR at 127.0.0.1") for line in err)
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dynmod: cannot connect to the UR at 127.0.0.1"), err
+    assert "Connection refused" in err[0]

@@ -8,6 +8,10 @@ The calls the loop makes, with ur_rtde 1.6's signatures, are listed in
 ``CONTROL_CALLS`` / ``RECEIVE_CALLS`` (a test checks them against the
 installed wheel). With ``dry_run`` only the receive interface connects:
 nothing is uploaded and no command can be sent."""
+import contextlib
+import os
+import sys
+import tempfile
 
 # name -> the argument names the loop passes (positionally), in order
 CONTROL_CALLS = {
@@ -50,7 +54,6 @@ def no_delay(port=30004):
     the command acts a controller cycle later (measured against ``dynmod
     ursim``: a lag of two cycles instead of one for 35-100 % of the
     commands). Linux only (elsewhere: 0)."""
-    import os
     import socket
     count = 0
     try:
@@ -80,10 +83,12 @@ def connect(host, *, period, dry_run=False):
     RTDE sockets with TCP_NODELAY (:func:`no_delay`)."""
     rtde_control, rtde_receive = _import()
     frequency = 1.0 / period
+    said = []
     try:
-        receive = rtde_receive.RTDEReceiveInterface(host, frequency)
+        with _driver_lines(said):
+            receive = rtde_receive.RTDEReceiveInterface(host, frequency)
     except Exception as e:                         # noqa: BLE001  ur_rtde raises RuntimeError (and others)
-        raise _cannot_connect(host, e) from None
+        raise _cannot_connect(host, e, said) from None
     if not receive.isConnected():
         # the controller refused the output setup (a CB3 at 500 Hz): ur_rtde's receive interface
         # returns unconnected, and its control interface would retry the same setup for ever
@@ -91,17 +96,43 @@ def connect(host, *, period, dry_run=False):
         raise ConnectionFailed(
             f"the UR at {host} refused RTDE data at {frequency:g} Hz (the robot period {period:g} s): "
             "a CB3 controller runs at 125 Hz (give --period 0.008), an e-Series at up to 500 Hz")
+    said = []
     try:
-        control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
+        with _driver_lines(said):
+            control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
     except Exception as e:                         # noqa: BLE001
         receive.disconnect()
-        raise _cannot_connect(host, e) from None
+        raise _cannot_connect(host, e, said) from None
     no_delay()
     return control, receive
 
 
-def _cannot_connect(host, error):
+@contextlib.contextmanager
+def _driver_lines(said):
+    """While an interface connects, the lines ur_rtde's C++ code writes to
+    the process's stderr (``connect: Connection refused`` before its
+    exception) go to a file: the connect lines (``connect: ...``) into
+    ``said``, for the one-line error; every other line back to stderr."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as file:
+        os.dup2(file.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            file.seek(0)
+            lines = file.read().decode(errors="replace").splitlines()
+            said += [line.strip() for line in lines if line.startswith("connect:")]
+            others = [line for line in lines if not line.startswith("connect:")]
+            if others:
+                print("\n".join(others), file=sys.stderr, flush=True)
+
+
+def _cannot_connect(host, error, said=()):
     first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    first = "; ".join([first, *dict.fromkeys(said)])
     return ConnectionFailed(f"cannot connect to the UR at {host} ({first}): check the address, the network "
                             "(ping it), that the robot is on, in Remote Control and not protective-stopped")
 
@@ -144,8 +175,6 @@ def outlive_the_driver():
     command's exit code is the child's. Only for a command's own process
     (``dynmod run``), never in a library caller's; where there is no fork
     (not POSIX) it returns and nothing changes."""
-    import os
-    import sys
     if not hasattr(os, "fork"):
         return
     sys.stdout.flush()
