@@ -51,6 +51,33 @@ def test_on_a_local_cluster_the_same():
         _check(e.run(_tasks(), lines=False))
 
 
+def _sleep(seconds):
+    import time
+    time.sleep(seconds)
+    return seconds
+
+
+@pytest.mark.slow
+def test_a_stop_asked_for_while_dask_workers_run_ends_the_command_before_their_task_ends():
+    """A Ctrl-C whose exception was dropped (recorded by dynmod's handler) while
+    the main thread waits for the workers: acted on at once, not after the task."""
+    import threading
+    import time
+    from dynmod_drake.harness import stopping
+    with engine.start(1, in_process=False) as e:
+        e.run([Task("warm", _sleep, (0.0,))], lines=False)
+        timer = threading.Timer(0.5, stopping.request, (2,))
+        start = time.monotonic()
+        timer.start()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                e.run([Task("long", _sleep, (30.0,))], lines=False)
+        finally:
+            timer.cancel()
+            stopping.clear()
+        assert time.monotonic() - start < 5.0
+
+
 def test_keys_must_be_unique():
     with pytest.raises(ValueError, match="unique"):
         engine.Engine().run([Task("a", int), Task("a", int)])

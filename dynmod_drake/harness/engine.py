@@ -40,6 +40,8 @@ from .files import write_json
 LOOPBACK_ANY_PORT = "127.0.0.1:0"
 #: seconds to wait for a running scheduler (``--scheduler``) to answer
 SCHEDULER_TIMEOUT = 10.0
+#: seconds between two looks at the tasks on Dask workers (and at a stop asked for)
+POLL_SECONDS = 0.05
 
 
 def default_workers():
@@ -160,13 +162,21 @@ class Engine:
         futures = [self.client.submit(call, t.fn, t.args, pure=False, priority=t.cost) for t in order]
         task_of = {f.key: t for f, t in zip(futures, order)}
         try:
-            for fut in as_completed(futures):
-                try:
-                    d = Done(task_of[fut.key], *fut.result())
-                except Exception as e:          # the task, not its function, failed: worker lost, ...
-                    d = Done(task_of[fut.key], error=f"lost: {error_message(e)}")
-                fut.release()
-                finish(d)
+            pending = as_completed(futures)
+            while not pending.is_empty():
+                ready = pending.next_batch(block=False)
+                if not ready:
+                    # a Ctrl-C whose exception was dropped (stopping.py) stops the command now, not
+                    # when the next task ends
+                    stopping.raise_if_requested()
+                    time.sleep(POLL_SECONDS)
+                for fut in ready:
+                    try:
+                        d = Done(task_of[fut.key], *fut.result())
+                    except Exception as e:          # the task, not its function, failed: worker lost, ...
+                        d = Done(task_of[fut.key], error=f"lost: {error_message(e)}")
+                    fut.release()
+                    finish(d)
         finally:
             self.client.cancel(futures)
 
