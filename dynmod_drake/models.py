@@ -171,6 +171,16 @@ class ModelError(ValueError):
         self.field = field
 
 
+def drake_failure(error):
+    """What a Drake assertion says, without its source location: pydrake
+    raises one as SystemExit("Failure at FILE:LINE in FUNCTION(): condition
+    '...' failed."), which an ``except Exception`` does not catch; None for
+    another SystemExit."""
+    text = " ".join(str(error).split())
+    match = re.match(r"Failure at \S+ in (.*)", text)
+    return match.group(1) if match else None
+
+
 class ModelWarning(UserWarning):
     """What loading a model file changed that the file did not say: an
     actuator added to a driven joint, a root body welded to the world."""
@@ -316,6 +326,25 @@ def _urdf_facts(path):
     return efforts, mimics
 
 
+def _bad_urdf_limit(path):
+    """The first URDF joint whose <limit> Drake refuses (lower above upper, a
+    negative velocity), as text naming it; None if none is found."""
+    import xml.etree.ElementTree as ET
+    try:
+        joints = ET.parse(path).getroot().iter("joint") if path.suffix.lower() == ".urdf" else []
+        for joint in joints:
+            limit = joint.find("limit")
+            if limit is None:
+                continue
+            lower, upper = float(limit.get("lower", 0)), float(limit.get("upper", 0))
+            if lower > upper or float(limit.get("velocity", 0)) < 0:
+                shown = " ".join(f'{k}="{limit.get(k)}"' for k in ("lower", "upper", "velocity") if limit.get(k))
+                return f"joint '{joint.get('name')}' has <limit {shown}>"
+    except (ET.ParseError, ValueError, OSError):
+        pass
+    return None
+
+
 def _joints(plant):
     return [plant.get_joint(i) for i in plant.GetJointIndices()]
 
@@ -403,13 +432,28 @@ def add_model(plant, model, *, held_joints=None):
     collect.emit = noted.append
     drake_log.handlers, drake_log.propagate = [collect], False
     drake_log.setLevel(logging.WARNING)
+    # pydrake configures the root logger (logging.basicConfig) at its first message if the root has
+    # no handler: every INFO record of another library (Dask's) would then be printed
+    quiet_root = logging.NullHandler() if not logging.root.handlers else None
+    if quiet_root is not None:
+        logging.root.addHandler(quiet_root)
     try:
         parser.AddModels(str(path))
     except RuntimeError as e:
         raise ModelError("model", f"Drake cannot parse {model.file}: {' '.join(str(e).split())[:400]}") from None
+    except SystemExit as e:
+        failure = drake_failure(e)
+        if failure is None:
+            raise
+        hint = ""
+        if "limits" in failure:
+            hint = f" ({_bad_urdf_limit(path) or 'check the joints'}: a <limit> needs lower <= upper and velocity >= 0)"
+        raise ModelError("model", f"Drake cannot load {model.file}: {failure[:400]}{hint}") from None
     finally:
         drake_log.setLevel(saved[0])
         drake_log.propagate, drake_log.handlers = saved[1], saved[2]
+        if quiet_root is not None:
+            logging.root.removeHandler(quiet_root)
     for record in noted:
         text = re.sub(r"Failure at \S+ in ", "", " ".join(record.getMessage().split()).split("warning: ", 1)[-1])
         if "inertia" in text.lower():

@@ -113,8 +113,11 @@ def finite_matrix(name, value, n):
 
 def finite_vector(name, value, n):
     """n finite numbers."""
-    v = np.asarray(value, dtype=float).reshape(-1)
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
+    try:
+        v = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.shape != (n,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name} must be {n} finite numbers, got {value!r}")
     return v
 

@@ -3,6 +3,8 @@ written here and on arms of example-robot-data (a test dependency), against
 Drake's own parse of the same file (the oracle: the same bodies, joints and
 dynamics where nothing was changed, the held joints' poses, the welds)."""
 import re
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -220,6 +222,32 @@ def test_an_inertia_drake_replaces_is_a_model_warning(tmp_path, inertial, drake_
         warnings.simplefilter("always")
         load_plant(RobotModel(str(Path(__file__).parent / "data" / "two_link.urdf")))   # a valid file: none
     assert not [w for w in caught if "inertia physically invalid" in str(w.message)]
+
+
+@pytest.mark.parametrize("limit, drake_says", [
+    ('lower="3" upper="-3" effort="100" velocity="3"', "pos_lower_limits"),
+    ('lower="-3" upper="3" effort="100" velocity="-3"', "set_velocity_limits"),
+])
+def test_limits_drake_refuses_are_a_model_error_naming_the_joint(tmp_path, limit, drake_says):
+    """pydrake raises a Drake assertion as SystemExit (not an Exception): it is a ModelError."""
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    old = '<limit lower="-3" upper="3" effort="100" velocity="3"/><dynamics damping="0.3"/>'
+    assert text.count(old) == 1
+    (tmp_path / "arm.urdf").write_text(text.replace(old, f'<limit {limit}/><dynamics damping="0.3"/>'))
+    with pytest.raises(ModelError, match=rf"Drake cannot load .*arm.urdf: .*{drake_says}.*joint 'elbow' has <limit"):
+        load_plant(RobotModel(str(tmp_path / "arm.urdf")))
+
+
+def test_a_note_of_drakes_parser_configures_no_logging(tmp_path):
+    """pydrake's first log message calls logging.basicConfig when the root logger has no
+    handler, and then every INFO record of Dask's loggers was printed: loading leaves it alone."""
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    old = '<dynamics damping="0.3"/>'
+    (tmp_path / "arm.urdf").write_text(text.replace(old, old + '<safety_controller k_velocity="1"/>'))
+    code = ("import logging, sys; from dynmod_drake.models import RobotModel, load_plant; "
+            "load_plant(RobotModel(sys.argv[1])); print(len(logging.root.handlers))")
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path / "arm.urdf")], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "0" and done.stderr == "", (done.stdout, done.stderr)
 
 
 def test_a_joint_held_outside_its_limits_is_a_model_warning():

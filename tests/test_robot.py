@@ -56,3 +56,27 @@ def test_the_vendor_settings_of_the_python_api_are_checked_in_one_message(vendor
     another one, a LinAlgError or a math domain error)."""
     with pytest.raises(ValueError, match=message):
         ClosedArchitectureRobot(load_plant(ARM3_SDF), motor_gain=[60.0, 30.0, 10.0], vendor=vendor)
+
+
+def _flexible():
+    from dynmod_drake.robot.flexible import FlexibleJointRobot
+    return FlexibleJointRobot(load_plant(ARM3_SDF), motor_gain=[60.0, 30.0, 10.0], stiffness=[6e4, 3e4, 1e4],
+                              rotor_damping=[0.0] * 3, vendor=VENDOR)
+
+
+def _ideal():
+    from dynmod_drake.robot.closed import IdealInnerLoopRobot
+    return IdealInnerLoopRobot(load_plant(ARM3_SDF), period=0.0005, command_period=0.02)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: ClosedArchitectureRobot(load_plant(ARM3_SDF), motor_gain=[60.0, 30.0, 10.0], vendor=VENDOR),
+    _flexible, _ideal], ids=["closed", "flexible", "ideal"])
+@pytest.mark.parametrize("q0, v0, named", [
+    ([0.1, 0.2], None, "q0 must be 3 finite numbers"), ([0.1, np.nan, 0.2], None, "q0 must be 3 finite numbers"),
+    ("abc", None, "q0 must be 3 finite numbers"), ([0.1, 0.2, 0.3], [1.0, 2.0], "v0 must be 3 finite numbers")])
+def test_a_wrong_initial_state_is_a_value_error_naming_it(make, q0, v0, named):
+    """Drake's own check (SetPositions) would end the interpreter (SystemExit)."""
+    robot = make()
+    with pytest.raises(ValueError, match=named):
+        robot.set_initial_state(robot.CreateDefaultContext(), q0, v0)

@@ -19,7 +19,7 @@ from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
-from ..validation import NON_NEGATIVE, checked_numbers, positive_scalar
+from ..validation import NON_NEGATIVE, checked_numbers, finite_vector, positive_scalar
 from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 from .vendor_sizing import size_vendor, vendor_stability
 
@@ -283,8 +283,8 @@ class ClosedArchitectureRobot(Diagram):
         a voltage limit below |u0| is warned about (the robot cannot hold q0
         and starts to sag). Without it (default) the integral and the held
         voltage start at 0 and gravity is unbalanced at t = 0."""
-        q0 = np.asarray(q0, float)
-        v0 = np.zeros(self.n) if v0 is None else np.asarray(v0, float)
+        q0 = finite_vector("q0", q0, self.n)
+        v0 = np.zeros(self.n) if v0 is None else finite_vector("v0", v0, self.n)
         if holding and np.any(v0 != 0):
             raise ValueError("holding starts the robot at rest: v0 must be 0")
         plant_context = self.GetMutableSubsystemContext(self._plant, context)
@@ -395,8 +395,8 @@ class IdealInnerLoopRobot(Diagram):
     def set_initial_state(self, context, q0, v0=None, *, holding=False):
         """Start at rest at q0: the reference and every delayed command at q0.
         (``holding`` changes nothing: without dynamics there is no load to hold.)"""
-        q0 = np.asarray(q0, float)
-        if v0 is not None and np.any(np.asarray(v0, float) != 0):
+        q0 = finite_vector("q0", q0, self.n)
+        if v0 is not None and np.any(finite_vector("v0", v0, self.n) != 0):
             raise ValueError("the ideal inner loop starts at rest (its velocity is r')")
         self.GetMutableSubsystemContext(self._integrator, context).SetDiscreteState(q0)
         fill_delays(self, context, (self._delay, self._command_delay), q0)

@@ -42,7 +42,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, 
 
 from ..models import ARM3_SDF, load_plant
 from .closed import export_user_ports, make_vendor
-from ..validation import diagonal
+from ..validation import diagonal, finite_vector
 
 __all__ = [
     "FlexibleJointRobot",
@@ -202,10 +202,8 @@ class FlexibleJointRobot(Diagram):
         if holding:
             raise ValueError("robot.start_holding is not supported with flexible joints")
         n = self.n
-        q0 = np.asarray(q0, float).reshape(-1)
-        v0 = np.zeros(n) if v0 is None else np.asarray(v0, float).reshape(-1)
-        if q0.shape != (n,) or v0.shape != (n,):
-            raise ValueError(f"q0 and v0 must have {n} entries")
+        q0 = finite_vector("q0", q0, n)
+        v0 = np.zeros(n) if v0 is None else finite_vector("v0", v0, n)
         ctx = self._own(context)
         plant_context = self.GetMutableSubsystemContext(self._plant, ctx)
         self._plant.SetPositions(plant_context, q0)
