@@ -462,6 +462,12 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
     (JOINT_DIRECT.replace("task_frame: tool_tip", "task_frame: nowhere"), "robot.task_frame: models/arm3.sdf has "
                                                                          "no frame 'nowhere'"),
     (JOINT_DIRECT + "faults: {seed: -1}\n", "faults.seed must be an integer in [0, 2^53)"),
+    # a file that configures no controller: what the swing and the sizing read is checked first
+    ("controller: joint_direct\nq0: [.nan, 0, 0]\n", "q0 must be 3 finite numbers, got [nan, 0.0, 0.0]"),
+    ("desired: {bias: [0, 0, 0], amplitude: [1, 1, 1], omega: -1}\n", "desired.omega must be a finite number >= 0"),
+    ("desired: {bias: [0, 0, 0], amplitude: [1, 1], omega: 1}\n", "desired.amplitude must be 3 finite numbers"),
+    ("desired: {bias: [0, 0, 0], amplitude: [1e300, 1, 1], omega: 1}\n",
+     "the outer loop's gains sized from the model and desired are not finite"),
     (JOINT_DIRECT + "faults: {missed_tick_probability: 1.0}\n", "faults.missed_tick_probability"),
     (JOINT_DIRECT + "faults: {drop_probability: 0.1, drop_burst: 0}\n", "faults.drop_burst must be an integer >= 1"),
     (JOINT_DIRECT + "faults: {command_delay_max: 0.05}\n", "faults.command_delay_max (0.05 s) must be below"),

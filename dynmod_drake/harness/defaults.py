@@ -12,6 +12,7 @@ import copy
 import functools
 import warnings
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
@@ -20,7 +21,7 @@ from ..control.regressors import DynamicRegressor
 from ..control.sizing import size_gains, sizing_reason
 from ..control.trajectories import Sinusoid, swing
 from ..models import velocity_units
-from ..validation import InputError
+from ..validation import InputError, check_sinusoid, checked_numbers
 
 
 def apply_defaults(scn, data, source):
@@ -53,13 +54,25 @@ def apply_defaults(scn, data, source):
     unconfigured = not {"gains", "law", "retuned"} & set(data)
     if joint_space and unconfigured and "desired" not in data:
         plant = scenario_plant(scn, source)
-        if len(scn.q0) != plant.num_velocities():
-            raise InputError(f"{source}: q0 must have {plant.num_velocities()} entries (one per driven joint), "
-                             f"got {scn.q0}")
+        n = plant.num_velocities()
+        try:        # what the swing is made of is checked first (the checks after it would name the swing)
+            checked_numbers("q0", scn.q0, lengths=(n,))
+        except InputError as e:
+            raise InputError(f"{source}: {e} (one per driven joint)") from None
         scn.desired = swing(scn.q0, lower=plant.GetPositionLowerLimits(), upper=plant.GetPositionUpperLimits(),
                             prismatic=[unit == "m" for unit in velocity_units(plant)])
+    if joint_space and unconfigured:
+        try:        # what the sizing reads is checked first
+            checked_numbers("q0", scn.q0)
+            check_sinusoid("desired", scn.desired)
+        except InputError as e:
+            raise InputError(f"{source}: {e}") from None
     if joint_space and unconfigured and scn.desired.size == len(scn.q0):
         fields, report = sized_gains(scn, source)
+        if not all(np.all(np.isfinite(value)) for changes in fields.values() for value in changes.values()):
+            raise InputError(f"{source}: the outer loop's gains sized from the model and desired are not finite "
+                             f"(desired: amplitude {scn.desired.amplitude}, omega {scn.desired.omega:g}): give a "
+                             "desired trajectory the robot can follow, or the gains")
         scn.retuned = yaml_load_typed(schema=Retune, data=yaml.safe_dump(dict(fields, reason=sizing_reason(report))))
 
 
