@@ -670,6 +670,14 @@ def test_dynmod_run_options_are_checked(capsys, argv, message):
     assert message in err and err.count("\n") == 1
 
 
+def test_dynmod_run_shorter_than_one_robot_period_is_refused_and_one_period_runs(tmp_path, capsys):
+    _refused(capsys, ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim", "--duration", "0.001",
+                      "--out", tmp_path / "out"], "--duration 0.001 s is shorter than one robot period")
+    assert main(["run", str(EXPERIMENTS_DIR / "joint_direct.yaml"), "--robot", "sim", "--duration", "0.002",
+                 "--out", str(tmp_path / "out")]) == 0
+    assert "1 periods of 2 ms" in capsys.readouterr().out
+
+
 def test_dynmod_run_refuses_before_it_connects(tmp_path, capsys):
     jd = EXPERIMENTS_DIR / "joint_direct.yaml"
     _refused(capsys, ["run", jd, "--robot", "ur"], "--robot ur needs --host ADDRESS")

@@ -618,6 +618,7 @@ def cmd_run(args):
     from ..hardware.loop import StartRefused
     from ..hardware.session import compare_with_lockstep, prepare, run_session, write_metrics, write_outputs
     from ..hardware.ur import ConnectionFailed, outlive_the_driver
+    from ..harness.metrics import fmt_number
     from ..harness.recipes import ERROR_KIND
     from ..harness.scenarios import validate
     if args.robot == "ur" and not args.host:
@@ -673,7 +674,8 @@ def cmd_run(args):
           f"{hw['periods']} periods of {hw['robot_period'] * 1e3:g} ms, {hw['missed_periods']} missed, lateness "
           f"p50/p99/max {hw.get('lateness_p50_ms', 0):.3f}/{hw.get('lateness_p99_ms', 0):.3f}/"
           f"{hw.get('lateness_max_ms', 0):.3f} ms; {hw['clamped_total']} clamped commands; "
-          f"max error last 5 s {result.metrics['max_error_last_5s']} {result.metrics['units']} -> {final}")
+          f"max error last 5 s {fmt_number(result.metrics['max_error_last_5s'])} {result.metrics['units']} -> "
+          f"{final}")
     if args.lockstep:
         c = result.metrics["lockstep"]
         print(f"lockstep: error norms differ by at most {c['max_abs_difference']} {c['units']} (at t = {c['at']} s); "

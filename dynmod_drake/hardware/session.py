@@ -43,9 +43,12 @@ def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
     where = f"--period {period:g}" if period else "hardware.robot_period"
     dt, sc = scn.hardware.robot_period, scn.schedule
     periods = scn.duration / dt
+    length = f"--duration {duration:g}" if duration is not None else f"duration {scn.duration:g}"
+    rate = f"--period {period:g}" if period else f"hardware.robot_period {dt:g}"
+    if periods < 1:
+        raise InputError(f"{length} s is shorter than one robot period ({rate} s): the run would take no "
+                         "measurement")
     if not periods <= MAX_ROBOT_PERIODS:
-        length = f"--duration {duration:g}" if duration is not None else f"duration {scn.duration:g}"
-        rate = f"--period {period:g}" if period else f"hardware.robot_period {dt:g}"
         raise InputError(f"{length} s at {rate} s is {periods:.3g} robot periods; a run takes at most "
                          f"{MAX_ROBOT_PERIODS} (its timing log is kept in memory, 32 bytes a period)")
     if TickSchedule.from_config(sc).adaptation_ratio and sc.adaptation_period != dt:     # two rates
