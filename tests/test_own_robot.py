@@ -32,11 +32,16 @@ def test_the_readme_shows_the_example_file():
     assert len(_code_lines(block)) <= 20
 
 
-def test_the_example_tracks_on_a_ur10_of_example_robot_data():
-    out = subprocess.run([sys.executable, str(EXAMPLE), str(UR10), "10"], capture_output=True, text=True,
+def test_the_example_tracks_on_a_ur10_of_example_robot_data_and_prints_what_the_readme_says():
+    readme = (ROOT / "README.md").read_text()
+    said = re.search(r"`python experiments/examples/own_robot.py \$EXAMPLE_ROBOT_DATA/(\S+) (\d+)`\s+prints `([^`]+)`",
+                     readme)
+    assert said and said.group(1) == "robots/ur_description/urdf/ur10_robot.urdf"
+    out = subprocess.run([sys.executable, str(EXAMPLE), str(UR10), said.group(2)], capture_output=True, text=True,
                          timeout=300, cwd=ROOT)
     assert out.returncode == 0, out.stderr
-    error = float(re.search(r"max \|q_i - q_d,i\| = ([0-9.]+) deg at t = 10 s", out.stdout).group(1))
+    assert out.stdout.strip().splitlines()[-1] == said.group(3)
+    error = float(re.search(r"max \|q_i - q_d,i\| = ([0-9.]+) deg at t = ", out.stdout).group(1))
     assert error < 0.5        # deg; every joint swings by 2 x 0.25 rad = 28.6 deg
 
 
