@@ -835,6 +835,39 @@ def test_the_python_api_of_the_robot_and_its_model_names_what_is_wrong():
     assert swing([0.1, 0.2], lower=-1.0, upper=1.0) == swing([0.1, 0.2], lower=[-1.0] * 2, upper=[1.0] * 2)
 
 
+def test_the_python_api_names_a_wrong_argument_of_the_second_round():
+    """Each one was an AttributeError, a numpy or dict error, or a DivergedError from a constructor."""
+    from dynmod_drake import ClosedArchitectureRobot, Gains, OuterLoopController, load_plant
+    from dynmod_drake.control.trajectories import swing
+    from dynmod_drake.harness.runner import run
+    with pytest.raises(TypeError, match="plant must be a finalized MultibodyPlant .*got '.*two_link.urdf'"):
+        ClosedArchitectureRobot(str(TWO_LINK))
+    with pytest.raises(TypeError, match="vendor must be a dict with 'type' .*got 'pi_velocity'"):
+        ClosedArchitectureRobot(load_plant(str(TWO_LINK)), vendor="pi_velocity")
+    one = ClosedArchitectureRobot(load_plant(str(TWO_LINK)), vendor=dict(type="pi_velocity", K_P=[3.0], K_I=[1.5]))
+    every = ClosedArchitectureRobot(load_plant(str(TWO_LINK)), vendor=dict(type="pi_velocity", K_P=[3.0] * 2,
+                                                                          K_I=[1.5] * 2))
+    def moved(robot):            # one gain per vendor is every joint's: the same motion
+        from pydrake.systems.analysis import Simulator
+        robot.get_input_port(0).FixValue(context := robot.CreateDefaultContext(), [0.3, -0.2])
+        simulator = Simulator(robot, context)
+        simulator.AdvanceTo(0.05)
+        return robot.GetOutputPort("state_measured").Eval(context)
+    np.testing.assert_array_equal(moved(one), moved(every))
+    with pytest.raises(ValueError, match="swing: q0 must be finite numbers .*got 'abc'"):
+        swing("abc")
+    for name in ("amplitude", "omega"):
+        with pytest.raises(ValueError, match=f"swing: {name} must be a finite number >= 0, got nan"):
+            swing([0.0], **{name: float("nan")})
+    arm, desired = "models/arm3.sdf", swing([0.0] * 3)
+    OuterLoopController(controller="joint_direct", model=arm, desired=desired, gains=Gains(a_d0=np.zeros(19)))
+    OuterLoopController(controller="joint_direct", model=arm, desired=desired, gains=Gains(Gamma_d=[1e308]))
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"]
+    scn.schedule = None
+    with pytest.raises(InputError, match="^scenario: schedule must be a ScheduleConfig .*got None$"):
+        run(scn)
+
+
 def test_from_scenario_of_a_path_says_it_takes_a_scenario():
     from dynmod_drake.control.controller import OuterLoopController
     with pytest.raises(TypeError, match="from_scenario takes a Scenario .*load_scenario"):

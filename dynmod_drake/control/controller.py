@@ -366,7 +366,7 @@ class OuterLoop:
             regressor=regressor, period=self.schedule.period, Lambda=g.Lambda, Gamma_d=g.Gamma_d,
             Lambda_I=g.Lambda_I, w0=per_joint("gains.w0", g.w0, n),
             w_I0=per_joint("gains.w_I0", g.w_I0, n), w_I_floor=g.w_I_floor,
-            a_d0=np.asarray(g.a_d0, float) if g.a_d0 else None, schedule=self.schedule,
+            a_d0=np.asarray(g.a_d0, float) if len(g.a_d0) else None, schedule=self.schedule,
             alpha_bar=g.alpha_bar if ref is None else None, law=self._law, **options))
         self.inputs["state_measured"].append(dyn.GetInputPort("state"))
         if ref is not None:

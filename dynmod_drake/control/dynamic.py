@@ -631,9 +631,12 @@ class DynamicLoop(SampledBlock):
         for port, size in ((self._state, 2 * self.n),) + ports:
             port.FixValue(context, np.zeros(size))
         with kernel_cache.compiling():       # one process at a time compiles (kernel_cache)
-            self._tick(context, self.AllocateDiscreteVariables(), self.period)
-            if self._fine:
-                self._fine_tick(context, self.AllocateDiscreteVariables())
+            try:
+                self._tick(context, self.AllocateDiscreteVariables(), self.period)
+                if self._fine:
+                    self._fine_tick(context, self.AllocateDiscreteVariables())
+            except DivergedError:       # gains that overflow even at zero inputs: the run says so, at its time
+                pass
 
     def unpack(self, x):
         """Split a discrete state vector (or a log of them, columns = time)

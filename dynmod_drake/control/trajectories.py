@@ -1,5 +1,6 @@
 """Desired trajectories q_d(t) / x_d(t) with their first two derivatives."""
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import List
 
@@ -182,7 +183,16 @@ def swing(q0, *, lower=None, upper=None, prismatic=None, amplitude=SWING_AMPLITU
     a = +amplitude (``SWING_PRISMATIC`` for the joints flagged in
     ``prismatic``), or -amplitude where q0 + 2 amplitude would pass the
     joint's upper limit, shrunk to fit between the limits if neither fits."""
-    q0 = np.asarray(q0, float).ravel()
+    q0_given = q0
+    try:
+        q0 = np.asarray(q0, float).ravel()
+    except (TypeError, ValueError):
+        q0 = np.array([np.nan])
+    if not (q0.size and np.all(np.isfinite(q0))):
+        raise ValueError(f"swing: q0 must be finite numbers (one per joint), got {q0_given!r}")
+    for name, value in (("amplitude", amplitude), ("omega", omega)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value < math.inf:
+            raise ValueError(f"swing: {name} must be a finite number >= 0, got {value!r}")
     n = q0.size
 
     def per_joint(name, value, default):

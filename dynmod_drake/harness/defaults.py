@@ -69,7 +69,10 @@ def apply_defaults(scn, data, source):
             raise InputError(f"{source}: {e}") from None
     if joint_space and unconfigured and scn.desired.size == len(scn.q0):
         fields, report = sized_gains(scn, source)
-        if not all(np.all(np.isfinite(value)) for changes in fields.values() for value in changes.values()):
+        numbers = [v for changes in fields.values() for value in changes.values()
+                   for v in (value if isinstance(value, (list, tuple)) else [value])
+                   if isinstance(v, float)]
+        if not np.all(np.isfinite(numbers)):
             raise InputError(f"{source}: the outer loop's gains sized from the model and desired are not finite "
                              f"(desired: amplitude {scn.desired.amplitude}, omega {scn.desired.omega:g}): give a "
                              "desired trajectory the robot can follow, or the gains")

@@ -88,15 +88,16 @@ def run_configurations(scn, samples=40):
     return np.array(rows)
 
 
-def add_robot(builder, scn, outer_period, *, task_sensor=False):
+def add_robot(builder, scn, outer_period, *, task_sensor=False, checked=False):
     """Add the closed-architecture robot of a scenario to ``builder``; with
     ``task_sensor`` it carries the task-space sensor (x_measured) of the
     scenario's task frame (left out otherwise: every system in the diagram
     costs time at each integrator step). For the same reason the split
     joint sensors (position_measured, velocity_measured) are left out: the
     controller reads state_measured. The scenario is checked first
-    (``scenarios.validate``: what the loader checks)."""
-    validate(scn, resolved=True)
+    (``scenarios.validate``: what the loader checks), unless ``checked``."""
+    if not checked:
+        validate(scn, resolved=True)
     plant, info = load_model(RobotModel.from_config(scn.robot))
     n = plant.num_velocities()
     task_frame = (scn.robot.task_frame or None) if task_sensor else None
@@ -145,10 +146,11 @@ def build(scn, *, nested=False):
     are added to the diagram itself (:class:`OuterLoop`), or with ``nested``
     as one :class:`OuterLoopController` Diagram named "controller" (the same
     run, one Diagram level slower). The scenario is checked first, as
-    the loader checks a file (by :func:`add_robot`)."""
+    the loader checks a file."""
+    validate(scn, resolved=True)
     builder = DiagramBuilder()
     task = scn.controller in TASK_CONTROLLERS
-    robot = add_robot(builder, scn, scn.schedule.period, task_sensor=task)
+    robot = add_robot(builder, scn, scn.schedule.period, task_sensor=task, checked=True)
     faults = scn.faults if scn.faults.any() else None
     # the SignalLog checks the scenario's divergence limit at its samples (no ErrorMonitor in the diagram)
     arguments = fault_controller_arguments(scn) if faults else controller_arguments(scn, error_limit=None)

@@ -1056,7 +1056,25 @@ def _check_controller(where, run, n, *, partial=False):
         check_diagnostics(f"{where}diagnostics", run.diagnostics, partial=partial)
 
 
+@functools.lru_cache(maxsize=None)
+def _sections(cls):
+    """(field name, dataclass type) of the fields of ``cls`` that are sections."""
+    hints = typing.get_type_hints(cls)
+    return tuple((f.name, hints[f.name]) for f in dataclasses.fields(cls) if dataclasses.is_dataclass(hints[f.name]))
+
+
+def _check_sections(obj, where=""):
+    """Each section of ``obj`` (a dataclass) of its type (from Python, ``scn.schedule = None`` is refused
+    naming schedule, not an AttributeError in a check)."""
+    for name, kind in _sections(type(obj)):
+        value = getattr(obj, name)
+        if not isinstance(value, kind):
+            raise InputError(f"{where}{name} must be a {kind.__name__} (a section of fields), got {shown(value)}")
+        _check_sections(value, f"{where}{name}.")
+
+
 def _validate(scn, source, resolved):
+    _check_sections(scn)
     if scn.name:
         checked_name("name", scn.name, max_length=200 if resolved else 100)
     robot, vendor, flex = scn.robot, scn.robot.vendor, scn.robot.flexible

@@ -10,9 +10,11 @@ import inspect
 import math
 import numbers
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.symbolic import Variable, tanh
 from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation,
@@ -57,6 +59,14 @@ class TaskSpaceSensor(LeafSystem):
 VENDORS = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
 
 
+def check_plant(plant):
+    """A TypeError unless ``plant`` is a finalized MultibodyPlant (what
+    ``load_plant(model)`` returns)."""
+    if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
+        what = "an unfinalized MultibodyPlant" if isinstance(plant, MultibodyPlant) else repr(plant)[:100]
+        raise TypeError(f"plant must be a finalized MultibodyPlant (load_plant(model) makes one), got {what}")
+
+
 def make_vendor(vendor, **extra):
     """(type, the vendor system, its keyword arguments) from a dict with
     ``type`` and the vendor's keyword arguments (``extra``: more keyword
@@ -85,6 +95,9 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
     ``configurations`` (default: spread over the workspace; a ValueError
     naming the joints whose gains make the discrete loop unstable there,
     with the largest stable value). Returns (arguments, sizing report or None)."""
+    if not isinstance(vendor, Mapping):
+        raise TypeError(f"vendor must be a dict with 'type' ({' or '.join(map(repr, sorted(VENDORS)))}) and the "
+                        f"vendor's settings, got {vendor!r}")
     args = dict(vendor)
     kind, period = args.get("type"), args.get("period", 5e-4)
     if kind not in VENDORS:
@@ -96,6 +109,7 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         value = args.get(name)
         if value is not None and len(np.atleast_1d(value)):
             checked_numbers(f"vendor {name}", list(np.atleast_1d(value)), lengths=(1, n), **NON_NEGATIVE)
+            args[name] = np.resize(np.asarray(value, float), n)        # one value: every joint's
     if args.get("bandwidth"):
         given = [k for k in ("K_P", "K_I", "K_D") if args.get(k) is not None and len(np.atleast_1d(args[k]))]
         if given:
@@ -216,6 +230,7 @@ class ClosedArchitectureRobot(Diagram):
     def __init__(self, plant, *, motor_gain=None, vendor=None, task_frame=None, coulomb=None,
                  coulomb_smoothing=0.01, joint_sensors=True, limits=True, check_at=None):
         super().__init__()
+        check_plant(plant)
         n = plant.num_velocities()
         K = np.ones(n) if motor_gain is None else np.asarray(motor_gain, float)
         if K.shape != (n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
@@ -347,6 +362,7 @@ class IdealInnerLoopRobot(Diagram):
 
     def __init__(self, plant, *, period, command_period, command_delay_steps=0, task_frame=None):
         super().__init__()
+        check_plant(plant)
         n = self.n = plant.num_velocities()
         h, Tc = float(period), float(command_period)
         N = int(round(Tc / h))

@@ -41,7 +41,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer
 
 from ..models import ARM3_SDF, load_plant
-from .closed import export_user_ports, make_vendor
+from .closed import check_plant, export_user_ports, make_vendor
 from ..validation import diagonal, finite_vector
 
 __all__ = [
@@ -105,6 +105,7 @@ class FlexibleJointRobot(Diagram):
     def __init__(self, plant, *, motor_gain, stiffness, rotor_damping, vendor,
                  rotor_inertia=None, task_frame=None, joint_sensors=True):
         super().__init__()
+        check_plant(plant)
         n = plant.num_velocities()
         if plant.num_positions() != n:
             raise ValueError("FlexibleJointRobot needs q and q' of the same size (revolute/prismatic joints)")
