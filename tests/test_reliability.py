@@ -257,6 +257,25 @@ def test_a_run_folder_is_replaced_whole_or_not_at_all(tmp_path):
     assert run_state(tmp_path / "r") == ("run", "new")
 
 
+def test_a_users_own_files_in_a_run_folder_stay_with_the_run_when_it_is_made_again(tmp_path):
+    """What the old run wrote (its figures, replay, log) goes with it; a user's notes and folders do not."""
+    from dynmod_drake.app.outputs import replace_run_folder
+    old = tmp_path / "r"
+    (old / "mine").mkdir(parents=True)
+    (old / "metrics.json").write_text('{"config_hash": "old", "figures": ["w_P_hat.png"], '
+                                      '"replay": {"file": "replay.html"}}')
+    for name in ("w_P_hat.png", "replay.html", "log.npz", "comparison_task.png", "notes.txt", "mine/plot.png"):
+        (old / name).write_text("old")
+
+    def fill(folder):
+        (folder / "metrics.json").write_text('{"config_hash": "new", "figures": ["errors.png"]}')
+        (folder / "errors.png").write_text("new")
+    replace_run_folder(tmp_path, "r", fill)
+    assert sorted(os.listdir(old)) == ["errors.png", "metrics.json", "mine", "notes.txt"]
+    assert (old / "notes.txt").read_text() == "old" and (old / "mine" / "plot.png").read_text() == "old"
+    assert sorted(os.listdir(tmp_path)) == ["r"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("damage", ["no metrics", "cut short"])
 def test_a_half_written_run_is_made_again_by_the_same_command(tmp_path, damage):

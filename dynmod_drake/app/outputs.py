@@ -174,8 +174,8 @@ def run_state(folder):
 def _comparison_figure(name):
     """A figure that ``dynmod reproduce`` draws of an experiment's runs into
     its main run's folder (there without that run when only variants ran)."""
-    return name in ("comparison.png", "rms_per_period.png") or (
-        name.startswith("errors_same_scale") and name.endswith(".png"))
+    return name == "rms_per_period.png" or (name.startswith(("comparison", "errors_same_scale"))
+                                             and name.endswith(".png"))
 
 
 def run_hash(folder):
@@ -215,8 +215,38 @@ def replace_run_folder(out, name, fill):
         os.rename(final, old)
     os.rename(tmp, final)
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True) if old.is_dir() and not old.is_symlink() else old.unlink()
+        if old.is_dir() and not old.is_symlink():
+            for entry in not_the_runs(old):      # a user's own files (notes) stay with the run
+                if not (final / entry).exists():
+                    os.rename(old / entry, final / entry)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink()
     return result
+
+
+#: the files every run folder may hold besides its figures and replay (``dynmod run``: timing.npz)
+RUN_FILES = (RUN_METRICS, RUN_FAILED, "log.npz", "timing.npz")
+
+
+def not_the_runs(folder):
+    """The names in a run folder that neither its run (its fixed files, the
+    figures and the replay its metrics list) nor a command's figures of
+    several runs wrote: a user's own files. Of a folder whose metrics
+    cannot be read, every file a run could have written (figures, logs,
+    replays) counts as the run's."""
+    try:
+        metrics = json.loads((Path(folder) / RUN_METRICS).read_text())
+    except (OSError, ValueError):
+        metrics = None
+    if isinstance(metrics, dict):
+        replay = metrics.get("replay") if isinstance(metrics.get("replay"), dict) else {}
+        written = set(metrics.get("figures") or []) | {replay.get("file")}
+        theirs = lambda name: name in written           # noqa: E731
+    else:
+        theirs = lambda name: name.endswith((".png", ".npz", ".html", ".json"))     # noqa: E731
+    return sorted(p.name for p in Path(folder).iterdir()
+                  if not (p.name in RUN_FILES or _comparison_figure(p.name) or theirs(p.name)))
 
 
 def collect_runs(out):
