@@ -689,6 +689,20 @@ def test_dynmod_run_options_are_checked(capsys, argv, message):
     assert message in err and err.count("\n") == 1
 
 
+def test_a_model_warning_of_dynmod_run_is_one_line_in_dynmods_words(tmp_path):
+    """Not Python's 'models.py:NNN: ModelWarning' with its source line, once more from the simulated robot's process."""
+    model = tmp_path / "bare.urdf"
+    model.write_text(re.sub(r"<transmission.*?</transmission>", "", TWO_LINK.read_text(), flags=re.S))
+    path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "own")
+    done = subprocess.run([sys.executable, "-m", "dynmod_drake.app.cli", "run", str(path), "--robot", "sim",
+                           "--duration", "0.1", "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    err = done.stderr.splitlines()
+    said = [line for line in err if "have no actuator in the file" in line]
+    assert len(said) == 1 and said[0].startswith("dynmod: warning: "), err
+
+
 def test_dynmod_run_shorter_than_one_robot_period_is_refused_and_one_period_runs(tmp_path, capsys):
     _refused(capsys, ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim", "--duration", "0.001",
                       "--out", tmp_path / "out"], "--duration 0.001 s is shorter than one robot period")

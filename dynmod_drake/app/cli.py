@@ -25,6 +25,7 @@ traceback); Ctrl-C exits with 130, keeping every finished run, and SIGTERM
 (one writer per folder) and writes each run's folder whole (docs/reliability.md).
 """
 import argparse
+import functools
 import json
 import math
 import os
@@ -33,6 +34,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -866,6 +868,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
     previous = _catch_signals()
     stdout, sys.stdout = sys.stdout, _ClosedPipeSafe(sys.stdout)
+    shown, sys_showwarning = set(), warnings.showwarning
+    if not args.debug:
+        warnings.showwarning = functools.partial(_show_warning, shown)
     try:
         code = args.func(args)
         return 128 + _STOPPED_BY[0] if code == 130 and _STOPPED_BY[0] else code
@@ -886,10 +891,20 @@ def main(argv=None):
         print(f"dynmod: error: {error_message(e)} (--debug shows the traceback)", file=sys.stderr)
         return 1
     finally:
+        warnings.showwarning = sys_showwarning
         release()
         _restore_signals(previous)
         sys.stdout.flush()          # what is still buffered, while a closed pipe is still caught
         sys.stdout = stdout
+
+
+def _show_warning(shown, message, category, filename, lineno, file=None, line=None):
+    """A warning that reaches the command line (one the runs did not keep in their metrics): one
+    line in dynmod's words, each message once (``--debug``: Python's own, with its source line)."""
+    text = " ".join(str(message).split())
+    if text not in shown:
+        shown.add(text)
+        print(f"dynmod: warning: {text}", file=sys.stderr if file is None else file, flush=True)
 
 
 class _ClosedPipeSafe:

@@ -24,9 +24,12 @@ controller does while the driver builds its controller.
 """
 import multiprocessing as mp
 import time
+import warnings
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
+
+from ..models import ModelWarning
 
 
 class _State:
@@ -43,6 +46,8 @@ def _server(scn_yaml, state, conn, t0_value, q_start, faults):
     error there ends it with the arm stopped and the error sent as the last
     call ("server error", message), never a traceback on the terminal."""
     calls = []
+    # the model's warnings are the command's to say (it loaded the same model): not again from here
+    warnings.simplefilter("ignore", ModelWarning)
     try:
         _serve(scn_yaml, state, conn, t0_value, q_start, faults, calls)
     except BaseException as e:             # noqa: BLE001  (Ctrl-C of the terminal too: the parent reports)
