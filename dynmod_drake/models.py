@@ -18,6 +18,7 @@ import math
 import numbers
 import os
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -142,6 +143,9 @@ class RobotModel:
         more held joints, {joint: position})."""
         if not isinstance(model, RobotModel):
             model = cls(file=model)
+        if held_joints is not None and not isinstance(held_joints, Mapping):
+            raise ModelError("held_joints", f"held_joints must be a mapping {{joint: position}}, got "
+                                            f"{held_joints!r}"[:300])
         if held_joints:
             hold = dict(model.hold)
             hold.update(held_joints)

@@ -895,6 +895,13 @@ def test_the_python_api_names_a_wrong_argument_of_the_second_round():
     arm, desired = "models/arm3.sdf", swing([0.0] * 3)
     OuterLoopController(controller="joint_direct", model=arm, desired=desired, gains=Gains(a_d0=np.zeros(19)))
     OuterLoopController(controller="joint_direct", model=arm, desired=desired, gains=Gains(Gamma_d=[1e308]))
+    from dynmod_drake.control.trajectories import Sinusoid
+    from dynmod_drake.models import ModelError
+    with pytest.raises(ModelError, match=r"held_joints must be a mapping \{joint: position\}, got \['joint3'\]"):
+        OuterLoopController(controller="joint_direct", model=arm, desired=desired, held_joints=["joint3"])
+    with pytest.raises(ValueError, match=r"check_at must be 3 finite numbers, got \[0.0, 0.0\]"):
+        OuterLoopController(controller="observer_tracking", model=arm, check_at=[0.0, 0.0],
+                            desired=Sinusoid(bias=[1.0, 1.0, 0.0], amplitude=[0.1, 0.1, 0.0]))
     scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"]
     scn.schedule = None
     with pytest.raises(InputError, match="^scenario: schedule must be a ScheduleConfig .*got None$"):

@@ -38,7 +38,8 @@ from .regressors import DynamicRegressor
 from .schedule import SampledBlock, TickSchedule
 from .trajectories import Sinusoid, desired_source
 from ..validation import (DivergedError, check_diagnostics, check_gains, check_kinematics, check_law,
-                          check_observer_gains, check_schedule, check_sinusoid, per_joint, positive_scalar)
+                          check_observer_gains, check_schedule, check_sinusoid, finite_vector, per_joint,
+                          positive_scalar)
 
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
 TASK_CONTROLLERS = ("filter_regulation", "observer_regulation", "observer_tracking")
@@ -295,7 +296,9 @@ class OuterLoop:
             self._connect(aj.GetOutputPort("a_k_hat"), ref.GetInputPort("a_k_hat"))
             self._connect(aj.GetOutputPort("a_k_hat_dot"), ref.GetInputPort("a_k_hat_dot"))
             self._output("a_k_hat", aj.GetOutputPort("a_k_hat"))
-        J0 = self._J0 = kin.jacobian(np.asarray(check_at, float), a_k0) if check_at is not None else None
+        if check_at is not None:
+            check_at = finite_vector("check_at", check_at, self._model.num_positions())
+        J0 = self._J0 = kin.jacobian(check_at, a_k0) if check_at is not None else None
         tau_extra = None
         if observer and not measured:
             obs = self._add("observer", TaskSpaceObserver(
