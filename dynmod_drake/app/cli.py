@@ -680,9 +680,10 @@ def cmd_run(args):
           f"{final}")
     if args.lockstep:
         c = result.metrics["lockstep"]
-        print(f"lockstep: error norms differ by at most {c['max_abs_difference']} {c['units']} (at t = {c['at']} s); "
-              f"RMS {c['rms_error']['run']} vs {c['rms_error']['lockstep']}, max last 5 s "
-              f"{c['max_error_last_5s']['run']} vs {c['max_error_last_5s']['lockstep']}")
+        f = fmt_number
+        print(f"lockstep: error norms differ by at most {f(c['max_abs_difference'])} {c['units']} (at t = {c['at']:g} "
+              f"s); RMS {f(c['rms_error']['run'])} vs {f(c['rms_error']['lockstep'])}, max last 5 s "
+              f"{f(c['max_error_last_5s']['run'])} vs {f(c['max_error_last_5s']['lockstep'])}")
     if result.reason.startswith("interrupted"):
         print(f"dynmod: interrupted; the run until then is kept in {final}", file=sys.stderr)
         code = 130
