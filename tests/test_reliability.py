@@ -495,6 +495,8 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
     (JOINT_DIRECT + "faults: {payload_mass: 1.0, payload_body: nobody}\n", "faults.payload_body"),
     (JOINT_DIRECT + "faults: {controller_model: missing.sdf}\n", "faults.controller_model: cannot load"),
     (JOINT_DIRECT + "faults: {controller_mass_scale: 0.0}\n", "faults.controller_mass_scale must be"),
+    (JOINT_DIRECT + "faults: {controller_mass_scale: 1.0e308}\n",
+     "faults.controller_mass_scale must be a finite number in [0.001, 1000], got 1e+308"),
     (OBSERVER_TRACKING + "faults: {task_delay: 0.0007}\n", "faults.task_delay must be a whole multiple"),
     (_gains(OBSERVER_TRACKING, "a_k0: [3.0, 5.0]"), "gains.a_k0 must be 3 finite"),
     (_gains(OBSERVER_TRACKING, "beta: 0.1"), "gains.beta: Theorem 2 needs beta > 4 gamma / 9"),
@@ -701,6 +703,21 @@ def test_a_model_warning_of_dynmod_run_is_one_line_in_dynmods_words(tmp_path):
     err = done.stderr.splitlines()
     said = [line for line in err if "have no actuator in the file" in line]
     assert len(said) == 1 and said[0].startswith("dynmod: warning: "), err
+
+
+@pytest.mark.filterwarnings("ignore:.*have no actuator in the file")
+def test_a_model_of_more_than_six_joints_is_refused_by_the_ur_commands_before_anything_listens(tmp_path, capsys):
+    inertial = '<inertial><origin xyz="0 0 0.1"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ' \
+               'ixy="0" ixz="0" iyz="0"/></inertial>'
+    links = "".join(f'<link name="l{i}">{inertial}</link>' for i in range(1, 8))
+    joints = "".join(f'<joint name="j{i}" type="revolute"><parent link="{"world" if i == 1 else f"l{i - 1}"}"/>'
+                     f'<child link="l{i}"/><origin xyz="0 0 0.2"/><axis xyz="0 {i % 2} {1 - i % 2}"/>'
+                     '<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>' for i in range(1, 8))
+    model = tmp_path / "seven.urdf"
+    model.write_text(f'<robot name="seven"><link name="world"/>{links}{joints}</robot>')
+    path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)).replace("q0: [0.1, 0.2]", "q0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"), "seven")
+    for argv in (["ursim", path], ["run", path, "--robot", "ur", "--host", "127.0.0.1", "--out", tmp_path / "o"]):
+        _refused(capsys, argv, "seven.urdf has 7 joints; a UR arm has 6")
 
 
 def test_dynmod_run_shorter_than_one_robot_period_is_refused_and_one_period_runs(tmp_path, capsys):

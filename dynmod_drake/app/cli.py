@@ -701,8 +701,10 @@ def cmd_run(args):
 
 def cmd_ursim(args):
     """A simulated UR controller on 127.0.0.1 for the real ur_rtde client (docs/hardware.md)."""
+    from ..hardware.session import check_six_joints
     from ..hardware.ursim import PortTaken, run_ursim
     _, _, scn = _scenario_run(args)
+    check_six_joints(scn)
     try:
         return run_ursim(scn, version=args.version, protective_stop_at=args.protective_stop_at,
                          joint_speed_limit=args.joint_speed_limit)

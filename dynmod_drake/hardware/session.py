@@ -70,6 +70,16 @@ def prepare(scn, *, period=None, duration=None, speed_acceleration=None):
     return scn, notes
 
 
+def check_six_joints(scn, joints=None):
+    """A UR arm has six joints (its RTDE state and commands carry six): a
+    model of more is an InputError (one of fewer moves the first ones)."""
+    from .joints import JointMap
+    joints = joints or JointMap(RobotModel.from_config(scn.robot))
+    if joints.n_full > 6:
+        raise InputError(f"robot.model: {scn.robot.model} has {joints.n_full} joints; a UR arm has 6 (its RTDE "
+                         "state and commands carry six): run this model with dynmod reproduce")
+
+
 def check_command_limits(scn):
     """A real robot's commands are clamped to the model file's joint limits:
     every moving joint needs finite ones; and a velocity-commanded UR takes
@@ -77,6 +87,7 @@ def check_command_limits(scn):
     InputError otherwise, before anything connects)."""
     from .joints import JointMap
     joints = JointMap(RobotModel.from_config(scn.robot))
+    check_six_joints(scn, joints)
     for kind, values in (("velocity", joints.velocity_limit), ("position", joints.position_lower),
                          ("position", joints.position_upper)):
         bad = [name for name, v in zip(joints.moving_names, values) if not np.isfinite(v)]

@@ -941,7 +941,8 @@ FAULT_RULES = Rules("FaultConfig", {
         "command_delay_max", "payload_mass", "payload_time")},
     "drop_probability": number(**PROBABILITY), "drop_burst": number(integer=True, low=1),
     "missed_tick_probability": number(**PROBABILITY), "payload_body": text(), "controller_model": text(),
-    "controller_mass_scale": number(**POSITIVE), "controller_length_scale": number(**POSITIVE),
+    # a model error, not another robot: beyond 1000x Drake cannot parse the scaled file (inertias overflow)
+    **{name: number(low=1e-3, high=1e3) for name in ("controller_mass_scale", "controller_length_scale")},
 })
 
 #: the checks of ``HardwareConfig`` (``dynmod run``): no value may switch a safety function off
