@@ -2,9 +2,9 @@
 six runs side by side."""
 from pathlib import Path
 
-from ..control.controller import JOINT_CONTROLLERS
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
+from ..harness.recipes import ERROR_KIND
 from ..harness.scenarios import experiment_files, load_scenario, names_in, variants
 from ..validation import InputError
 
@@ -31,7 +31,7 @@ def _counterpart(name, run, all_runs):
 
     def alike(c):       # a proposed run whose error is of the same kind (joint or task space)
         return (c in all_runs and not all_runs[c].kinematic_baseline
-                and (all_runs[c].controller in JOINT_CONTROLLERS) == (kin.controller in JOINT_CONTROLLERS))
+                and ERROR_KIND[all_runs[c].controller] == ERROR_KIND[kin.controller])
     for c in candidates:
         if alike(c):
             return c

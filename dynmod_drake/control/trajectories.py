@@ -1,6 +1,5 @@
 """Desired trajectories q_d(t) / x_d(t) with their first two derivatives."""
 import math
-import numbers
 from dataclasses import dataclass, field
 from typing import List
 
@@ -10,7 +9,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import Trajectory
 
 from . import kernel_cache
-from ..validation import check_sinusoid
+from ..validation import check_sinusoid, checked_number
 
 
 @dataclass
@@ -191,8 +190,7 @@ def swing(q0, *, lower=None, upper=None, prismatic=None, amplitude=SWING_AMPLITU
     if not (q0.size and np.all(np.isfinite(q0))):
         raise ValueError(f"swing: q0 must be finite numbers (one per joint), got {q0_given!r}")
     for name, value in (("amplitude", amplitude), ("omega", omega)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value < math.inf:
-            raise ValueError(f"swing: {name} must be a finite number >= 0, got {value!r}")
+        checked_number(f"swing: {name}", value, low=0.0)
     n = q0.size
 
     def per_joint(name, value, default):
