@@ -416,7 +416,8 @@ def add_model(plant, model, *, held_joints=None):
     fixed-base arm the model says. Returns a dict of what was done beyond
     the file: ``added_actuators``, ``welded_roots``, ``held`` ({joint:
     position}), ``driven`` (names), ``rotor_inertia`` ({joint: [kg m^2,
-    "file" | "given" | "assumed"]}). The visual geometry of the file is
+    "file" | "given" | "assumed"]}), ``mimic`` (the names of the joints in a
+    URDF ``<mimic>`` pair, all held). The visual geometry of the file is
     registered only if the plant has a SceneGraph (the replays); it never
     enters the dynamics."""
     model = RobotModel.of(model, held_joints)
@@ -563,7 +564,7 @@ def add_model(plant, model, *, held_joints=None):
             actuator.set_default_rotor_inertia(value / ratio ** 2)
         rotor[name] = [value, source]
     return dict(added_actuators=added, welded_roots=[b.name() for b in roots], held=held, driven=driven,
-                rotor_inertia=rotor)
+                rotor_inertia=rotor, mimic=sorted({name for pair in mimics for name in pair}))
 
 
 def _body_indices(plant):

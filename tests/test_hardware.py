@@ -3,6 +3,8 @@ process on this machine, dynmod_drake.hardware.simur): the same driver loop
 as on a real UR, compared with the lockstep simulation, and the safety stops,
 each asserting what the robot received. Rehearsals are a few seconds long."""
 import signal
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -344,3 +346,46 @@ def test_the_joints_past_a_smaller_model_keep_still(file, kept):
     commands = [values for name, values in control.sent if name in ("servoJ", "speedJ")]
     assert len(commands) >= 50
     assert all(values == (extra if kept == "angles" else [0.0, 0.0, 0.0]) for values in commands), commands[:3]
+
+
+def _gripper_arm(tmp_path):
+    """The two-link arm unattached to the world, with a mimic pair of fingers on its lower link."""
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    text = text.replace('<link name="world"/>', "").replace(
+        '<joint name="fix" type="fixed"><parent link="world"/><child link="base"/></joint>', "")
+    finger = ('<link name="{0}"><inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" '
+              'ixz="0" iyz="0"/></inertial></link><joint name="{0}" type="prismatic"><parent link="lower"/>'
+              '<child link="{0}"/><axis xyz="{1} 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/>'
+              '{2}</joint>')
+    text = text.replace("</robot>", finger.format("g1", 1, "") + finger.format(
+        "g2", -1, '<mimic joint="g1" multiplier="1" offset="0"/>') + "</robot>")
+    path = tmp_path / "gripper_arm.urdf"
+    path.write_text(text)
+    return str(path)
+
+
+def test_joint_map_leaves_a_held_mimic_pair_out_of_the_robot_and_keeps_the_base_pose(tmp_path):
+    """The robot's full vector is the joints a command drives: a held mimic
+    pair is not in it (Drake refuses to drive a coupled joint), the fingers
+    stay at their held position in the full plant, and that plant (the
+    simulated UR's tool pose) stands at robot.base_pose as the controller's
+    does. What the file lacks (its root's weld) is said once."""
+    import warnings
+
+    from dynmod_drake.hardware.ursim import _Kinematics
+    from dynmod_drake.models import ModelWarning
+    model = RobotModel(_gripper_arm(tmp_path), hold={"g1": 0.01, "g2": 0.01}, base_pose=[1.0, 2.0, 0.5, 0, 0, 0])
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        joints = JointMap(model)
+    said = [str(w.message) for w in said if issubclass(w.category, ModelWarning)]
+    assert len(said) == 1 and "not attached to the world" in said[0]
+    assert joints.names == joints.moving_names == ["shoulder", "elbow"] and joints.n_full == joints.n == 2
+    assert np.allclose(joints.full_q0([0.3, -0.2]), [0.3, -0.2])
+    plant = joints.full_plant
+    context = plant.CreateDefaultContext()
+    finger = plant.GetBodyByName("g1").EvalPoseInWorld(context).translation()
+    lower = plant.GetBodyByName("lower").EvalPoseInWorld(context).translation()
+    assert np.allclose(lower, [1.0, 2.0, 0.0]) and np.allclose(finger - lower, [0.01, 0, 0])
+    scn = SimpleNamespace(robot=SimpleNamespace(task_frame="lower"))
+    assert np.allclose(_Kinematics(scn, joints).evaluate(np.zeros(6), np.zeros(6))["pose"][:3], [1.0, 2.0, 0.0])

@@ -2,21 +2,31 @@
 scenario may hold some of them (``robot.hold``: the UR10 experiment
 holds the wrist at [0, -1.57, 0] rad), so the controller sees only the moving
 ones. :class:`JointMap` converts between the two, and carries the model
-file's position and velocity limits of the moving joints."""
+file's position and velocity limits of the moving joints. The robot's full
+vector is every joint of the file but the joints of a ``<mimic>`` pair
+(which no robot command drives: a scenario holds both of them)."""
+import warnings
+
 import numpy as np
 
-from ..models import RobotModel, joint_names, load_model, load_plant
+from ..models import ModelWarning, RobotModel, joint_names, load_model, load_plant
 
 
 class JointMap:
-    """Moving joints of a scenario inside the robot's full joint vector."""
+    """Moving joints of a scenario inside the robot's full joint vector
+    (``names``; ``full_plant``: the model with those joints free)."""
 
     def __init__(self, model, held_joints=None):
         model = RobotModel.of(model, held_joints)
-        full = load_plant(RobotModel(file=model.file, packages=model.packages, base_pose=model.base_pose))
         moving, info = load_model(model)
-        held = info["held"]
+        coupled = {name: position for name, position in info["held"].items() if name in info["mimic"]}
+        with warnings.catch_warnings():     # the moving model's load has said what the file lacks
+            warnings.simplefilter("ignore", ModelWarning)
+            full = load_plant(RobotModel(file=model.file, packages=model.packages, base_pose=model.base_pose,
+                                         hold=coupled))
+        self.full_plant = full
         self.names = joint_names(full)
+        held = {name: position for name, position in info["held"].items() if name in self.names}
         self.moving_names = joint_names(moving)
         self.n_full, self.n = len(self.names), len(self.moving_names)
         self.moving = np.array([self.names.index(name) for name in self.moving_names], int)

@@ -69,11 +69,11 @@ def _six(vector, fill=0.0):
 
 class _Kinematics:
     """Pose and velocity of the tool frame (the scenario's task frame, else
-    the last body) and the arm's momentum, on a full plant of the model."""
+    the last body) and the arm's momentum, on the full plant of the model
+    (a :class:`JointMap`'s)."""
 
-    def __init__(self, scn):
-        from ..models import load_plant
-        self.plant = load_plant(scn.robot.model)
+    def __init__(self, scn, joints):
+        self.plant = joints.full_plant
         self.context = self.plant.CreateDefaultContext()
         name = scn.robot.task_frame
         if name and self.plant.HasFrameNamed(name):
@@ -223,7 +223,7 @@ class URSim:
                 self._listen(port, kind)
             self.arm = SimulatedArm(scn, period=self.period, running=False, protective_stop_at=protective_stop_at,
                                     joint_speed_limit=joint_speed_limit)
-            self._kinematics = _Kinematics(scn)
+            self._kinematics = _Kinematics(scn, self.arm.joints)
         except BaseException:
             self.close()
             raise
