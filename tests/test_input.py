@@ -139,11 +139,12 @@ def test_out_is_checked_before_the_first_run(tmp_path, capsys):
     assert capsys.readouterr().err == f"dynmod: error: --out {tmp_path}: is a folder, not a file (give a file name)\n"
 
 
-def test_debug_shows_the_traceback(tmp_path):
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path, capsys):
     path = _file(tmp_path, JOINT_DIRECT.replace("duration: 20.0", "duration: -1.0"))
-    from dynmod_drake.validation import InputError
-    with pytest.raises(InputError, match="duration must be a finite number > 0"):
-        main(["--debug", "reproduce", str(path), "--out", str(tmp_path / "res")])
+    assert main(["--debug", "reproduce", str(path), "--out", str(tmp_path / "res")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback (most recent call last):") and "InputError" in err
+    assert err.splitlines()[-1].startswith("dynmod: error: ") and "duration must be a finite number > 0" in err
 
 
 def test_warnings_reach_the_console_line():

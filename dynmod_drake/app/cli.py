@@ -20,7 +20,7 @@ workers of a running Dask scheduler (``--scheduler``). Each run prints a line
 as it finishes (and writes its own ``DIR/NAME/metrics.json``); a run that
 fails is reported (and the exit code is 1), the others go on. Bad input is
 refused before any work with one line and exit code 2 (``--debug``: the
-traceback); Ctrl-C exits with 130, keeping every finished run, and SIGTERM
+traceback before it, the same exit code); Ctrl-C exits with 130, keeping every finished run, and SIGTERM
 (SIGHUP) does the same with 143 (129). Each command claims its output folder
 (one writer per folder) and writes each run's folder whole (docs/reliability.md).
 """
@@ -34,6 +34,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 import warnings
 from pathlib import Path
 
@@ -877,21 +878,20 @@ def main(argv=None):
     try:
         code = args.func(args)
         return 128 + _STOPPED_BY[0] if code == 130 and _STOPPED_BY[0] else code
+    # --debug adds the traceback before the line; the exit code is the same
     except (UsageError, InputError) as e:         # bad input: refused before any work
-        if args.debug:
-            raise
+        _traceback(args)
         print(f"dynmod: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        if args.debug:
-            raise
+        _traceback(args)
         print("dynmod: interrupted", file=sys.stderr)
         return 128 + (_STOPPED_BY[0] or signal.SIGINT)
     except Exception as e:
-        if args.debug:
-            raise
+        _traceback(args)
         from ..harness.engine import error_message
-        print(f"dynmod: error: {error_message(e)} (--debug shows the traceback)", file=sys.stderr)
+        print(f"dynmod: error: {error_message(e)}" + ("" if args.debug else " (--debug shows the traceback)"),
+              file=sys.stderr)
         return 1
     finally:
         warnings.showwarning = sys_showwarning
@@ -899,6 +899,11 @@ def main(argv=None):
         _restore_signals(previous)
         sys.stdout.flush()          # what is still buffered, while a closed pipe is still caught
         sys.stdout = stdout
+
+
+def _traceback(args):
+    if args.debug:
+        traceback.print_exc(file=sys.stderr)
 
 
 def _show_warning(shown, message, category, filename, lineno, file=None, line=None):
