@@ -228,6 +228,20 @@ def test_a_stop_turned_into_another_error_in_the_loop_is_an_interruption_and_act
         stopping.clear()
 
 
+def test_a_sigterm_is_recorded_as_one():
+    """dynmod's handler of SIGTERM (a service manager's stop) ends the
+    rehearsal as Ctrl-C does, and the run says which signal it was."""
+    from dynmod_drake.app.cli import _catch_signals, _restore_signals
+    previous = _catch_signals()
+    try:
+        result, calls, _ = rehearse(joint_direct(1.0), on_period=once_from(100, lambda: signal.raise_signal(
+            signal.SIGTERM)))
+    finally:
+        _restore_signals(previous)
+    assert result.reason == "interrupted (SIGTERM)"
+    assert names(calls)[-3:] == ["speedStop", "stopScript", "script stopped"]
+
+
 def test_protective_stop_ends_the_run():
     scn = joint_direct(2.0)
     result, calls, _ = rehearse(scn, faults={"protective_stop_at": 0.6})

@@ -344,7 +344,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     except DivergedError as e:
         reason, diverged, diverged_at = f"diverged: {e.reason}", True, e.time
     except KeyboardInterrupt:
-        reason = "interrupted (Ctrl-C)"
+        reason = stopping.interruption()
     except Exception as e:                    # noqa: BLE001  (stop the arm whatever happened)
         reason = f"exception: {type(e).__name__}: {e}"
     finally:
@@ -357,9 +357,9 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
             else:
                 stop_robot(control, position_mode, hw)
     if stopping.requested():    # acted on (also one dropped, or turned into another error): the
-        stopping.clear()        # outputs and the lockstep comparison that follow run
-        if not diverged:
-            reason = "interrupted (Ctrl-C)"
+        if not diverged:        # outputs and the lockstep comparison that follow run
+            reason = stopping.interruption()
+        stopping.clear()
     wall = time.perf_counter() - wall0
     log = runner.log()
     metrics = compute_metrics(log, error_kind=ERROR_KIND[scn.controller], duration=duration,

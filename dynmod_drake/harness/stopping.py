@@ -27,6 +27,14 @@ def requested():
     return _requested[0]
 
 
+def interruption():
+    """A stop in words, for a run's record: ``interrupted (Ctrl-C)``, or
+    with the signal's name (``interrupted (SIGTERM)``, ``(SIGHUP)``)."""
+    signum = _requested[0]
+    return ("interrupted (Ctrl-C)" if signum in (0, signal.SIGINT) else
+            f"interrupted ({signal.Signals(signum).name})")
+
+
 def clear():
     """Forget the stop (a new command starts)."""
     _requested[0] = 0
