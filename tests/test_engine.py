@@ -60,22 +60,26 @@ def _sleep(seconds):
 @pytest.mark.slow
 def test_a_stop_asked_for_while_dask_workers_run_ends_the_command_before_their_task_ends():
     """A Ctrl-C whose exception was dropped (recorded by dynmod's handler) while
-    the main thread waits for the workers: acted on at once, not after the task."""
+    the main thread waits for the workers: acted on at once, not after the task,
+    and the busy workers are ended with it (Dask's close alone waits seconds
+    for each)."""
     import threading
     import time
     from dynmod_drake.harness import stopping
-    with engine.start(1, in_process=False) as e:
-        e.run([Task("warm", _sleep, (0.0,))], lines=False)
-        timer = threading.Timer(0.5, stopping.request, (2,))
-        start = time.monotonic()
-        timer.start()
-        try:
-            with pytest.raises(KeyboardInterrupt):
-                e.run([Task("long", _sleep, (30.0,))], lines=False)
-        finally:
-            timer.cancel()
-            stopping.clear()
-        assert time.monotonic() - start < 5.0
+    with pytest.raises(KeyboardInterrupt):
+        with engine.start(2, in_process=False) as e:
+            e.run([Task(f"warm{i}", _sleep, (0.0,)) for i in range(2)], lines=False)
+            timer = threading.Timer(0.5, stopping.request, (2,))
+            start = time.monotonic()
+            timer.start()
+            try:
+                e.run([Task(f"long{i}", _sleep, (30.0,)) for i in range(2)], lines=False)
+            finally:
+                timer.cancel()
+                stopping.clear()
+                stopped = time.monotonic() - start
+    closed = time.monotonic() - start
+    assert stopped < 5.0 and closed - stopped < 2.0         # 0.04 s here; Dask's close alone, 4 s
 
 
 def test_keys_must_be_unique():

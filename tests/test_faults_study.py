@@ -110,9 +110,11 @@ def test_ctrl_c_keeps_the_finished_runs_and_resume_runs_only_the_rest(tmp_path, 
     table = faults._read(tmp_path)
     assert len(table) == 18 and sum(r["error"] == faults.NOT_FINISHED for r in table) == 16
     assert len(list(runs.glob("*.json"))) == 2
+    assert not list((tmp_path / "faults").glob("*.png"))     # the figures wait for the whole study
     calls.clear()
     calls_resumed = True
     assert cli.main(["faults", "--out", str(tmp_path), "--jobs", "1", "--quick", "--resume"]) == 0
     assert len(calls) == 16                       # the 2 kept runs were not run again
     table = faults._read(tmp_path)
     assert len(table) == 18 and not any(r["error"] for r in table)
+    assert (tmp_path / "faults" / "drop_probability.png").is_file()

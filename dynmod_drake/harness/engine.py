@@ -25,6 +25,7 @@ import json
 import math
 import os
 import socket
+import signal
 import sys
 import time
 import traceback
@@ -235,7 +236,23 @@ def start(workers=None, scheduler=None, *, in_process=None):
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                       scheduler_kwargs={"dashboard": False, "dashboard_address": LOOPBACK_ANY_PORT},
                       silence_logs=40) as cluster, Client(cluster) as client:
-        yield Engine(client)
+        try:
+            yield Engine(client)
+        except KeyboardInterrupt:
+            _kill_workers(cluster)
+            raise
+
+
+def _kill_workers(cluster):
+    """End a LocalCluster's worker processes at once (a stop: what they run is
+    dropped). Dask's close would wait seconds for each busy worker: a worker in
+    a simulation does not answer until its run ends, and the nanny's timeout
+    then kills it; ``dynmod faults`` took 12 s to exit after SIGTERM."""
+    for nanny in list(cluster.workers.values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
 
 
 class TaskStore:

@@ -171,12 +171,12 @@ def rows(done, experiments=EXPERIMENTS, durations=None):
     return out, traces
 
 
-def write(out, table, traces):
-    """``out/faults/faults.csv`` and one figure per fault (``out/faults/FAULT.png``)."""
+def write(out, table, traces, *, figures=True):
+    """``out/faults/faults.csv`` and (``figures``) one figure per fault (``out/faults/FAULT.png``)."""
     folder = Path(out) / FOLDER
     folder.mkdir(parents=True, exist_ok=True)
     write_text(folder / CSV, csv_text(FIELDS, table))
-    for fault in sorted({r["fault"] for r in table} - {"none"}):
+    for fault in sorted({r["fault"] for r in table} - {"none"}) if figures else ():
         plot_fault(folder / f"{fault}.png", fault, table, traces)
 
 
@@ -241,14 +241,15 @@ def run_faults(out, *, jobs=None, scheduler=None, experiments=EXPERIMENTS, durat
     """Run the study on the engine, write the table and the figures, return
     the rows. Every finished run is stored as it finishes in
     ``out/FOLDER/RUNS_FOLDER`` (``resume``: take the stored runs of the same
-    configuration instead of running them again); on Ctrl-C the table and
-    figures are written from the finished runs and the engine's
-    ``Interrupted`` raised again."""
+    configuration instead of running them again); on Ctrl-C the table is
+    written from the finished runs (the figures, seconds of drawing, wait for
+    the study to finish: ``--resume``) and the engine's ``Interrupted``
+    raised again."""
     try:
         done = run_stored(tasks(experiments, durations), Path(out) / FOLDER / RUNS_FOLDER, resume=resume,
                           workers=jobs, scheduler=scheduler, progress=progress, desc="faults")
     except Interrupted as stop:
-        write(out, *rows(stop.done, experiments, durations))
+        write(out, *rows(stop.done, experiments, durations), figures=False)
         raise
     table, traces = rows(done, experiments, durations)
     write(out, table, traces)
