@@ -157,6 +157,25 @@ def test_a_second_command_on_a_folder_is_refused_while_the_first_writes(tmp_path
     assert main(["reproduce", "joint_direct_fast", "--out", str(out), *SHORT]) == 0
 
 
+def test_a_folder_a_command_created_and_left_empty_is_removed_at_its_release(tmp_path):
+    """A command that fails after claiming its --out (nothing to connect to,
+    say) leaves no empty folder holding only its lock; a folder that was there
+    before, or that got anything, stays."""
+    from dynmod_drake.app.outputs import LOCK_FILE, claim, release
+    new, there, used = tmp_path / "a" / "b" / "new", tmp_path / "there", tmp_path / "used"
+    there.mkdir()
+    for folder in (new, there, used):
+        claim(folder)
+    (used / "notes.txt").write_text("mine")
+    release()
+    assert not (tmp_path / "a").exists()
+    assert [p.name for p in there.iterdir()] == [LOCK_FILE]
+    assert sorted(p.name for p in used.iterdir()) == [LOCK_FILE, "notes.txt"]
+    claim(new)                             # claimed again: the folder is made again
+    assert new.is_dir()
+    release()
+
+
 @pytest.mark.slow
 def test_the_hash_covers_the_content_of_every_file_a_run_reads(tmp_path, capsys):
     model = tmp_path / "arm.sdf"

@@ -4,6 +4,8 @@
   (:func:`claim`: an exclusive ``flock`` on ``--out/.dynmod.lock``, held
   until the command ends, released by the system if it is killed); a second
   command on the same folder is refused before any work, naming the first.
+  A folder the command created and left empty (its input refused after the
+  claim, say) is removed again at the release.
 * **A run folder is written whole** (:func:`replace_run_folder`): its files
   go to a temporary folder beside it (``.NAME.partial-...``, hidden: never a
   run's name), which replaces ``--out/NAME`` last. A command that is
@@ -29,7 +31,7 @@ from ..validation import InputError
 LOCK_FILE = ".dynmod.lock"
 RUN_METRICS = "metrics.json"     # NAME/metrics.json: one run's metrics, written when it finishes
 RUN_FAILED = "failed.json"       # NAME/failed.json: the message of a run that raised
-_CLAIMED = {}                    # resolved folder -> the open lock file of this process
+_CLAIMED = {}                    # resolved folder -> (the open lock file of this process, the folders it created)
 
 
 def writable_dir(path, flag="--out"):
@@ -95,6 +97,7 @@ def claim(path, flag="--out", *, files=(), folders=()):
             raise InputError(f"{flag} {path}: {where} the folder of the run {run.name} (its own files; a rerun "
                              f"replaces that folder whole): give the result folder that holds it, {run.parent}, "
                              f"or another {flag}")
+    created = _absent_folders(path)
     path = writable_dir(path, flag)
     key = str(path.resolve())
     if key not in _CLAIMED:
@@ -115,7 +118,7 @@ def claim(path, flag="--out", *, files=(), folders=()):
         lock.truncate()
         lock.write(f"pid {os.getpid()}: dynmod {' '.join(sys.argv[1:])}"[:200] + "\n")
         lock.flush()
-        _CLAIMED[key] = lock
+        _CLAIMED[key] = lock, created
     for name in files:
         if (path / name).is_symlink() or (path / name).exists() and not (path / name).is_file():
             raise InputError(f"{flag} {path}: {path / name} is not a file (this command writes that file); "
@@ -127,9 +130,26 @@ def claim(path, flag="--out", *, files=(), folders=()):
     return path
 
 
+def _absent_folders(path):
+    """The folders that creating ``path`` creates, innermost first."""
+    absent, path = [], Path(path).absolute()
+    while not path.exists() and not path.is_symlink() and path != path.parent:
+        absent.append(path)
+        path = path.parent
+    return absent
+
+
 def release():
-    """Release every folder this process claimed."""
-    for lock in _CLAIMED.values():
+    """Release every folder this process claimed; one it created that holds
+    nothing but the lock is removed (and so are the folders created for it)."""
+    for key, (lock, created) in _CLAIMED.items():
+        try:
+            if created and {p.name for p in Path(key).iterdir()} == {LOCK_FILE}:
+                (Path(key) / LOCK_FILE).unlink()
+                for folder in created:
+                    folder.rmdir()             # only if empty: stops at anything put there meanwhile
+        except OSError:
+            pass
         lock.close()
     _CLAIMED.clear()
 
