@@ -511,6 +511,8 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
     (JOINT_DIRECT + "faults: {command_delay_max: 0.05}\n", "faults.command_delay_max (0.05 s) must be below"),
     (JOINT_DIRECT.replace("    period: 0.0005", "    period: 0.0005\n    command_delay_steps: 40000"),
      "robot.vendor.command_delay_steps (40000 vendor ticks = 20 s) must be below the run's duration (20 s)"),
+    (_schedule(JOINT_DIRECT, "period: 1.0e300"),
+     "schedule.period (1e+300 s) must be below the run's duration (20 s): the outer loop would tick only at t = 0"),
     (JOINT_DIRECT + "faults: {payload_mass: 1.0, payload_body: nobody}\n", "faults.payload_body"),
     (JOINT_DIRECT + "faults: {controller_model: missing.sdf}\n", "faults.controller_model: cannot load"),
     (JOINT_DIRECT + "faults: {controller_mass_scale: 0.0}\n", "faults.controller_mass_scale must be"),
@@ -563,6 +565,10 @@ def test_a_command_delay_as_long_as_the_shortened_run_is_refused_before_any_run(
              "bad.yaml: robot.vendor.command_delay_steps (1000 vendor ticks = 0.5 s) must be below the run's "
              "--duration (0.3 s)", "(in the run bad)")
     assert not (tmp_path / "out" / "bad").exists()
+    # and an outer period as long as the shortened run (joint_direct's is 20 ms)
+    _refused(capsys, ["reproduce", "joint_direct", "--out", tmp_path / "out", "--jobs", "1", "--duration", "0.02"],
+             "joint_direct.yaml: schedule.period (0.02 s) must be below the run's --duration (0.02 s)",
+             "(in the run joint_direct)")
 
 
 def test_gamma_d_is_one_gain_per_base_parameter():
@@ -739,12 +745,16 @@ def test_a_model_of_more_than_six_joints_is_refused_by_the_ur_commands_before_an
         _refused(capsys, argv, "seven.urdf has 7 joints; a UR arm has 6")
 
 
-def test_dynmod_run_shorter_than_one_robot_period_is_refused_and_one_period_runs(tmp_path, capsys):
+def test_dynmod_run_shorter_than_one_outer_period_is_refused_and_a_longer_one_runs(tmp_path, capsys):
+    """joint_direct: robot period 2 ms, outer period 20 ms."""
     _refused(capsys, ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim", "--duration", "0.001",
                       "--out", tmp_path / "out"], "--duration 0.001 s is shorter than one robot period")
-    assert main(["run", str(EXPERIMENTS_DIR / "joint_direct.yaml"), "--robot", "sim", "--duration", "0.002",
+    _refused(capsys, ["run", EXPERIMENTS_DIR / "joint_direct.yaml", "--robot", "sim", "--duration", "0.02",
+                      "--out", tmp_path / "out"], "schedule.period (0.02 s) must be below the run's duration",
+             "tick only at t = 0")
+    assert main(["run", str(EXPERIMENTS_DIR / "joint_direct.yaml"), "--robot", "sim", "--duration", "0.022",
                  "--out", str(tmp_path / "out")]) == 0
-    assert "1 periods of 2 ms" in capsys.readouterr().out
+    assert "11 periods of 2 ms" in capsys.readouterr().out
 
 
 def test_dynmod_run_refuses_before_it_connects(tmp_path, capsys):

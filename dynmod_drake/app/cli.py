@@ -43,7 +43,7 @@ import numpy as np
 from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import (check_command_delay, config_hash, default_runs, experiment_files, load_scenario,
+from ..harness.scenarios import (check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
                                  names_in, override, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
@@ -182,7 +182,7 @@ def _run_task(path, run, run_name, out, duration, live=False):
     if duration is not None:
         run = override(run, {"duration": duration}, where="")
         try:
-            check_command_delay(run, "--duration")
+            check_fits_run(run, "--duration")
         except InputError as e:
             raise InputError(f"{Path(path).name}: {e} (in the run {run_name})") from None
     return Task(run_name, _run_one, (str(path), run_name, str(out), duration, config_hash(run), live),

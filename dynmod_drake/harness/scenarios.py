@@ -1229,10 +1229,14 @@ def _vendor_check(model, vendor, motor_gain, configurations):
     return sized_vendor(_model_plant(model), dict(vendor), np.asarray(motor_gain), np.array(configurations))
 
 
-def check_command_delay(run, duration_field="duration"):
-    """Refuse (InputError) a vendor command delay as long as the run or longer:
-    no command would reach the joints (and the delay line, one sample per
-    vendor tick, would cost its length at every tick)."""
+def check_fits_run(run, duration_field="duration"):
+    """Refuse (InputError) an outer period or a vendor command delay as long
+    as the run or longer: the controller would tick only at t = 0, or no
+    command would reach the joints (and the delay line, one sample per vendor
+    tick, would cost its length at every tick)."""
+    if run.schedule.period >= run.duration:
+        raise InputError(f"schedule.period ({run.schedule.period:g} s) must be below the run's {duration_field} "
+                         f"({run.duration:g} s): the outer loop would tick only at t = 0")
     vendor = run.robot.vendor
     delay = vendor.command_delay_steps * vendor.period
     if delay >= run.duration:
@@ -1261,7 +1265,7 @@ def _check_run(run):
             raise InputError("robot.ideal_inner_loop is a rigid-joint analysis (no flexible joints)")
         if f.payload_mass:
             raise InputError("faults.payload_mass needs a plant (not robot.ideal_inner_loop)")
-    check_command_delay(run)
+    check_fits_run(run)
     if f.drop_probability or f.command_delay_max:
         shortest = sc.period * (1.0 - sc.jitter)
         if f.command_delay_max >= shortest:
