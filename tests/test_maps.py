@@ -121,7 +121,7 @@ def test_resume_skips_finished_cells_and_reruns_missing_ones(quick_outer, eng):
 
 
 @pytest.mark.slow
-def test_failed_cell_in_a_sweep_is_recorded(eng, tmp_path):
+def test_failed_cell_in_a_sweep_is_recorded(eng, tmp_path, capsys):
     y = maps.scenario_yaml()
     good = make_cell("t", {"case": "good"}, scenario_yaml=y, variant="joint_direct",
                      set={"duration": 0.3})
@@ -129,7 +129,9 @@ def test_failed_cell_in_a_sweep_is_recorded(eng, tmp_path):
                     set={"robot.vendor.period": -1.0, "duration": 0.3})
     rows, stats = run_sweep([good, bad], tmp_path / "t.csv", param_names=("case",), engine=eng,
                             progress=False)
-    assert stats["executed"] == 2
+    assert stats["executed"] == 2 and stats["failed"] == 1
+    # and the engine's summary line counts it (a failed cell is a row, not a task's exception)
+    assert capsys.readouterr().out.splitlines()[-1].endswith(", 1 failed")
     got = {r["case"]: r for r in read_csv(tmp_path / "t.csv")}
     assert got["good"]["status"] == "converged"
     assert got["bad"]["status"] == "failed" and "period" in got["bad"]["error"]

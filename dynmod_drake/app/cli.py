@@ -597,7 +597,7 @@ def cmd_map(args):
     for name in names:
         _, stats = results[name]
         print(f"{name}: {stats['executed']} cells run, {stats['skipped']} kept from the CSV, "
-              f"{stats['wall_seconds']:.1f} s; wrote {maps.maps_dir(out) / (name + '.csv')} and .png")
+              f"{stats['failed']} failed, {stats['wall_seconds']:.1f} s; wrote {maps.maps_dir(out) / (name + '.csv')} and .png")
     write_maps_section(out)
     print(f"wrote the Maps section of {out / 'report.md'}")
     return _finish(0, start_time)     # a failed cell is a row of the map (status failed)

@@ -75,6 +75,7 @@ class Task:
     cost: float = 1.0        # relative; the most expensive tasks start first
     line: Callable = str     # value -> the status and numbers printed for it
     config: str = ""         # what the arguments do not say (e.g. a hash of the resolved scenario); in the digest
+    failed: Callable = None  # value -> True for a value that records a failure (a map's failed cell)
 
 
 @dataclass
@@ -132,7 +133,7 @@ class Engine:
         def finish(d):
             nonlocal failed
             done[d.task.key] = d
-            failed += bool(d.error)
+            failed += bool(d.error) or bool(d.task.failed and d.task.failed(d.value))
             if handle is not None:
                 handle(d)
             if lines:

@@ -62,7 +62,7 @@ import numpy as np
 from ..harness import engine as _engine
 from ..harness.files import write_json
 from ..harness.scenarios import EXPERIMENTS_DIR, files_digest, input_files, load_scenario
-from .sweep import make_cell, read_csv, run_sweep
+from .sweep import make_cell, read_csv, row_failed, run_sweep
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
 BOUND = 2.0                    # T Lambda tau^2 < 2 (docs/sampled_data.md)
@@ -296,7 +296,7 @@ def summarize_outer_rate(rows):
                     "converged_flagged": sum(r.get("index_crossed_at") is not None for r in own)},
         "cells": len(rows), "converged": sum(r.get("status") == "converged" for r in rows),
         "diverged": sum(r.get("status") == "diverged" for r in rows),
-        "failed": sum(r.get("status") in ("failed", "lost") for r in rows),
+        "failed": sum(map(row_failed, rows)),
         "agreement_max_index": agree_max, "agreement_cells": n_max,
         "agreement_sustained_index": agree_sus, "agreement_cells_sustained": n_sus,
         "converged_with_own_index_above_bound": sum(r["sampled_data_index"] >= BOUND for r in own),
@@ -307,7 +307,7 @@ def summarize_outer_rate(rows):
         "robust": {
             "cells": len(robust), "converged": sum(r.get("status") == "converged" for r in robust),
             "diverged": [r["id"] for r in robust if r.get("status") == "diverged"],
-            "failed": sum(r.get("status") in ("failed", "lost") for r in robust),
+            "failed": sum(map(row_failed, robust)),
             "paper_gains": {f"{T * 1e3:g} ms": _cell_value(r) for (T, s), r in
                             sorted(_grid_lookup(robust, "period", "gain_scale").items()) if s == 1.0}},
     }
@@ -316,7 +316,7 @@ def summarize_outer_rate(rows):
 def summarize_two_rate(rows):
     """Per law: converged cells, and per outer period the one-rate cell
     (T_a = T) against the best two-rate cell (smallest max error)."""
-    out = {"cells": len(rows), "failed": sum(r.get("status") in ("failed", "lost") for r in rows)}
+    out = {"cells": len(rows), "failed": sum(map(row_failed, rows))}
     for law in ("robust", "paper"):
         sel = _law_rows(rows, law)
         per = {}
@@ -348,7 +348,7 @@ def summarize_inner_bandwidth(rows):
     return {"cells": len(rows),
             "diverged": {k: sum(r.get("status") == "diverged" for r in rows if r["controller"] == k)
                          for k in ("kinematic", "adaptive")},
-            "failed": sum(r.get("status") in ("failed", "lost") for r in rows),
+            "failed": sum(map(row_failed, rows)),
             "adaptive_better": len(holds), "pairs": len(cells), "table": cells}
 
 
@@ -384,7 +384,7 @@ def summarize_vendor_uncertainty(rows):
             "adaptive_better": int(np.sum(ratios < 1.0)) if ratios.size else 0,
             "adaptive_diverged": sum(p["adaptive"] == "diverged" for p in pairs),
             "kinematic_diverged": sum(p["kinematic"] == "diverged" for p in pairs),
-            "failed": sum(r.get("status") in ("failed", "lost") for r in rows), "pairs": pairs}
+            "failed": sum(map(row_failed, rows)), "pairs": pairs}
 
 
 # ---------------------------------------------------------------------------
@@ -425,7 +425,7 @@ def _heat(ax, rows, xkey, ykey, *, norm, cmap, xfmt, yfmt, annotate=True, extra=
             if r["status"] == "diverged":
                 ax.add_patch(Rectangle(corner, w, h, facecolor="0.55", hatch="//", edgecolor="0.35", lw=0))
                 label = f"div\n{r['diverged_at']:.2g} s" if r.get("diverged_at") is not None else "div"
-            elif r["status"] in ("failed", "lost"):
+            elif row_failed(r):
                 ax.add_patch(Rectangle(corner, w, h, facecolor="black", lw=0))
                 label = r["status"]
             else:
@@ -433,7 +433,7 @@ def _heat(ax, rows, xkey, ykey, *, norm, cmap, xfmt, yfmt, annotate=True, extra=
             if extra is not None and extra(r):
                 label += "\n" + extra(r)
             color = "black"
-            if r["status"] in ("failed", "lost"):
+            if row_failed(r):
                 color = "white"
             elif r["status"] == "converged" and r.get("max_error_last_5s"):
                 red, green, blue, _ = matplotlib.colormaps[cmap](norm(r["max_error_last_5s"]))

@@ -215,9 +215,14 @@ def lost_row(cell, error):
     return row
 
 
+def row_failed(row):
+    """A cell's row that records a failure (the cell's run raised, or its task was lost)."""
+    return row.get("status") in ("failed", "lost")
+
+
 def row_line(row):
     """The line printed for a finished cell."""
-    if row["status"] in ("failed", "lost"):
+    if row_failed(row):
         return f"{row['status']}: {row['error']}"
     if row["status"] == "diverged":
         return f"diverged at {row['diverged_at']:.3g} s"
@@ -289,7 +294,8 @@ def run_sweep(cells, csv_path, *, param_names, engine, resume=False, progress=Tr
     streaming rows to ``csv_path``.
 
     Returns ``(rows, stats)``: every row of the CSV (kept from a resumed file
-    and new) and ``{"cells", "skipped", "executed", "wall_seconds"}``. The
+    and new) and ``{"cells", "skipped", "executed", "failed", "wall_seconds"}``
+    (``failed``: rows of the CSV that record a failure). The
     cost ``order(cell)`` (default: equal) decides which cells start first
     (the expensive ones, for a better finish)."""
     keep = []
@@ -311,12 +317,13 @@ def run_sweep(cells, csv_path, *, param_names, engine, resume=False, progress=Tr
 
     start = time.perf_counter()
     try:
-        engine.run([Task(c["id"], run_cell, (c,), cost=order(c) if order else 1.0, line=row_line)
-                    for c in todo], handle=handle, progress=progress, desc=Path(csv_path).stem, unit="cell")
+        engine.run([Task(c["id"], run_cell, (c,), cost=order(c) if order else 1.0, line=row_line,
+                         failed=row_failed) for c in todo],
+                   handle=handle, progress=progress, desc=Path(csv_path).stem, unit="cell")
     finally:
         stream.close()
     stats = {"cells": len(cells), "skipped": len(done), "executed": len(todo),
-             "wall_seconds": time.perf_counter() - start}
+             "failed": sum(map(row_failed, rows)), "wall_seconds": time.perf_counter() - start}
     return rows, stats
 
 
