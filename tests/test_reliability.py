@@ -933,8 +933,11 @@ def test_the_python_api_names_a_wrong_argument_of_the_second_round():
         simulator.AdvanceTo(0.05)
         return robot.GetOutputPort("state_measured").Eval(context)
     np.testing.assert_array_equal(moved(one), moved(every))
-    with pytest.raises(ValueError, match="swing: q0 must be finite numbers .*got 'abc'"):
+    with pytest.raises(ValueError, match="swing: q0 must be a list of finite numbers .*got 'abc'"):
         swing("abc")
+    with pytest.raises(ValueError, match="swing: q0 must be a list of finite numbers"):
+        swing(np.zeros((2, 2)))            # not four joints
+    assert len(swing(0.1).bias) == 1
     for name in ("amplitude", "omega"):
         with pytest.raises(ValueError, match=f"swing: {name} must be a finite number >= 0, got nan"):
             swing([0.0], **{name: float("nan")})

@@ -184,11 +184,11 @@ def swing(q0, *, lower=None, upper=None, prismatic=None, amplitude=SWING_AMPLITU
     joint's upper limit, shrunk to fit between the limits if neither fits."""
     q0_given = q0
     try:
-        q0 = np.asarray(q0, float).ravel()
+        q0 = np.atleast_1d(np.asarray(q0, float))
     except (TypeError, ValueError):
         q0 = np.array([np.nan])
-    if not (q0.size and np.all(np.isfinite(q0))):
-        raise ValueError(f"swing: q0 must be finite numbers (one per joint), got {q0_given!r}")
+    if not (q0.ndim == 1 and q0.size and np.all(np.isfinite(q0))):
+        raise ValueError(f"swing: q0 must be a list of finite numbers (one per joint), got {q0_given!r}"[:300])
     for name, value in (("amplitude", amplitude), ("omega", omega)):
         checked_number(f"swing: {name}", value, low=0.0)
     n = q0.size
