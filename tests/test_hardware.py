@@ -403,3 +403,30 @@ def test_joint_map_leaves_a_held_mimic_pair_out_of_the_robot_and_keeps_the_base_
     assert np.allclose(lower, [1.0, 2.0, 0.0]) and np.allclose(finger - lower, [0.01, 0, 0])
     scn = SimpleNamespace(robot=SimpleNamespace(task_frame="lower"))
     assert np.allclose(_Kinematics(scn, joints).evaluate(np.zeros(6), np.zeros(6))["pose"][:3], [1.0, 2.0, 0.0])
+
+
+@pytest.mark.slow                     # a second of real time
+def test_a_run_of_a_prismatic_and_a_revolute_joint_reports_m_and_deg(tmp_path, capsys):
+    """dynmod run of an arm whose elbow slides: the revolute joint's error in
+    degrees, the prismatic one's in metres (as dynmod reproduce reports it),
+    in the metrics, the console line and the lockstep comparison."""
+    import json
+
+    from dynmod_drake.app.cli import main
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    elbow = '<joint name="elbow" type="revolute">'
+    assert elbow in text
+    (tmp_path / "slide.urdf").write_text(text.replace(elbow, '<joint name="elbow" type="prismatic">').replace(
+        '<limit lower="-3" upper="3" effort="100" velocity="3"/><dynamics damping="0.3"/>',
+        '<limit lower="-0.3" upper="0.3" effort="100" velocity="1"/><dynamics damping="0.3"/>'))
+    (tmp_path / "slide.yaml").write_text(f"name: slide\nduration: 0.5\nq0: [0.1, 0.0]\nrobot:\n  model: "
+                                         f"{tmp_path / 'slide.urdf'}\n  vendor: {{type: pi_velocity, bandwidth: 5.0}}\n")
+    assert main(["run", str(tmp_path / "slide.yaml"), "--robot", "sim", "--lockstep", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    metrics = json.loads((tmp_path / "slide" / "metrics.json").read_text())
+    assert metrics["units"] == "deg, m" and metrics["joint_units"] == ["deg", "m"]
+    log = np.load(tmp_path / "slide" / "log.npz")
+    by_hand = np.hypot(np.degrees(log["error"][:, 0]), log["error"][:, 1])
+    assert metrics["final_error"] == pytest.approx(by_hand[-1], rel=1e-12)
+    assert " deg, m -> " in out.splitlines()[0] and "deg, m (at t = " in out.splitlines()[1]
+    assert metrics["lockstep"]["units"] == "deg, m"

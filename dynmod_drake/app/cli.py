@@ -663,7 +663,8 @@ def cmd_run(args):
             figures = write_outputs(result, folder)
             if len(result.log["t"]) > 1:
                 figures += plot_run(result.log, title=f"{name} ({args.robot})",
-                                    error_kind=ERROR_KIND[scn.controller], outdir=folder)
+                                    error_kind=ERROR_KIND[scn.controller], outdir=folder,
+                                    joint_units=result.metrics["joint_units"])
         result.metrics["figures"] = figures
         if args.lockstep:
             result.metrics["lockstep"] = compare_with_lockstep(scn, result)

@@ -9,7 +9,7 @@ import warnings
 
 import numpy as np
 
-from ..models import ModelWarning, RobotModel, joint_names, load_model, load_plant
+from ..models import ModelWarning, RobotModel, joint_names, load_model, load_plant, velocity_units
 
 
 class JointMap:
@@ -35,6 +35,7 @@ class JointMap:
         self.position_lower = np.asarray(moving.GetPositionLowerLimits(), float)
         self.position_upper = np.asarray(moving.GetPositionUpperLimits(), float)
         self.velocity_limit = np.asarray(moving.GetVelocityUpperLimits(), float)
+        self.units = velocity_units(moving)     # "deg" (revolute) or "m" (prismatic) per moving joint
 
     def reduce(self, full):
         """The moving joints' entries of a full joint vector."""

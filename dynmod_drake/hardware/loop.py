@@ -365,7 +365,8 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     metrics = compute_metrics(log, error_kind=ERROR_KIND[scn.controller], duration=duration,
                               sim_seconds=k * dt, wall_seconds=wall, diverged=diverged,
                               diverged_at=diverged_at, reason=reason if diverged else "",
-                              first_period=scn.desired.period())
+                              first_period=scn.desired.period(), joint_units=joints.units)
+    metrics["joint_units"] = joints.units
     timing = period_timing(starts[:i], compute[:i], index[:i], dt, sent[:i])
     metrics["hardware"] = dict(
         robot_period=dt, ticks_per_grid=ticks_per_grid, dry_run=dry_run, stop_reason=reason,

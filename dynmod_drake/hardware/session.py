@@ -144,8 +144,9 @@ def compare_with_lockstep(scn, result):
     lock = run(scn)
     kind = ERROR_KIND[scn.controller]
     t = result.log["t"]
-    ours = error_norms(result.log, kind)
-    theirs = np.interp(t, lock.log["t"], error_norms(lock.log, kind))
+    units = lock.metrics["joint_units"]
+    ours = error_norms(result.log, kind, units)
+    theirs = np.interp(t, lock.log["t"], error_norms(lock.log, kind, units))
     worst = int(np.argmax(np.abs(ours - theirs))) if len(t) else 0
     return dict(units=lock.metrics["units"], max_abs_difference=float(np.max(np.abs(ours - theirs))) if len(t) else None,
                 at=float(t[worst]) if len(t) else None,
