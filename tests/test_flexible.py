@@ -265,6 +265,23 @@ def test_static_preload_holds_the_link():
     np.testing.assert_array_equal(xdot[9:], 0)
 
 
+def test_the_springs_torque_is_not_clamped_at_the_motors_effort_limit():
+    """The link plant's actuation input is the springs' torque, not a motor's:
+    with 1 N m actuators (below the preload's g(q0), tens of N m) the
+    preloaded link still starts at rest (Drake's plant clamps its actuation
+    input at the actuators' effort limits; the robot's copy has none)."""
+    plant = load_plant(ARM3_SDF)
+    for i in plant.GetJointActuatorIndices():
+        plant.get_mutable_joint_actuator(i).set_effort_limit(1.0)
+    robot = FlexibleJointRobot(plant, motor_gain=K, stiffness=1e6 * SHAPE, rotor_damping=B_R, vendor=vendor())
+    ctx = robot.CreateDefaultContext()
+    robot.GetInputPort("command").FixValue(ctx, np.zeros(3))
+    robot.set_initial_state(ctx, Q0_PAPER)
+    xdot = robot.EvalTimeDerivatives(ctx).CopyToVector()[continuous_layout(robot, ctx)]
+    np.testing.assert_allclose(xdot[3:6], 0, atol=1e-8)
+    assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()] == [1.0] * 3
+
+
 def test_initial_velocity_moves_rotor_with_link():
     robot = flexible(1e4)
     ctx = robot.CreateDefaultContext()
@@ -378,11 +395,12 @@ def test_vendor_loop_spectral_radius(k, D_r, period, unstable):
 
 def test_case_c_diverges_with_a_half_ms_vendor_and_not_with_a_fast_one():
     """The divergence is the sampled-data loop, not the integrator: the same
-    fine RK5 step (omega_max h < 0.1) for both, 0.05 s."""
+    fine RK5 step (omega_max h < 0.1) for both, 8.5 ms (the 0.5 ms vendor's
+    run reaches NaN at about 9 ms: nothing clamps the springs' torque)."""
     def peak_speed(period):
         cfg = SimulatorConfig(integration_scheme="runge_kutta5", max_step_size=1.25e-5,
                               use_error_control=False, publish_every_time_step=False)
-        _, x = simulate(flexible(1e6, D_R / 2, period=period), cfg, 0.05)
+        _, x = simulate(flexible(1e6, D_R / 2, period=period), cfg, 0.0085)
         return np.max(np.abs(x[:, 3:]))
     assert peak_speed(5e-4) > 10.0       # rad/s: the arm is thrown around
     assert peak_speed(5e-5) < 0.1        # gravity sag only

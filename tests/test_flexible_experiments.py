@@ -24,7 +24,7 @@ def test_small_rotor_is_reported_diverged_and_why():
     scn = _main("flexible_small_rotor")
     r = run(scn)
     assert r.metrics["diverged"] and r.metrics["diverged_at"] < 1.0
-    assert len(r.log["t"]) >= 2 and r.log["t"][-1] <= r.metrics["diverged_at"] + 1e-9
+    assert len(r.log["t"]) >= 1 and r.log["t"][-1] <= r.metrics["diverged_at"] + 1e-9
     small = build(scn).robot
     full = build(_main("flexible_joint")).robot
     assert vendor_loop_spectral_radius(small) > 1.0 > vendor_loop_spectral_radius(full)

@@ -80,3 +80,33 @@ def test_a_wrong_initial_state_is_a_value_error_naming_it(make, q0, v0, named):
     robot = make()
     with pytest.raises(ValueError, match=named):
         robot.set_initial_state(robot.CreateDefaultContext(), q0, v0)
+
+
+@pytest.mark.parametrize("limits", [True, False])
+def test_the_drive_limits_clamp_the_torque_and_the_velocity_command_or_nothing(tmp_path, limits):
+    """The two-link arm with 0.5 N m actuators and 3 rad/s joints, commanded
+    10 rad/s: with limits the command reaches the vendor at 3 rad/s and the
+    plant takes at most 0.5 N m whatever the vendor asks (Drake's clamp of
+    the actuation input); without, the vendor gets 10 rad/s and the plant
+    its whole torque."""
+    from pathlib import Path
+
+    from pydrake.systems.analysis import Simulator
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text().replace('effort="100"', 'effort="0.5"')
+    (tmp_path / "weak.urdf").write_text(text)
+    robot = ClosedArchitectureRobot(load_plant(str(tmp_path / "weak.urdf")), vendor=dict(type="pi_velocity",
+                                    K_P=[2.0], K_I=[1.0]), limits=limits, joint_sensors=False)
+    context = robot.CreateDefaultContext()
+    robot.GetInputPort("command").FixValue(context, [10.0, 10.0])
+    Simulator(robot, context).AdvanceTo(0.05)
+    plant, vendor = robot.plant(), robot.GetSubsystemByName("vendor")
+    asked = vendor.GetOutputPort("torque").Eval(vendor.GetMyContextFromRoot(context))
+    taken = plant.get_net_actuation_output_port().Eval(plant.GetMyContextFromRoot(context))
+    command = vendor.GetInputPort("command").Eval(vendor.GetMyContextFromRoot(context))
+    assert np.all(np.abs(asked) > 1.0)                   # the vendor asks for more than 0.5 N m
+    if limits:
+        np.testing.assert_array_equal(command, [3.0, 3.0])
+        np.testing.assert_array_equal(np.abs(taken), [0.5, 0.5])
+    else:
+        np.testing.assert_array_equal(command, [10.0, 10.0])
+        np.testing.assert_array_equal(taken, asked)

@@ -213,10 +213,12 @@ class ClosedArchitectureRobot(Diagram):
         gains are checked (default: spread over the workspace; a scenario's
         run checks q0 and its desired trajectory).
     limits : the drive applies the model's limits, as a real arm's does
-        (default True): each actuator's effort limit saturates its torque,
-        and over a PI velocity vendor each joint's velocity limit saturates
-        its velocity command (Saturation blocks, only where the model has
-        finite limits).
+        (default True): each actuator's effort limit saturates its torque
+        (the plant's own clamp of its actuation input), and over a PI
+        velocity vendor each joint's velocity limit saturates its velocity
+        command (a Saturation block, only where the model has finite
+        limits). False: neither (the plant's actuators lose their effort
+        limits).
     task_frame : name of the frame whose position is x, or None.
     coulomb : Coulomb friction levels D (one per joint) or None. The plant gets
         the friction torque -D tanh(q' / coulomb_smoothing), a smoothed
@@ -253,12 +255,12 @@ class ClosedArchitectureRobot(Diagram):
         self._plant = plant
         self._vendor = builder.AddNamedSystem("vendor", vendor_system)
         effort, velocity = plant_limits(plant) if limits else (np.full(n, np.inf), np.full(n, np.inf))
-        torque = self._vendor.GetOutputPort("torque")
-        if np.any(np.isfinite(effort)):        # the drive's torque limit, per actuator
-            saturation = builder.AddNamedSystem("effort_limit", Saturation(min_value=-effort, max_value=effort))
-            builder.Connect(torque, saturation.get_input_port())
-            torque = saturation.get_output_port()
-        builder.Connect(torque, plant.get_actuation_input_port())
+        # the drive's torque limit, per actuator: Drake's plant clamps its actuation input at each
+        # actuator's effort limit itself, so without limits the actuators have none
+        if not limits:
+            for i in plant.GetJointActuatorIndices():
+                plant.get_mutable_joint_actuator(i).set_effort_limit(np.inf)
+        builder.Connect(self._vendor.GetOutputPort("torque"), plant.get_actuation_input_port())
         command = None
         if kind == "pi_velocity" and np.any(np.isfinite(velocity)):   # the drive's speed limit
             saturation = builder.AddNamedSystem("velocity_limit", Saturation(min_value=-velocity, max_value=velocity))

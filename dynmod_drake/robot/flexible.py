@@ -123,11 +123,13 @@ class FlexibleJointRobot(Diagram):
         D_r = diagonal("rotor_inertia", rotor_inertia, n)
         K_s = diagonal("stiffness", stiffness, n)
         B_r = diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
-        # the link plant: a copy without rotor inertia (the rotors are states of their own);
-        # the plant given is left as it is
+        # the link plant: a copy without rotor inertia (the rotors are states of their own) and
+        # without effort limits (its actuation input is the springs' torque, which Drake's plant
+        # would clamp at the motors' limits); the plant given is left as it is
         plant = plant.Clone()
         for i in plant.GetJointActuatorIndices():
             plant.get_mutable_joint_actuator(i).set_default_rotor_inertia(0.0)
+            plant.get_mutable_joint_actuator(i).set_effort_limit(np.inf)
         kind, vendor_system, vendor = make_vendor(vendor)
         self.vendor_type = kind
         self.n = n
