@@ -410,10 +410,37 @@ def _check_held_position(file, joint, position):
                       f"limits [{low:g}, {high:g}] {unit} in the file", ModelWarning, stacklevel=3)
 
 
-def add_model(plant, model, *, held_joints=None):
+#: a URDF or SDFormat element that gives a body collision geometry (they do not nest)
+_COLLISION = re.compile(r"<collision\b[^>]*?/>|<collision\b.*?</collision\s*>", re.S)
+#: a reference to another file in a URDF (``filename="..."``) or an SDFormat file (``<uri>...</uri>``)
+_FILE_REFERENCE = re.compile(r'(\bfilename\s*=\s*")([^"]*)(")|(<uri>\s*)([^<]*?)(\s*</uri>)')
+
+
+def without_collisions(path):
+    """The text of a URDF or SDFormat file without its collision geometry, its
+    file references by path made ``file://`` URIs (the text is parsed from a
+    string), or None for another format. For a view of the robot: Drake's
+    SceneGraph makes a convex hull of every collision mesh it registers, and
+    cannot for some formats (STL) that a visual mesh may have."""
+    path = Path(path)
+    if path.suffix.lower() not in (".urdf", ".sdf"):
+        return None
+
+    def absolute(match):
+        head, value, tail = (match.group(1), match.group(2), match.group(3)) if match.group(1) else \
+            (match.group(4), match.group(5), match.group(6))
+        if value and "://" not in value:       # a path: Drake takes only file:// URIs in a string
+            value = (path.parent / os.path.expanduser(value)).resolve().as_uri()
+        return head + value + tail
+    return _FILE_REFERENCE.sub(absolute, _COLLISION.sub("", path.read_text(errors="replace")))
+
+
+def add_model(plant, model, *, held_joints=None, visual_only=False):
     """Parse a model (a :class:`RobotModel` or a file name; ``held_joints``:
     more held joints) into a plant that is not finalized yet, and make it the
-    fixed-base arm the model says. Returns a dict of what was done beyond
+    fixed-base arm the model says. ``visual_only``: without the file's
+    collision geometry (:func:`without_collisions`; a view of the robot, its
+    dynamics the same). Returns a dict of what was done beyond
     the file: ``added_actuators``, ``welded_roots``, ``held`` ({joint:
     position}), ``driven`` (names), ``rotor_inertia`` ({joint: [kg m^2,
     "file" | "given" | "assumed"]}), ``mimic`` (the names of the joints in a
@@ -442,8 +469,12 @@ def add_model(plant, model, *, held_joints=None):
     quiet_root = logging.NullHandler() if not logging.root.handlers else None
     if quiet_root is not None:
         logging.root.addHandler(quiet_root)
+    text = without_collisions(path) if visual_only else None
     try:
-        parser.AddModels(str(path))
+        if text is None:
+            parser.AddModels(str(path))
+        else:
+            parser.AddModelsFromString(text, path.suffix.lower()[1:])
     except RuntimeError as e:
         raise ModelError("model", f"Drake cannot parse {model.file}: {' '.join(str(e).split())[:400]}") from None
     except SystemExit as e:

@@ -276,3 +276,67 @@ def test_a_failing_sample_hook_is_not_read_as_a_divergence_and_a_failing_view_on
     result = run(scn, on_sample=view)
     assert not result.metrics["diverged"] and view.frames == 0
     assert any("live Meshcat view stopped" in w for w in result.metrics["warnings"])
+
+
+def _replayed(tmp_path, model_file, n):
+    """write_replay of a short made-up log of a scenario of ``model_file``."""
+    from dynmod_drake.harness.scenarios import loads_scenario
+    scn = variants(loads_scenario(f"name: own\nduration: 0.2\nrobot:\n  model: {model_file}\n  vendor: "
+                                  "{type: pi_velocity, bandwidth: 5.0}\n", source="own.yaml"))["own"]
+    t = np.arange(11) * 0.02
+    q = 0.1 * np.outer(t, np.ones(n))
+    return replay.write_replay(scn, {"t": t, "state": np.c_[q, 0 * q], "q_d": q}, tmp_path)
+
+
+def test_a_model_whose_collision_meshes_drake_cannot_hull_is_replayed_from_its_visual_geometry(tmp_path):
+    """Drake's SceneGraph makes a convex hull of every collision mesh and
+    cannot for STL: the replay leaves the collision geometry out (the file's
+    relative mesh references still found), and the dynamics are the file's."""
+    import warnings
+
+    from pydrake.geometry import Role
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from dynmod_drake.models import add_model
+    from pathlib import Path
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "link.obj").write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\n"
+                                                 "f 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+    (tmp_path / "meshes" / "link.stl").write_text("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n"
+                                                 "vertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n")
+    geometry = ('<visual><geometry><mesh filename="meshes/link.obj"/></geometry></visual>'
+                '<collision><geometry><mesh filename="meshes/link.stl"/></geometry></collision>')
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    for link in ("upper", "lower"):
+        text = text.replace(f'<link name="{link}">', f'<link name="{link}">{geometry}')
+    (tmp_path / "arm").mkdir()
+    model = tmp_path / "arm" / "mesh_arm.urdf"
+    model.write_text(text.replace('filename="meshes/', 'filename="../meshes/'))
+    plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
+    with pytest.raises(Exception, match="convex hull|MakeConvexHull|stl"):    # Drake's own parse of the file
+        add_model(plant, str(model))
+    plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
+    add_model(plant, str(model), visual_only=True)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    assert inspector.NumGeometriesWithRole(Role.kProximity) == 0
+    assert inspector.NumGeometriesWithRole(Role.kIllustration) == 2
+    (tmp_path / "out").mkdir()
+    r = _replayed(tmp_path / "out", model, 2)
+    assert r["file"] == "replay.html" and (tmp_path / "out" / "replay.html").is_file()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dynamics = load_plant(str(model))
+    assert dynamics.CalcTotalMass(dynamics.CreateDefaultContext()) == 3.0      # the links' 2 kg and 1 kg
+
+
+def test_robots_of_example_robot_data_with_stl_collision_meshes_are_replayed(tmp_path):
+    from conftest import example_robot_data
+    import warnings
+    model = example_robot_data() / "robots" / "so_arm_description" / "urdf" / "so100.urdf"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        n = load_plant(str(model)).num_positions()
+        r = _replayed(tmp_path, model, n)
+    assert r["file"] == "replay.html" and (tmp_path / "replay.html").stat().st_size > 3e6   # its meshes inside

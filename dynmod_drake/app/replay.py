@@ -176,7 +176,7 @@ def _viewer(scn, mc, publish_period):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     with warnings.catch_warnings():    # what the model needed is in the run's own warnings
         warnings.simplefilter("ignore")
-        add_model(plant, RobotModel.from_config(scn.robot))
+        add_model(plant, RobotModel.from_config(scn.robot), visual_only=True)
     plant.Finalize()
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, mc,
                                                 MeshcatVisualizerParams(publish_period=publish_period))
@@ -235,7 +235,7 @@ def _write_replay(scn, log, outdir, mc):
     from ..models import ModelError
     try:
         diagram, plant, context, plant_context, visualizer = _viewer(scn, mc, 1 / fps)
-    except ModelError as e:      # e.g. collision meshes Drake's geometry cannot load (STL): no replay, the run stands
+    except ModelError as e:      # a file Drake's geometry cannot load: no replay, the run stands
         return dict(file=None, skipped=f"no replay: {' '.join(str(e).split())[:300]}")
     nq = plant.num_positions()
 
