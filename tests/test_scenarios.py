@@ -111,8 +111,9 @@ def test_convert_gives_the_earlier_file_the_runs_of_its_hand_converted_successor
 def test_convert_takes_law_substeps_from_the_period_of_its_run_and_renames_held_joints():
     """law_substeps N becomes the period of its own run (the extra run's, the
     retuned one's, the file's or the default 20 ms) over N; N = 1 is the
-    one-rate loop (no adaptation period); robot.held_joints is robot.hold;
-    a move onto a field given already is refused."""
+    one-rate loop (no adaptation period; 0 in an extra run, which would
+    otherwise take its main run's); robot.held_joints is robot.hold; a move
+    onto a field given already is refused."""
     converted, _ = convert_earlier_layout(DESIRED + """
 name: old
 robot: {held_joints: {j3: 0.5}}
@@ -128,7 +129,11 @@ extra_runs:
     assert data["schedule"] == {"period": 0.01, "adaptation_period": 0.01 / 4}
     assert data["extra_runs"]["own"]["schedule"] == {"period": 0.04, "adaptation_period": 0.04 / 8}
     assert data["extra_runs"]["main"]["schedule"] == {"adaptation_period": 0.01 / 2}
-    assert "schedule" not in data["extra_runs"]["one"]
+    assert data["extra_runs"]["one"]["schedule"] == {"adaptation_period": 0.0}
+    converted, _ = convert_earlier_layout(DESIRED + "name: old\ngains: {period: 0.02, law_substeps: 10}\n"
+                                          "extra_runs:\n  one: {gains: {law_substeps: 1}}\n")
+    runs = variants(loads_scenario(converted, source="new.yaml"))
+    assert runs["old"].schedule.adaptation_period == 0.002 and runs["old_one"].schedule.adaptation_period == 0.0
     assert data["extra_runs"]["paper_gains"] == {"robot": {"ideal_inner_loop": True}}      # its own move
     converted, _ = convert_earlier_layout("name: old\ngains: {law_substeps: 4}\n")
     assert yaml.safe_load(converted)["schedule"] == {"adaptation_period": ScheduleConfig().period / 4}

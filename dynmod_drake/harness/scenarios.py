@@ -523,8 +523,10 @@ def convert_earlier_layout(text, *, source="<string>"):
     :func:`_earlier_layout`) in the current one: (its YAML text, the moves
     made as (old path, new path)); (None, []) for a file in the current
     layout. Each move of the loader's refusal is made; ``law_substeps: N``
-    becomes ``schedule.adaptation_period`` = the run's period / N (none for
-    N = 1); ``robot.held_joints`` becomes ``robot.hold``. Comments and the
+    becomes ``schedule.adaptation_period`` = the run's period / N (for N =
+    1, the one-rate loop: none at the top, 0 in a retuned or extra run, which
+    would otherwise take its main run's); ``robot.held_joints`` becomes
+    ``robot.hold``. Comments and the
     file's formatting are not kept; the text fields are."""
     data = _parse(text, source)
     moves = _earlier_layout(data) if isinstance(data, dict) else []
@@ -552,6 +554,8 @@ def convert_earlier_layout(text, *, source="<string>"):
         if count > 1:
             checked_number(f"{source}: {where} (a period of the earlier layout's gains)", period, **POSITIVE)
             _set_path(data, target, float(period) / count, source)
+        elif scope:         # one rate in a run that would otherwise take its main run's adaptation period
+            _set_path(data, target, ScheduleConfig().adaptation_period, source)
     _drop_emptied_gains(data, moves)
     return yaml.dump(data, Dumper=_FlowListDumper, sort_keys=False, default_flow_style=False, width=100,
                      allow_unicode=True), moves
