@@ -1098,3 +1098,14 @@ def test_a_large_file_is_refused_and_a_file_is_parsed_once(tmp_path, capsys, mon
     path = _file(tmp_path, JOINT_DIRECT, "once")
     assert main(["reproduce", str(path), "--out", str(tmp_path / "out"), *SHORT]) == 0
     assert parsed.count(path) == 1     # one parse for the plan, the five runs, their hashes and the report
+
+
+def test_dynmod_robots_names_the_file_not_its_placeholder(tmp_path, capsys):
+    """A model dynmod robots cannot take: the line names the file (once), not the usage's MODEL."""
+    text = TWO_LINK.read_text().replace('effort="100"', 'effort="0"')
+    model = tmp_path / "no_effort.urdf"
+    model.write_text(re.sub(r"(?s)<transmission.*?</transmission>", "", text))
+    line = _refused(capsys, ["robots", model], f"no actuator in {model}")
+    assert "MODEL" not in line and line.count(str(model)) == 1
+    line = _refused(capsys, ["robots", tmp_path / "absent.urdf"], "model file not found")
+    assert "MODEL" not in line

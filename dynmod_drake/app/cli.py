@@ -353,8 +353,12 @@ def cmd_robots(args):
     try:
         print_description(describe(model))
     except ModelError as e:
-        field = "MODEL" if e.field == "model" else ("--joints" if e.field == "joints" else e.field)
-        raise InputError(f"{field}: {' '.join(str(e).split())[:400]}") from None
+        text = " ".join(str(e).split())
+        if e.field == "model":                 # the file, unless the message names it
+            field = "" if model.file in text else f"{model.file}: "
+        else:
+            field = f"{'--joints' if e.field == 'joints' else e.field}: "
+        raise InputError(f"{field}{text[:400]}") from None
     return 0
 
 
