@@ -65,7 +65,10 @@ def test_a_stop_asked_for_while_dask_workers_run_ends_the_command_before_their_t
     for each)."""
     import threading
     import time
+    import logging
+
     from dynmod_drake.harness import stopping
+    dask_level = logging.getLogger("distributed").level
     with pytest.raises(KeyboardInterrupt):
         with engine.start(2, in_process=False) as e:
             e.run([Task(f"warm{i}", _sleep, (0.0,)) for i in range(2)], lines=False)
@@ -80,6 +83,8 @@ def test_a_stop_asked_for_while_dask_workers_run_ends_the_command_before_their_t
                 stopped = time.monotonic() - start
     closed = time.monotonic() - start
     assert stopped < 5.0 and closed - stopped < 2.0         # 0.04 s here; Dask's close alone, 4 s
+    # Dask was kept quiet while it dropped the tasks, and only then
+    assert logging.getLogger("distributed").level == dask_level
 
 
 def test_keys_must_be_unique():

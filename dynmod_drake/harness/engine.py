@@ -22,6 +22,7 @@ set to its message, never an exception of the command.
 import contextlib
 import hashlib
 import json
+import logging
 import math
 import os
 import socket
@@ -234,14 +235,21 @@ def start(workers=None, scheduler=None, *, in_process=None):
         os.environ.setdefault(var, "1")
     # The scheduler always serves HTTP (health, metrics) and would take 127.0.0.1:8787 without an
     # address (":0" would be every interface): a free loopback port, no dashboard on it.
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      scheduler_kwargs={"dashboard": False, "dashboard_address": LOOPBACK_ANY_PORT},
-                      silence_logs=40) as cluster, Client(cluster) as client:
-        try:
-            yield Engine(client)
-        except KeyboardInterrupt:
-            _kill_workers(cluster)
-            raise
+    dask_log = logging.getLogger("distributed")
+    level = dask_log.level
+    try:
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          scheduler_kwargs={"dashboard": False, "dashboard_address": LOOPBACK_ANY_PORT},
+                          silence_logs=40) as cluster, Client(cluster) as client:
+            try:
+                yield Engine(client)
+            except KeyboardInterrupt:
+                # a stop: what Dask says of the tasks it drops ("Couldn't gather keys") is not news
+                dask_log.setLevel(logging.CRITICAL + 1)
+                _kill_workers(cluster)
+                raise
+    finally:
+        dask_log.setLevel(level)
 
 
 def _kill_workers(cluster):
