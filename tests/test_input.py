@@ -147,6 +147,17 @@ def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path, capsys):
     assert err.splitlines()[-1].startswith("dynmod: error: ") and "duration must be a finite number > 0" in err
 
 
+def test_a_diverged_runs_line_says_why():
+    """A run that diverged before its second sample has "final 0" (its t = 0 sample): the line says
+    what stopped it."""
+    metrics = {"diverged": True, "diverged_at": 0.00942, "final_error": 0.0, "units": "deg",
+               "max_error_last_5s": 0.0, "diverged_reason": "Detected NaN in the actuation input port."}
+    line = _run_line(RunResult("r", metrics))
+    assert line.startswith("diverged at 0.009 s") and line.endswith(
+        "(diverged: Detected NaN in the actuation input port.)")
+    assert "diverged:" not in _run_line(RunResult("r", dict(metrics, diverged=False, diverged_at=None)))
+
+
 def test_warnings_reach_the_console_line():
     metrics = {"diverged": False, "diverged_at": None, "final_error": 1.0, "units": "deg",
                "max_error_last_5s": 2.0, "warnings": ["the Jacobian is singular at q0", "T Lambda tau^2 > 2"]}

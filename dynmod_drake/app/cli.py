@@ -166,6 +166,8 @@ def _run_line(result):
     status = f"diverged at {m['diverged_at']:.3f} s" if m["diverged"] else "ok"
     line = (f"{status:22s} final {fmt_number(m['final_error'])} {m['units']}, "
             f"max last 5 s {fmt_number(m['max_error_last_5s'])}")
+    if m["diverged"] and m.get("diverged_reason"):     # the numbers are of the last sample before it
+        line += f" (diverged: {' '.join(str(m['diverged_reason']).split())[:160]})"
     flags = physics_flags(m)
     if flags:
         line += "; " + "; ".join(flags)
