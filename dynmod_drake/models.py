@@ -412,8 +412,9 @@ def _check_held_position(file, joint, position):
 
 #: a URDF or SDFormat element that gives a body collision geometry (they do not nest)
 _COLLISION = re.compile(r"<collision\b[^>]*?/>|<collision\b.*?</collision\s*>", re.S)
-#: a reference to another file in a URDF (``filename="..."``) or an SDFormat file (``<uri>...</uri>``)
-_FILE_REFERENCE = re.compile(r'(\bfilename\s*=\s*")([^"]*)(")|(<uri>\s*)([^<]*?)(\s*</uri>)')
+#: a reference to another file in a URDF (``filename="..."``) and in an SDFormat file (``<uri>...</uri>``)
+_URDF_FILE = re.compile(r"""(\bfilename\s*=\s*)(["'])(.*?)\2""", re.S)
+_SDF_URI = re.compile(r"(<uri>\s*)([^<]*?)(\s*</uri>)")
 
 
 def without_collisions(path):
@@ -426,13 +427,11 @@ def without_collisions(path):
     if path.suffix.lower() not in (".urdf", ".sdf"):
         return None
 
-    def absolute(match):
-        head, value, tail = (match.group(1), match.group(2), match.group(3)) if match.group(1) else \
-            (match.group(4), match.group(5), match.group(6))
-        if value and "://" not in value:       # a path: Drake takes only file:// URIs in a string
-            value = (path.parent / os.path.expanduser(value)).resolve().as_uri()
-        return head + value + tail
-    return _FILE_REFERENCE.sub(absolute, _COLLISION.sub("", path.read_text(errors="replace")))
+    def uri(value):         # a path (relative to the file): Drake takes only file:// URIs in a string
+        return (path.parent / value).resolve().as_uri() if value and "://" not in value else value
+    text = _COLLISION.sub("", path.read_text(errors="replace"))
+    text = _URDF_FILE.sub(lambda m: m[1] + m[2] + uri(m[3]) + m[2], text)
+    return _SDF_URI.sub(lambda m: m[1] + uri(m[2]) + m[3], text)
 
 
 def add_model(plant, model, *, held_joints=None, visual_only=False):

@@ -312,7 +312,8 @@ def test_a_model_whose_collision_meshes_drake_cannot_hull_is_replayed_from_its_v
         text = text.replace(f'<link name="{link}">', f'<link name="{link}">{geometry}')
     (tmp_path / "arm").mkdir()
     model = tmp_path / "arm" / "mesh_arm.urdf"
-    model.write_text(text.replace('filename="meshes/', 'filename="../meshes/'))
+    text = text.replace('filename="meshes/', 'filename="../meshes/')
+    model.write_text(text.replace('filename="../meshes/link.obj"', "filename='../meshes/link.obj'", 1))  # either quote
     plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
     with pytest.raises(Exception, match="convex hull|MakeConvexHull|stl"):    # Drake's own parse of the file
         add_model(plant, str(model))
