@@ -430,3 +430,41 @@ def test_a_run_of_a_prismatic_and_a_revolute_joint_reports_m_and_deg(tmp_path, c
     assert metrics["final_error"] == pytest.approx(by_hand[-1], rel=1e-12)
     assert " deg, m -> " in out.splitlines()[0] and "deg, m (at t = " in out.splitlines()[1]
     assert metrics["lockstep"]["units"] == "deg, m"
+
+
+class _ClockJump:
+    """A simulated UR's receive interface whose timestamps run ``jump``
+    seconds ahead once ``start()`` is called: the loop sees periods pass that
+    it did not run."""
+
+    def __init__(self, receive, jump):
+        self._receive, self._jump, self._offset = receive, jump, 0.0
+
+    def __getattr__(self, name):
+        return getattr(self._receive, name)
+
+    def start(self):
+        self._offset = self._jump
+
+    def getTimestamp(self):
+        return self._receive.getTimestamp() + self._offset
+
+
+@pytest.mark.parametrize("at", [20, 48])
+def test_periods_the_robot_clock_passed_are_counted_as_missed_also_at_the_end(at):
+    """A run of 50 periods whose robot clock jumps two periods ahead after
+    period ``at`` (the next state the loop reads is stamped two periods on):
+    the period passed is missed, in the middle of the run and at its end
+    (where the run stops without it), and the run covers its 50 periods."""
+    scn = joint_direct(0.1)
+    dt = scn.hardware.robot_period
+    with SimulatedUR(scn) as ur:
+        receive = _ClockJump(ur.receive, 2 * dt)
+        try:
+            result = run_on_robot(scn, ur.control, receive, on_period=lambda k: k == at and receive.start())
+        finally:
+            ur.close()
+    hw = result.metrics["hardware"]
+    assert result.reason == "completed"
+    assert hw["missed_periods"] >= 1 and hw["periods"] + hw["missed_periods"] == 50, hw
+    assert result.metrics["sim_seconds"] == pytest.approx(0.1)

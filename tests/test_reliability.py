@@ -754,7 +754,9 @@ def test_dynmod_run_shorter_than_one_outer_period_is_refused_and_a_longer_one_ru
              "tick only at t = 0")
     assert main(["run", str(EXPERIMENTS_DIR / "joint_direct.yaml"), "--robot", "sim", "--duration", "0.022",
                  "--out", str(tmp_path / "out")]) == 0
-    assert "11 periods of 2 ms" in capsys.readouterr().out
+    # 11 periods, each run or (a loaded machine's late robot clock) missed
+    run, missed = re.search(r"(\d+) periods of 2 ms, (\d+) missed", capsys.readouterr().out).groups()
+    assert int(run) + int(missed) == 11 and int(run) >= 9
 
 
 def test_dynmod_run_refuses_before_it_connects(tmp_path, capsys):

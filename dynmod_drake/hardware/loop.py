@@ -278,7 +278,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
         for _ in range(3):
             stamp = wait_for_state(receive, stamp, time.monotonic() + 10 * dt)
     wall0 = time.perf_counter()
-    k, i, origin, wall_k = 0, 0, None, 0
+    k, i, origin, wall_k, missed_at_end = 0, 0, None, 0, 0
     catch_up = max(1, int(round(scn.schedule.period / dt)))
     # The robot's state must keep coming (a new timestamp every period; the loop waits for it, so
     # the controller never ticks on a stale one): none for the watchdog's period, the run ends (the
@@ -308,10 +308,12 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
             clock_now = w if dry_run else stamp
             if origin is not None:
                 now_k = max(wall_k + 1, int(round((clock_now - origin) / dt)))
+                if k + min(now_k - wall_k, catch_up) >= n_periods:
+                    # the run's last periods, passed before the loop could run them
+                    missed_at_end, k = n_periods - 1 - k, n_periods
+                    break
                 k += min(now_k - wall_k, catch_up)
                 wall_k = now_k
-                if k >= n_periods:
-                    break
             else:
                 origin, wall_k = clock_now, 0
             if receive.isProtectiveStopped():
@@ -372,7 +374,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
         robot_period=dt, ticks_per_grid=ticks_per_grid, dry_run=dry_run, stop_reason=reason,
         real_time_priority=priority,
         clamped=dict(zip(joints.moving_names, limits.count.tolist())), clamped_total=int(limits.count.sum()),
-        **timing_summary(timing, dt))
+        **timing_summary(timing, dt, missed_at_end))
     return HardwareResult(name=scn.name, metrics=metrics, log=log, timing=timing, reason=reason, silent=silent)
 
 
@@ -415,13 +417,16 @@ def period_timing(starts, compute, index, dt, sent):
                 lateness=length - dt, missed=missed.astype(int), index=index.astype(int))
 
 
-def timing_summary(timing, dt):
+def timing_summary(timing, dt, missed_at_end=0):
+    """The periods run and those missed: between two periods run
+    (``timing["missed"]``) and, ``missed_at_end``, the run's last periods
+    when the robot's clock passed its end before the loop ran them."""
     def stats(x, key):
         if not len(x):
             return {}
         return {f"{key}_p50_ms": float(np.percentile(x, 50) * 1e3), f"{key}_p99_ms": float(np.percentile(x, 99) * 1e3),
                 f"{key}_max_ms": float(np.max(x) * 1e3)}
-    return dict(periods=int(len(timing["length"])), missed_periods=int(np.sum(timing["missed"])),
+    return dict(periods=int(len(timing["length"])), missed_periods=int(np.sum(timing["missed"])) + int(missed_at_end),
                 overruns=int(np.sum(timing["compute"] > dt)),
                 **stats(timing["lateness"], "lateness"), **stats(timing["compute"], "compute"),
                 **stats(timing["sent"], "command"))
