@@ -410,6 +410,8 @@ def _check_held_position(file, joint, position):
                       f"limits [{low:g}, {high:g}] {unit} in the file", ModelWarning, stacklevel=3)
 
 
+#: an XML comment (removed first: one could mention a ``<collision`` tag)
+_COMMENT = re.compile(r"<!--.*?-->", re.S)
 #: a URDF or SDFormat element that gives a body collision geometry (they do not nest)
 _COLLISION = re.compile(r"<collision\b[^>]*?/>|<collision\b.*?</collision\s*>", re.S)
 #: a reference to another file in a URDF (``filename="..."``) and in an SDFormat file (``<uri>...</uri>``)
@@ -429,7 +431,7 @@ def without_collisions(path):
 
     def uri(value):         # a path (relative to the file): Drake takes only file:// URIs in a string
         return (path.parent / value).resolve().as_uri() if value and "://" not in value else value
-    text = _COLLISION.sub("", path.read_text(errors="replace"))
+    text = _COLLISION.sub("", _COMMENT.sub("", path.read_text(errors="replace")))
     text = _URDF_FILE.sub(lambda m: m[1] + m[2] + uri(m[3]) + m[2], text)
     return _SDF_URI.sub(lambda m: m[1] + uri(m[2]) + m[3], text)
 

@@ -341,3 +341,22 @@ def test_robots_of_example_robot_data_with_stl_collision_meshes_are_replayed(tmp
         n = load_plant(str(model)).num_positions()
         r = _replayed(tmp_path, model, n)
     assert r["file"] == "replay.html" and (tmp_path / "replay.html").stat().st_size > 3e6   # its meshes inside
+
+
+@pytest.mark.parametrize("mention", [
+    "<!-- <collision> was here -->",                           # a comment: removed before the collisions
+    "<gazebo><plugin name='p'><![CDATA[ <collision> ]]></plugin></gazebo>",   # the stripping cuts it wrongly
+])
+def test_a_model_that_mentions_a_collision_tag_is_replayed_with_its_links(tmp_path, mention):
+    """A ``<collision`` in a comment or in CDATA ahead of a real collision
+    element: the replay still draws the robot (from the visual geometry, or,
+    if the stripped text does not parse, from the file as it is)."""
+    from pathlib import Path
+    box = ('<visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual>'
+           '<collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision>')
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    text = text.replace('<link name="upper">', f'{mention}<link name="upper">{box}')
+    model = tmp_path / "mentions.urdf"
+    model.write_text(text)
+    r = _replayed(tmp_path, model, 2)
+    assert r["file"] == "replay.html" and (tmp_path / "replay.html").is_file(), r

@@ -171,12 +171,20 @@ def _viewer(scn, mc, publish_period):
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from ..models import RobotModel, add_model
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    with warnings.catch_warnings():    # what the model needed is in the run's own warnings
-        warnings.simplefilter("ignore")
-        add_model(plant, RobotModel.from_config(scn.robot), visual_only=True)
+    from ..models import ModelError, RobotModel, add_model
+    # the file's visual geometry alone; if that text does not parse (a file the stripping cut
+    # wrongly), the file as it is
+    for visual_only in (True, False):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        try:
+            with warnings.catch_warnings():    # what the model needed is in the run's own warnings
+                warnings.simplefilter("ignore")
+                add_model(plant, RobotModel.from_config(scn.robot), visual_only=visual_only)
+            break
+        except ModelError:
+            if not visual_only:
+                raise
     plant.Finalize()
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, mc,
                                                 MeshcatVisualizerParams(publish_period=publish_period))
