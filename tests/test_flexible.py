@@ -282,6 +282,50 @@ def test_the_springs_torque_is_not_clamped_at_the_motors_effort_limit():
     assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()] == [1.0] * 3
 
 
+@pytest.mark.parametrize("limits", [True, False])
+def test_the_motors_torque_is_clamped_at_its_effort_limit_unless_limits_are_off(limits):
+    """The rotor's acceleration, D_r theta'' = K u - K_s (theta - q) - B_r theta'
+    (eq. 72), with K u saturated at each actuator's effort limit (1 N m here,
+    below the held voltages' K u of 6-18 N m), or not without limits."""
+    plant = load_plant(ARM3_SDF)
+    for i in plant.GetJointActuatorIndices():
+        plant.get_mutable_joint_actuator(i).set_effort_limit(1.0)
+    K_s = 1e6 * SHAPE
+    robot = FlexibleJointRobot(plant, motor_gain=K, stiffness=K_s, rotor_damping=B_R, vendor=vendor(),
+                               limits=limits)
+    ctx = robot.CreateDefaultContext()
+    layout = continuous_layout(robot, ctx)
+    robot.GetInputPort("command").FixValue(ctx, np.zeros(3))
+    robot.set_initial_state(ctx, Q0_PAPER, np.array([0.1, -0.2, 0.3]))
+    u = np.array([0.1, -0.4, 1.8])
+    hold_voltage(robot, ctx, u, Q0_PAPER)
+    x = ctx.get_continuous_state_vector().CopyToVector()[layout]
+    q, theta, theta_dot = x[:3], x[6:9], x[9:]
+    torque = np.clip(K * u, -1.0, 1.0) if limits else K * u
+    xdot = robot.EvalTimeDerivatives(ctx).CopyToVector()[layout]
+    # up to the rounding of K_s (theta - q) (K_s ~ 1e6, theta ~ 1 rad: ~1e-10 N m, /D_r): the clamp moves
+    # theta'' by 10-170 rad/s^2
+    np.testing.assert_allclose(xdot[9:], (torque - K_s * (theta - q) - B_R * theta_dot) / D_R, rtol=0, atol=1e-8)
+    assert np.all(np.abs(K * u) > 1.0)
+
+
+def test_the_drives_velocity_limit_saturates_the_velocity_command(tmp_path):
+    """Over a PI velocity vendor the command reaching the vendor is clamped at
+    each joint's velocity limit (as on the rigid robot); without limits it is not."""
+    limited = ARM3_SDF.read_text().replace("<limit><effort>1e6</effort></limit>",
+                                          "<limit><effort>1e6</effort><velocity>0.5</velocity></limit>")
+    assert limited.count("<velocity>0.5</velocity>") == 3          # arm3 (no mesh files)
+    (tmp_path / "limited.sdf").write_text(limited)
+    plant = load_plant(str(tmp_path / "limited.sdf"))
+    for limits, expected in ((True, [0.5, -0.5, 0.2]), (False, [2.0, -3.0, 0.2])):
+        robot = FlexibleJointRobot(plant, motor_gain=K, stiffness=1e6 * SHAPE, rotor_damping=B_R,
+                                   vendor=vendor(), limits=limits)
+        ctx = robot.CreateDefaultContext()
+        robot.GetInputPort("command").FixValue(ctx, np.array([2.0, -3.0, 0.2]))
+        vc = robot.GetSubsystemContext(robot.vendor(), ctx)
+        np.testing.assert_array_equal(robot.vendor().GetInputPort("command").Eval(vc), expected)
+
+
 def test_initial_velocity_moves_rotor_with_link():
     robot = flexible(1e4)
     ctx = robot.CreateDefaultContext()

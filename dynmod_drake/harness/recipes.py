@@ -116,7 +116,7 @@ def add_robot(builder, scn, outer_period, *, task_sensor=False, checked=False):
             plant, motor_gain=motor_gain, vendor=vendor, task_frame=task_frame,
             stiffness=per_joint("robot.flexible.stiffness", flex.stiffness, n),
             rotor_damping=per_joint("robot.flexible.rotor_damping", flex.rotor_damping or [0.0], n),
-            rotor_inertia=rotor_inertia, joint_sensors=False)
+            rotor_inertia=rotor_inertia, joint_sensors=False, limits=scn.robot.limits)
     else:
         robot = ClosedArchitectureRobot(
             plant, motor_gain=motor_gain, vendor=vendor, task_frame=task_frame,

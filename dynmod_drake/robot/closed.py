@@ -88,6 +88,17 @@ def plant_limits(plant):
     return effort, velocity
 
 
+def velocity_limit(builder, vendor, kind, velocity):
+    """The drive's speed limit: over a PI velocity vendor with a finite
+    ``velocity`` limit (per joint), a Saturation in front of the vendor's
+    ``command``; returns its input port (the robot's command), else None."""
+    if kind != "pi_velocity" or not np.any(np.isfinite(velocity)):
+        return None
+    saturation = builder.AddNamedSystem("velocity_limit", Saturation(min_value=-velocity, max_value=velocity))
+    builder.Connect(saturation.get_output_port(), vendor.GetInputPort("command"))
+    return saturation.get_input_port()
+
+
 def sized_vendor(plant, vendor, motor_gain, configurations=None):
     """The vendor's keyword arguments with its gains: sized from the plant
     for ``vendor["bandwidth"]`` (Hz; :func:`~dynmod_drake.robot.vendor_sizing.size_vendor`,
@@ -261,11 +272,7 @@ class ClosedArchitectureRobot(Diagram):
             for i in plant.GetJointActuatorIndices():
                 plant.get_mutable_joint_actuator(i).set_effort_limit(np.inf)
         builder.Connect(self._vendor.GetOutputPort("torque"), plant.get_actuation_input_port())
-        command = None
-        if kind == "pi_velocity" and np.any(np.isfinite(velocity)):   # the drive's speed limit
-            saturation = builder.AddNamedSystem("velocity_limit", Saturation(min_value=-velocity, max_value=velocity))
-            builder.Connect(saturation.get_output_port(), self._vendor.GetInputPort("command"))
-            command = saturation.get_input_port()
+        command = velocity_limit(builder, self._vendor, kind, velocity)
         self.limits = dict(effort=effort, velocity=velocity if kind == "pi_velocity" else np.full(n, np.inf))
         builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
         self._coulomb = None

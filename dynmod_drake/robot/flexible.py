@@ -38,10 +38,10 @@ import math
 import numpy as np
 from pydrake.systems.analysis import DiscreteTimeApproximation, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation
 
 from ..models import ARM3_SDF, load_plant
-from .closed import check_plant, export_user_ports, make_vendor
+from .closed import check_plant, export_user_ports, make_vendor, plant_limits, velocity_limit
 from ..validation import diagonal, finite_vector
 
 __all__ = [
@@ -88,12 +88,19 @@ class FlexibleJointRobot(Diagram):
     joint_sensors : export ``position_measured`` and ``velocity_measured``
         (default True; ``state_measured`` is always there), as in
         ClosedArchitectureRobot.
+    limits : the drive applies the model's limits to the motor (default
+        True): the motor's torque K u is saturated at each actuator's effort
+        limit (``"torque_limit"``, a Saturation of u at the limit / K) and,
+        over a PI velocity vendor, the velocity command at each joint's
+        velocity limit, each only where the model has finite limits. Never
+        the springs' torque on the link. False: neither. ``self.limits``
+        holds them (effort in actuator order), as ClosedArchitectureRobot's.
 
     Notes
     -----
     Internals: ``"rotor"`` is a continuous LinearSystem with state
     :math:`[\theta; \dot\theta]`, input :math:`[u; q; \dot q]` (u from the
-    vendor, the link state from the plant) and output
+    vendor, through the torque limit; the link state from the plant) and output
     :math:`[\theta; \dot\theta; K_s(\theta - q)]`; a Demultiplexer sends the
     first 2n outputs to the vendor's ``measured_state`` and the spring torque,
     through ``MatrixGain`` :math:`B_u^{-1}` (joint -> actuator order), to the
@@ -103,7 +110,7 @@ class FlexibleJointRobot(Diagram):
     """
 
     def __init__(self, plant, *, motor_gain, stiffness, rotor_damping, vendor,
-                 rotor_inertia=None, task_frame=None, joint_sensors=True):
+                 rotor_inertia=None, task_frame=None, joint_sensors=True, limits=True):
         super().__init__()
         check_plant(plant)
         n = plant.num_velocities()
@@ -123,6 +130,10 @@ class FlexibleJointRobot(Diagram):
         D_r = diagonal("rotor_inertia", rotor_inertia, n)
         K_s = diagonal("stiffness", stiffness, n)
         B_r = diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
+        # the drive's limits, in joint order: the motor's torque K u (each actuator's effort limit) and,
+        # over a PI velocity vendor, the velocity command (each joint's velocity limit)
+        effort, velocity = plant_limits(plant) if limits else (np.full(n, np.inf), np.full(n, np.inf))
+        joint_effort = effort[np.argmax(np.abs(B_u), axis=1)]     # B_u: each joint's one actuator
         # the link plant: a copy without rotor inertia (the rotors are states of their own) and
         # without effort limits (its actuation input is the springs' torque, which Drake's plant
         # would clamp at the motors' limits); the plant given is left as it is
@@ -153,7 +164,13 @@ class FlexibleJointRobot(Diagram):
         rotor_in = builder.AddNamedSystem("rotor_inputs", Multiplexer(input_sizes=[n, 2 * n]))
         rotor_out = builder.AddNamedSystem("rotor_outputs", Demultiplexer([2 * n, n]))
         spring = builder.AddNamedSystem("spring_to_actuators", MatrixGain(np.linalg.inv(B_u)))
-        builder.Connect(self._vendor.GetOutputPort("voltage"), rotor_in.get_input_port(0))
+        voltage = self._vendor.GetOutputPort("voltage")
+        if np.any(np.isfinite(joint_effort)):      # the motor's torque limit
+            u_max = joint_effort / K
+            torque_limit = builder.AddNamedSystem("torque_limit", Saturation(min_value=-u_max, max_value=u_max))
+            builder.Connect(voltage, torque_limit.get_input_port())
+            voltage = torque_limit.get_output_port()
+        builder.Connect(voltage, rotor_in.get_input_port(0))
         builder.Connect(plant.get_state_output_port(), rotor_in.get_input_port(1))
         builder.Connect(rotor_in.get_output_port(), self._rotor.get_input_port())
         builder.Connect(self._rotor.get_output_port(), rotor_out.get_input_port())
@@ -161,7 +178,9 @@ class FlexibleJointRobot(Diagram):
         builder.Connect(rotor_out.get_output_port(1), spring.get_input_port())
         builder.Connect(spring.get_output_port(), plant.get_actuation_input_port())
 
-        export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors)
+        command = velocity_limit(builder, self._vendor, kind, velocity)
+        self.limits = dict(effort=effort, velocity=velocity if kind == "pi_velocity" else np.full(n, np.inf))
+        export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors, command)
         builder.BuildInto(self)
 
     # -- parts -------------------------------------------------------------
