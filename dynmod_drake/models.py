@@ -476,7 +476,7 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
             parser.AddModels(str(path))
         else:
             parser.AddModelsFromString(text, path.suffix.lower()[1:])
-    except RuntimeError as e:
+    except (RuntimeError, ValueError) as e:      # (a malformed attribute's value arrives as a ValueError)
         raise ModelError("model", f"Drake cannot parse {model.file}: {' '.join(str(e).split())[:400]}") from None
     except SystemExit as e:
         failure = drake_failure(e)

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,6 +33,52 @@ def test_unknown_name_exits_2_and_names_the_close_ones(capsys):
     assert "no_such_experiment" in err and "dynmod list shows every experiment" in err
     assert main(["reproduce", "joint_direct_kinematc"]) == 2
     assert "did you mean joint_direct_kinematic" in capsys.readouterr().err
+    assert main(["reproduce", "JOINT_DIRECT"]) == 2           # another case: the name as it is spelled
+    assert "did you mean joint_direct," in capsys.readouterr().err
+
+
+def test_a_scenario_path_not_in_the_working_folder_is_the_shipped_file(tmp_path, monkeypatch, capsys):
+    """The README's paths (experiments/..., experiments/examples/...) from any
+    folder; a file of the working folder comes first."""
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, scenario_path
+    monkeypatch.chdir(tmp_path)
+    assert scenario_path("experiments/joint_direct.yaml") == EXPERIMENTS_DIR / "joint_direct.yaml"
+    assert scenario_path("joint_direct.yaml") == EXPERIMENTS_DIR / "joint_direct.yaml"
+    assert scenario_path("experiments/examples/ur10_joint_direct.yaml").is_file()
+    assert main(["robots", "experiments/examples/ur10_joint_direct.yaml"]) == 0
+    assert "shoulder_pan_joint" in capsys.readouterr().out
+    (tmp_path / "experiments").mkdir()
+    (tmp_path / "experiments" / "joint_direct.yaml").write_text("name: mine\n")
+    assert scenario_path("experiments/joint_direct.yaml") == Path("experiments/joint_direct.yaml")
+    assert scenario_path("experiments/nothing.yaml") == Path("experiments/nothing.yaml")
+    assert main(["reproduce", "experiments/nothing.yaml"]) == 2
+    assert "experiments/nothing.yaml: cannot read the scenario file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["joint_direct"], ("joint_direct.yaml", "joint_direct")),
+    (["joint_direct", "--name", "joint_direct_kinematic"], ("joint_direct.yaml", "joint_direct_kinematic")),
+    (["joint_direct_kinematic"], ("joint_direct.yaml", "joint_direct_kinematic")),
+    (["ur10_kinematic"], ("ur10_tracking.yaml", "ur10_tracking_kinematic")),        # an alias
+    (["experiments/joint_pid.yaml", "--name", "joint_pid_fast"], ("joint_pid.yaml", "joint_pid_fast")),
+])
+def test_dynmod_run_and_ursim_take_a_shipped_experiments_or_runs_name(argv, expected, tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from dynmod_drake.app.cli import _scenario_run
+    monkeypatch.chdir(tmp_path)
+    name = argv[argv.index("--name") + 1] if "--name" in argv else None
+    path, run, scn = _scenario_run(SimpleNamespace(scenario=argv[0], name=name))
+    assert (path.name, run) == expected and scn.name == run
+
+
+def test_dynmod_run_of_a_run_name_with_another_name_or_an_unknown_name_is_refused(tmp_path, capsys):
+    argv = ["run", "joint_direct_kinematic", "--name", "joint_direct_fast", "--robot", "sim", "--out", tmp_path / "o"]
+    assert main([str(a) for a in argv]) == 2
+    assert "joint_direct_kinematic is the run joint_direct_kinematic of joint_direct.yaml" in capsys.readouterr().err
+    assert main(["run", "Joint_Direct", "--robot", "sim", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown experiment 'Joint_Direct'; did you mean joint_direct," in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_broken_file_the_report_reads_is_refused_before_the_runs(tmp_path, monkeypatch, capsys):

@@ -53,6 +53,10 @@ def test_a_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     for run in ("joint_direct", "ur10_joint_direct"):
         assert (work / "res" / run / "metrics.json").is_file()
     assert "## ur10_joint_direct" in (work / "res" / "report.md").read_text()
+    # the README's scenario paths are the shipped files where the working folder has none
+    assert "shoulder_pan_joint" in _run([dynmod, "robots", "experiments/examples/ur10_joint_direct.yaml"], cwd=work)
+    ran = _run([dynmod, "run", "joint_direct", "--robot", "sim", "--duration", "0.1", "--out", "hw"], cwd=work)
+    assert "joint_direct on sim: completed" in ran and (work / "hw" / "joint_direct" / "metrics.json").is_file()
     script = work / "own_robot.py"
     script.write_text((ROOT / "experiments" / "examples" / "own_robot.py").read_text())
     printed = _run([str(python), str(script), "package://dynmod_drake/ur10.urdf", "1"], cwd=work)

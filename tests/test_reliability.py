@@ -655,6 +655,7 @@ def test_an_extra_run_that_switches_to_a_task_space_controller_takes_its_models_
     assert (out / "own" / "comparison.png").is_file() and (out / "own" / "comparison_task.png").is_file()
     report = (out / "report.md").read_text()
     assert "own/comparison_task.png" in report and "| own_task | ok; errors in m |" in report
+    assert "\n## own\n" in report          # a file without figures: no empty "()" after its name
     # a kinematic baseline is compared with the proposed run of its own kind of error only
     assert _counterpart("own", "own_task_kinematic", runs) == "own_task"
     assert _counterpart("own", "own_kinematic", runs) == "own"
@@ -1111,3 +1112,15 @@ def test_dynmod_robots_names_the_file_not_its_placeholder(tmp_path, capsys):
     assert "MODEL" not in line and line.count(str(model)) == 1
     line = _refused(capsys, ["robots", tmp_path / "absent.urdf"], "model file not found")
     assert "MODEL" not in line
+
+
+def test_a_model_attribute_drake_cannot_read_is_one_line_in_every_command(tmp_path, capsys):
+    """A xacro leftover in a URDF attribute (``xyz="$(optenv X 0 0 1)"``, as
+    pybullet's husky.urdf has): Drake's parser raises a ValueError; dynmod
+    robots and dynmod reproduce both say it in one line, exit 2."""
+    text = TWO_LINK.read_text().replace('<origin xyz="0 0 -0.5"/>', '<origin xyz="$(optenv ARM_XYZ 0 0 -0.5)"/>')
+    model = tmp_path / "xacro_leftover.urdf"
+    model.write_text(text)
+    _refused(capsys, ["robots", model], "Drake cannot parse", "Expected 3 values for attribute xyz")
+    path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "leftover")
+    _refused(capsys, ["reproduce", path, "--out", tmp_path / "out"], "Expected 3 values for attribute xyz")

@@ -44,7 +44,7 @@ from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
 from ..harness.scenarios import (check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
-                                 names_in, override, scenario_runs)
+                                 names_in, override, scenario_path, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
                       replace_run_folder, run_hash, run_state, writable_file)
@@ -67,6 +67,31 @@ def _is_path(name, known=()):
         name not in known and Path(name).is_file())
 
 
+def _shipped_names():
+    """{run name or alias: (file, experiment, run name)} of the shipped experiments."""
+    valid = {}
+    for exp, path in experiment_files().items():
+        _, runs, aliases = names_in(path)        # (the files of the runs named are loaded below)
+        for name, run_name in [(run_name, run_name) for run_name in runs] + list(aliases.items()):
+            if name in valid:
+                raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
+                                 f"{valid[name][0].name}")
+            valid[name] = (path, exp, run_name)
+    return valid
+
+
+def _unknown(name, valid, what="experiment"):
+    """The UsageError of a name that is not one of ``valid``: the close ones
+    (of any case) named."""
+    import difflib
+    by_lower = {}
+    for v in sorted(valid):
+        by_lower.setdefault(v.lower(), v)
+    close = [by_lower[c] for c in difflib.get_close_matches(name.lower(), list(by_lower), n=5, cutoff=0.6)]
+    return UsageError(f"unknown {what} {name!r}" + (f"; did you mean {', '.join(close)}?" if close else "")
+                      + " (dynmod list shows every experiment and run; or give the path of a scenario .yaml file)")
+
+
 def _resolve(names):
     """Map requested names to [(scenario file, [run names] or None: its
     default runs)], in order. A file or an experiment named makes its
@@ -75,18 +100,11 @@ def _resolve(names):
     files = experiment_files()
     if not names:
         return [(path, None) for path in files.values()]
-    valid = {}
-    for exp, path in files.items():
-        _, runs, aliases = names_in(path)        # (the files of the runs named are loaded below)
-        for name, run_name in [(run_name, run_name) for run_name in runs] + list(aliases.items()):
-            if name in valid:
-                raise InputError(f"{path.name}: the run name or alias {name!r} is also used by "
-                                 f"{valid[name][0].name}")
-            valid[name] = (path, exp, run_name)
+    valid = _shipped_names()
     shipped = set(valid)
     for name in names:         # the scenario files named: their runs (on-demand ones, aliases) are named too
         if _is_path(name, shipped):
-            path = Path(name)
+            path = scenario_path(name)
             scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
             for run_name, target in [(r, r) for r in scenario_runs(path)] + list(scn.aliases.items()):
                 # a shipped run of that name stays the shipped one (a file of a shipped experiment's
@@ -95,14 +113,10 @@ def _resolve(names):
     plan = {}                  # path -> [whole experiment?, runs named]
     for name in names:
         if _is_path(name, shipped):
-            plan.setdefault(Path(name).resolve(), [False, []])[0] = True
+            plan.setdefault(scenario_path(name).resolve(), [False, []])[0] = True
             continue
         if name not in valid:
-            import difflib
-            close = difflib.get_close_matches(name, sorted(valid), n=5, cutoff=0.6)
-            raise UsageError(f"unknown experiment {name!r}" + (f"; did you mean {', '.join(close)}?" if close else "")
-                             + " (dynmod list shows every experiment and run; or give the path of a scenario "
-                             ".yaml file)")
+            raise _unknown(name, valid)
         path, exp, run_name = valid[name]
         entry = plan.setdefault(path, [False, []])
         if run_name == exp:
@@ -300,7 +314,7 @@ def cmd_convert(args):
     ``dynmod reproduce`` would load it."""
     from ..harness.files import write_text
     from ..harness.scenarios import convert_earlier_layout, loads_scenario
-    path = Path(args.scenario)
+    path = scenario_path(args.scenario)
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
@@ -345,10 +359,10 @@ def cmd_robots(args):
     from ..models import ModelError, RobotModel
     from .robots import describe, print_description
     path = Path(args.model)
-    if path.suffix in (".yaml", ".yml"):
+    if path.suffix.lower() in (".yaml", ".yml"):
         if args.joints is not None:
             raise UsageError("--joints is for a model file; a scenario file's robot names its own joints")
-        model = RobotModel.from_config(load_scenario(path).robot)
+        model = RobotModel.from_config(load_scenario(scenario_path(path)).robot)
     else:
         joints = [j for j in (args.joints or "").split(",") if j]
         model = RobotModel(file=args.model, joints=joints)
@@ -610,10 +624,23 @@ def cmd_map(args):
 
 
 def _scenario_run(args):
-    """(path, name, scenario) of ``args.scenario`` and ``args.name`` (default: the file's main run)."""
-    path = Path(args.scenario)
+    """(path, name, scenario) of ``args.scenario`` (a scenario file, or a
+    shipped experiment's or run's name) and ``args.name`` (default: the
+    file's main run, or the run named)."""
+    name, valid = args.name, _shipped_names()
+    if _is_path(args.scenario, valid):
+        path = scenario_path(args.scenario)
+    elif args.scenario not in valid:
+        raise _unknown(args.scenario, valid)
+    else:
+        path, experiment, run_name = valid[args.scenario]
+        if run_name != experiment:          # a run's name (or an alias) names its run
+            if name is not None and name != run_name:
+                raise UsageError(f"{args.scenario} is the run {run_name} of {path.name}, --name {name} another; "
+                                 f"give the experiment ({experiment}) with --name, or the run alone")
+            name = run_name
     scn = load_scenario(path)
-    runs, name = scenario_runs(path), args.name or scn.name
+    runs, name = scenario_runs(path), name or scn.name
     if name not in runs:
         raise UsageError(f"unknown run {name!r} of {path.name}; valid: {', '.join(sorted(runs))}")
     return path, name, runs[name]
@@ -843,7 +870,7 @@ def main(argv=None):
     mp.add_argument("--no-progress", action="store_true", help="no progress bar")
     mp.set_defaults(func=cmd_map)
     hw = sub.add_parser("run", help="run a scenario's controller on a robot in real time (sim: the rehearsal)")
-    hw.add_argument("scenario", help="scenario .yaml file")
+    hw.add_argument("scenario", help="scenario .yaml file, or a shipped experiment's or run's name")
     hw.add_argument("--robot", required=True, choices=("sim", "ur"),
                     help="ur: a UR through ur_rtde; sim: a simulated UR controller in another process")
     hw.add_argument("--host", default=None, help="the UR's IP address (--robot ur)")
@@ -862,7 +889,8 @@ def main(argv=None):
     hw.set_defaults(func=cmd_run)
     urs = sub.add_parser("ursim", help="a simulated UR controller on 127.0.0.1 for the real ur_rtde client "
                                        "(RTDE 30004, dashboard 29999, script port 30003)")
-    urs.add_argument("scenario", help="scenario .yaml file (its closed robot is the arm)")
+    urs.add_argument("scenario", help="scenario .yaml file, or a shipped experiment's or run's name (its closed "
+                     "robot is the arm)")
     urs.add_argument("--name", default=None, help="which run of the file (default: its main run)")
     urs.add_argument("--version", default="5.11", choices=("3.15", "5.11"),
                      help="the controller: 3.15 a CB3 at 125 Hz, 5.11 an e-Series at 500 Hz (default)")

@@ -109,7 +109,7 @@ def write_report(out, metrics, extra_scenarios=()):
         if not runs:
             continue
         units = metrics[runs[0]]["units"]
-        lines += [f"## {name} ({scn.figures})", "", scn.description, ""]
+        lines += [f"## {name}" + (f" ({scn.figures})" if scn.figures else ""), "", scn.description, ""]
         if scn.retuned.reason:
             lines += [f"Main-run gains: {scn.retuned.reason}", ""]
         comparisons = metrics.get("_comparisons", {}).get(name) or []

@@ -743,6 +743,22 @@ def experiment_files():
     return {p.stem: p for p in sorted(EXPERIMENTS_DIR.glob("*.yaml"))}
 
 
+def scenario_path(name):
+    """The scenario file a command names: the path as given (relative to the
+    working directory), else, for a relative path that is not there, the
+    shipped file of that path (``experiments/joint_direct.yaml``,
+    ``experiments/examples/...`` or ``joint_direct.yaml``: the checkout's, or
+    the installed package's), as a model's ``models/...`` path is found. A path found
+    nowhere is returned as given (the loader says what is wrong)."""
+    path = Path(name)
+    if path.exists() or path.is_symlink() or path.is_absolute():
+        return path
+    for shipped in (EXPERIMENTS_DIR.parent / path, EXPERIMENTS_DIR / path):
+        if shipped.is_file():
+            return shipped
+    return path
+
+
 VARIANT_SUFFIXES = ("", "_kinematic", "_paper_gains", "_fast", "_robust", "_multirate")
 
 
