@@ -197,6 +197,33 @@ fast_period: 0.002
     assert scn.gains.Lambda == [0.5]          # the source scenario is untouched
 
 
+@pytest.mark.parametrize("schedule, fast, multirate", [
+    # (period, adaptation period, grid) of NAME_fast (2 ms) and NAME_multirate (2 ms adaptation)
+    ("{period: 0.02, adaptation_period: 0.02}", (0.002, 0.0, 0.0), (0.02, 0.002, 0.0)),    # one rate
+    ("{period: 0.02, adaptation_period: 0.004}", (0.002, 0.0, 0.0), (0.02, 0.002, 0.0)),   # slower than 2 ms
+    ("{period: 0.02, adaptation_period: 0.001}", (0.002, 0.001, 0.0), (0.02, 0.002, 0.0)),  # divides 2 ms: kept
+    ("{period: 0.02, jitter: 0.1, grid: 0.0005}", (0.002, 0.0, 0.0), (0.02, 0.002, 0.0)),   # 0.2 ms of jitter
+    ("{period: 0.02, jitter: 0.5, grid: 0.0005}", (0.002, 0.0, 0.0005), (0.02, 0.002, 0.0)),  # 1 ms: kept
+    ("{period: 0.02, jitter: 0.5, grid: 0.004}", (0.002, 0.0, 0.0), (0.02, 0.002, 0.004)),   # 2 x 2 ms: kept
+    ("{period: 0.001}", (0.002, 0.0, 0.0), (0.001, 0.0, 0.0)),       # adaptation above the period: one rate
+])
+def test_a_schedule_that_fits_the_files_period_fits_its_variants(schedule, fast, multirate):
+    """NAME_fast changes the period, NAME_multirate the adaptation period; an
+    adaptation period or a grid that no longer fits takes its default, the
+    file's own runs keep the file's schedule, and the variants run."""
+    from dynmod_drake.harness.runner import run
+    text = DESIRED + f"name: demo\ngains: {{Lambda: [0.5], Gamma_d: [0.5]}}\nschedule: {schedule}\n"
+    runs = variants(loads_scenario(text))
+    for name, expected in (("demo_fast", fast), ("demo_multirate", multirate)):
+        s = runs[name].schedule
+        assert (s.period, s.adaptation_period, s.grid) == expected, name
+        assert s.jitter == loads_scenario(text).schedule.jitter
+    assert runs["demo"].schedule == runs["demo_paper_gains"].schedule == loads_scenario(text).schedule
+    for name in ("demo_fast", "demo_multirate"):
+        runs[name].duration = 0.03
+        assert not run(runs[name]).metrics["diverged"]
+
+
 def test_the_names_of_a_files_runs_read_from_its_document_are_those_of_its_runs(tmp_path, monkeypatch):
     """names_in (what the command line finds the runs in) against the loaded
     files (variants), for every shipped file; an odd document is loaded whole,

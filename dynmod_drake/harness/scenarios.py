@@ -12,7 +12,8 @@ One scenario file defines one experiment; ``variants`` derives its six runs
 * ``NAME_kinematic``: the conventional kinematic controller on the same task
   (same kinematic loop and period as ``NAME``, the vendor gets q_r' only);
 * ``NAME_paper_gains``: the paper's gains as they are at the paper's period;
-* ``NAME_fast``: the paper's gains with the outer period ``fast_period``;
+* ``NAME_fast``: the paper's gains with the outer period ``fast_period``
+  (:func:`variant_schedule`);
 * ``NAME_robust``: the paper's gains at the paper's period with the robust
   sampled-data law (``law.type: robust``, docs/robust_law.md);
 * ``NAME_multirate``: ``NAME_robust`` as a two-rate loop, the laws on every
@@ -841,6 +842,26 @@ def default_runs(scn, runs=None):
     return [name for name in (variants(scn) if runs is None else runs) if name not in on_demand]
 
 
+def variant_schedule(schedule, **changes):
+    """The schedule changes of a variant (``NAME_fast``: the ``period``;
+    ``NAME_multirate``: the ``adaptation_period``), with what of the file's
+    schedule no longer fits them at its default: an adaptation period not
+    below the period becomes 0 (the laws at every tick, no less often than
+    the file's), and with jitter a tick grid not finer than the jitter, or
+    not a whole multiple of the adaptation period, becomes 0 (its default:
+    the adaptation period, or the period / 40). So a schedule that fits the
+    file's own period is not refused for a variant's."""
+    s = dataclasses.replace(schedule, **changes)
+    if s.adaptation_period and s.adaptation_period >= s.period * (1 - 1e-12):
+        changes["adaptation_period"] = 0.0
+        s.adaptation_period = 0.0
+    if s.jitter and s.grid:
+        ticks = s.grid / s.adaptation_period if s.adaptation_period else 1.0
+        if s.grid > s.period * s.jitter or ticks < 1 - 1e-9 or abs(ticks - round(ticks)) > 1e-6:
+            changes["grid"] = 0.0
+    return changes
+
+
 def variants(scn):
     """The six runs of a scenario (and its ``extra_runs``), as {run name: Scenario}
     (each a run: its own ``retuned`` and ``extra_runs`` empty)."""
@@ -852,9 +873,10 @@ def variants(scn):
         main,
         override(main, {"kinematic_baseline": True}),
         copy.deepcopy(paper),
-        override(paper, {"schedule": {"period": scn.fast_period}}),
+        override(paper, {"schedule": variant_schedule(scn.schedule, period=scn.fast_period)}),
         override(paper, {"law": {"type": "robust"}}),
-        override(paper, {"law": {"type": "robust"}, "schedule": {"adaptation_period": scn.multirate_period}}))))
+        override(paper, {"law": {"type": "robust"},
+                         "schedule": variant_schedule(scn.schedule, adaptation_period=scn.multirate_period)}))))
     for name, (key, extra) in zip(names[len(VARIANT_SUFFIXES):], scn.extra_runs.items()):
         changes = changes_of(extra)
         changes["description"] = extra.description or ""      # an extra run's own (none: empty)
