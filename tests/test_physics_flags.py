@@ -38,8 +38,8 @@ def test_joint_limits_of_the_model_file_are_counted_and_warned(tmp_path):
     fast = np.abs(v1) > 1.0
     assert fast.any() and vel["seconds_outside"] == pytest.approx(fast.sum() * period)
     assert vel["max_excess"] == pytest.approx(np.degrees(np.abs(v1).max() - 1.0)) and vel["units"] == "deg/s"
-    assert any(w.startswith(f"joint position limits of {model} exceeded on joints [0]") for w in m["warnings"])
-    assert any(w.startswith(f"joint velocity limits of {model} exceeded on joints [0]") for w in m["warnings"])
+    assert any(w.startswith(f"joint position limits of {model} exceeded on joints joint1 ") for w in m["warnings"])
+    assert any(w.startswith(f"joint velocity limits of {model} exceeded on joints joint1 ") for w in m["warnings"])
 
 
 def test_the_shipped_arm_has_no_limits_and_nothing_is_flagged():

@@ -1124,3 +1124,25 @@ def test_a_model_attribute_drake_cannot_read_is_one_line_in_every_command(tmp_pa
     _refused(capsys, ["robots", model], "Drake cannot parse", "Expected 3 values for attribute xyz")
     path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "leftover")
     _refused(capsys, ["reproduce", path, "--out", tmp_path / "out"], "Expected 3 values for attribute xyz")
+
+
+def test_a_zero_velocity_limit_is_refused_where_the_drive_applies_it(tmp_path, capsys):
+    """``<limit velocity="0">`` (a placeholder of some description packages):
+    the simulated drive saturates each velocity command at the limit, so the
+    joint could not move; refused in one line naming it, unless robot.limits
+    is off (or the vendor takes positions); dynmod run refuses it too."""
+    model = tmp_path / "still.urdf"
+    model.write_text(TWO_LINK.read_text().replace('velocity="3"', 'velocity="0"', 1))
+    own = OWN.replace(str(TWO_LINK), str(model))
+    path = _file(tmp_path, own, "still")
+    line = _refused(capsys, ["reproduce", path, "--out", tmp_path / "out"],
+                    "gives the joint shoulder a velocity limit of 0", "robot.limits: false")
+    assert "elbow" not in line
+    _refused(capsys, ["run", path, "--robot", "sim", "--out", tmp_path / "out"], "velocity limit of 0")
+    assert not (tmp_path / "out").exists()
+    free = _file(tmp_path, own.replace("robot:\n", "robot:\n  limits: false\n"), "free")
+    from dynmod_drake.harness.scenarios import load_scenario
+    assert load_scenario(free).robot.limits is False      # loads: nothing saturates the commands
+    from dynmod_drake.hardware.session import check_command_limits
+    with pytest.raises(InputError, match="gives the joints shoulder a velocity limit of 0"):
+        check_command_limits(load_scenario(free))

@@ -94,6 +94,11 @@ def check_command_limits(scn):
         if bad:
             raise InputError(f"robot.model: {scn.robot.model} gives no {kind} limit for the joints "
                              f"{', '.join(bad)}; the commands to a real robot are clamped to its limits")
+    still = [name for name, v in zip(joints.moving_names, joints.velocity_limit) if not v > 0]
+    if still:
+        raise InputError(f"robot.model: {scn.robot.model} gives the joints {', '.join(still)} a velocity limit of 0 "
+                         "(often a placeholder); the commands to a real robot are clamped to its limits, so they "
+                         "would not move")
     a = scn.hardware.speed_acceleration
     if scn.robot.vendor.type == "pi_velocity" and a > UR_SPEED_ACCELERATION_MAX:
         raise InputError(f"hardware.speed_acceleration (or --speed-acceleration) must be at most "

@@ -244,6 +244,8 @@ def _flag_physics(scn, plant, period, log, metrics, units):
     if "state" in log and plant.num_positions() == plant.num_velocities():
         n = plant.num_velocities()
         state = np.asarray(log["state"], float)
+        names = {j.velocity_start(): j.name() for j in map(plant.get_joint, plant.GetJointIndices())
+                 if j.num_velocities() == 1}
         metrics["joint_limits"] = {}
         for kind, cols, lower, upper, rate in (
                 ("position", slice(0, n), plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits(), ""),
@@ -253,7 +255,8 @@ def _flag_physics(scn, plant, period, log, metrics, units):
             lim["units"] += rate
             metrics["joint_limits"][kind] = lim
             if lim["seconds_outside"] > 0:
-                warnings.warn(f"joint {kind} limits of {scn.robot.model} exceeded on joints {lim['joints']} "
+                joints = ", ".join(names.get(i, str(i)) for i in lim["joints"])
+                warnings.warn(f"joint {kind} limits of {scn.robot.model} exceeded on joints {joints} "
                               f"for {lim['seconds_outside']:.3g} s (by up to {lim['max_excess']:.3g} "
                               f"{lim['units']})")
     if "voltage" in log and scn.robot.vendor.voltage_limit:

@@ -908,6 +908,7 @@ class ModelFacts:
     frames: tuple
     bodies: tuple
     problem: str            # "" or why no run can use the model
+    still: tuple = ()       # the moving joints whose velocity limit in the file is 0
 
 
 @functools.lru_cache(maxsize=32)
@@ -934,7 +935,10 @@ def _model_facts(model):
         if not np.all(np.isfinite(M)) or np.min(np.linalg.eigvalsh(M)) <= 1e-12 * max(1.0, np.max(np.abs(M))):
             problem = ("has a mass matrix that is not positive definite (at q = 0): every body a joint "
                        "moves needs a mass and moments of inertia about the joint's axis")
-    return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem)
+    speed = np.minimum(-np.asarray(plant.GetVelocityLowerLimits()), np.asarray(plant.GetVelocityUpperLimits()))
+    still = tuple(j.name() for j in map(plant.get_joint, plant.GetJointIndices())
+                  if j.num_velocities() == 1 and speed[j.velocity_start()] == 0)
+    return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem, still=still)
 
 
 def model_facts(model, path):
@@ -1164,6 +1168,12 @@ def _validate(scn, source, resolved):
         raise InputError(f"desired.degrees: a task-space target is in m (controller {scn.controller}); "
                          "degrees applies to joint angles")
     _check_vendor(scn, n)
+    if facts.still and robot.limits and robot.vendor.type == "pi_velocity" and not robot.ideal_inner_loop:
+        raise InputError(f"robot.model: {robot.model} gives the joint{'s' if len(facts.still) > 1 else ''} "
+                         f"{', '.join(facts.still)} a velocity limit of 0 (often a placeholder): the drive, "
+                         "which saturates each velocity command at the joint's limit, would hold "
+                         f"{'them' if len(facts.still) > 1 else 'it'} still; give the limit in the file, or set "
+                         "robot.limits: false")
     _check_controller("", scn, n)
     _check_controller("retuned.", scn.retuned, n, partial=True)
     for key, extra in scn.extra_runs.items():
