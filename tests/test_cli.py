@@ -378,19 +378,33 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
         assert capsys.readouterr().err == err
 
 
-def test_convert_says_why_law_substeps_of_every_run_needs_a_change_by_hand(tmp_path, capsys):
+@pytest.mark.parametrize("substeps", [4, 12])
+def test_convert_says_what_law_substeps_of_every_run_became_in_the_fast_run(tmp_path, capsys, substeps):
     """gains.law_substeps of the earlier layout was N laws per period of
-    every run; converted to one schedule.adaptation_period (seconds), the
-    2 ms _fast run cannot take it: exit 2 and the line says why."""
-    from pathlib import Path
+    every run; converted to one schedule.adaptation_period (seconds). At
+    N = 4 (5 ms) the 2 ms _fast run is one rate, and a note says so; at
+    N = 12 (1.67 ms, not a fraction of 2 ms) it cannot take it: exit 2 and
+    the line says why."""
+    from dynmod_drake.harness.scenarios import load_scenario, variants
     old = (Path(__file__).parent / "data" / "earlier_layout_joint_direct.yaml").read_text()
     assert "  period: 0.02\n" in old
     path = tmp_path / "joint_direct.yaml"
-    path.write_text(old.replace("  period: 0.02\n", "  period: 0.02\n  law_substeps: 4\n", 1)
+    path.write_text(old.replace("  period: 0.02\n", f"  period: 0.02\n  law_substeps: {substeps}\n", 1)
                     .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf")))
-    assert main(["convert", str(path), "--out", str(tmp_path / "new.yaml")]) == 2
+    new = tmp_path / "new.yaml"
+    if substeps == 4:
+        assert main(["convert", str(path), "--out", str(new)]) == 0
+        assert ("joint_direct_fast (period 0.002 s) takes the laws at every tick: schedule.adaptation_period = "
+                "0.005 s is not below its period (gains.law_substeps: 4 gave it 4 laws per tick)") in \
+            capsys.readouterr().err
+        runs = variants(load_scenario(new))
+        assert runs["joint_direct"].schedule.adaptation_period == 0.005
+        assert runs["joint_direct_fast"].schedule.adaptation_period == 0.0
+        return
+    assert main(["convert", str(path), "--out", str(new)]) == 2
     line = capsys.readouterr().err.splitlines()[-1]
-    assert "schedule.adaptation_period = 0.005 s, got 0.002 s" in line and "(in the run joint_direct_fast)" in line
+    assert "must be a whole multiple of schedule.adaptation_period = 0.00166667 s, got 0.002 s" in line
+    assert "(in the run joint_direct_fast)" in line
     assert "gains.law_substeps: N gave N laws per outer period to every run" in line
 
 

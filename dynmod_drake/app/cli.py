@@ -313,7 +313,7 @@ def cmd_convert(args):
     a new file; the moves on stderr; then the result is loaded as
     ``dynmod reproduce`` would load it."""
     from ..harness.files import write_text
-    from ..harness.scenarios import convert_earlier_layout, loads_scenario
+    from ..harness.scenarios import convert_earlier_layout, loads_scenario, variants
     path = scenario_path(args.scenario)
     try:
         text = path.read_text()
@@ -342,7 +342,7 @@ def cmd_convert(args):
           + ", ".join(f"{old} to {new}" for old, new in moves), file=sys.stderr)
     where = out or "the converted file"
     try:
-        loads_scenario(converted, source=str(where), name=path.stem, folder=path.parent)
+        scn = loads_scenario(converted, source=str(where), name=path.stem, folder=path.parent)
     except InputError as e:
         hint = ""
         if "adaptation_period" in str(e) and any(new.startswith("schedule.adaptation_period") for _, new in moves):
@@ -350,6 +350,15 @@ def cmd_convert(args):
                     "and its conversion, schedule.adaptation_period, is one period in seconds for every run: "
                     "keep it in the runs it is meant for (retuned, extra_runs)")
         raise InputError(f"{e} (every move is made in {where}; this needs a change by hand{hint})") from None
+    # law_substeps: N gave the _fast run N laws per tick too; an adaptation period not below its period
+    # leaves it one rate (scenarios.variant_schedule)
+    if scn.schedule.adaptation_period and any(new.startswith("schedule.adaptation_period") for _, new in moves):
+        fast = variants(scn)[f"{scn.name}_fast"].schedule
+        if not fast.adaptation_period:
+            n = round(scn.schedule.period / scn.schedule.adaptation_period)
+            print(f"dynmod: note: {scn.name}_fast (period {fast.period:g} s) takes the laws at every tick: "
+                  f"schedule.adaptation_period = {scn.schedule.adaptation_period:g} s is not below its period "
+                  f"(gains.law_substeps: {n} gave it {n} laws per tick)", file=sys.stderr)
     return 0
 
 
