@@ -37,16 +37,23 @@ def test_unknown_name_exits_2_and_names_the_close_ones(capsys):
     assert "did you mean joint_direct," in capsys.readouterr().err
 
 
+@pytest.mark.filterwarnings("always::UserWarning")        # the command's own warning line is the check
 def test_a_scenario_path_not_in_the_working_folder_is_the_shipped_file(tmp_path, monkeypatch, capsys):
     """The README's paths (experiments/..., experiments/examples/...) from any
     folder; a file of the working folder comes first."""
     from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, scenario_path
     monkeypatch.chdir(tmp_path)
-    assert scenario_path("experiments/joint_direct.yaml") == EXPERIMENTS_DIR / "joint_direct.yaml"
-    assert scenario_path("joint_direct.yaml") == EXPERIMENTS_DIR / "joint_direct.yaml"
-    assert scenario_path("experiments/examples/ur10_joint_direct.yaml").is_file()
+    with pytest.warns(UserWarning, match="joint_direct.yaml is not in the working folder: the shipped .* is read"):
+        assert scenario_path("experiments/joint_direct.yaml") == EXPERIMENTS_DIR / "joint_direct.yaml"
+    with pytest.warns(UserWarning):
+        assert scenario_path("joint_direct.yaml") == EXPERIMENTS_DIR / "joint_direct.yaml"
+    with pytest.warns(UserWarning):
+        assert scenario_path("experiments/examples/ur10_joint_direct.yaml").is_file()
     assert main(["robots", "experiments/examples/ur10_joint_direct.yaml"]) == 0
-    assert "shoulder_pan_joint" in capsys.readouterr().out
+    out = capsys.readouterr()
+    assert "shoulder_pan_joint" in out.out and out.err.count("is not in the working folder") == 1
+    # only experiments/... and bare names: another relative path is the user's own
+    assert scenario_path("tests/data/two_link.urdf") == Path("tests/data/two_link.urdf")
     (tmp_path / "experiments").mkdir()
     (tmp_path / "experiments" / "joint_direct.yaml").write_text("name: mine\n")
     assert scenario_path("experiments/joint_direct.yaml") == Path("experiments/joint_direct.yaml")
@@ -60,6 +67,8 @@ def test_a_scenario_path_not_in_the_working_folder_is_the_shipped_file(tmp_path,
     (["joint_direct", "--name", "joint_direct_kinematic"], ("joint_direct.yaml", "joint_direct_kinematic")),
     (["joint_direct_kinematic"], ("joint_direct.yaml", "joint_direct_kinematic")),
     (["ur10_kinematic"], ("ur10_tracking.yaml", "ur10_tracking_kinematic")),        # an alias
+    (["ur10_tracking", "--name", "ur10_kinematic"], ("ur10_tracking.yaml", "ur10_tracking_kinematic")),
+    (["ur10_kinematic", "--name", "ur10_kinematic"], ("ur10_tracking.yaml", "ur10_tracking_kinematic")),
     (["experiments/joint_pid.yaml", "--name", "joint_pid_fast"], ("joint_pid.yaml", "joint_pid_fast")),
 ])
 def test_dynmod_run_and_ursim_take_a_shipped_experiments_or_runs_name(argv, expected, tmp_path, monkeypatch):
@@ -68,7 +77,10 @@ def test_dynmod_run_and_ursim_take_a_shipped_experiments_or_runs_name(argv, expe
     from dynmod_drake.app.cli import _scenario_run
     monkeypatch.chdir(tmp_path)
     name = argv[argv.index("--name") + 1] if "--name" in argv else None
-    path, run, scn = _scenario_run(SimpleNamespace(scenario=argv[0], name=name))
+    import warnings
+    with warnings.catch_warnings():      # (the shipped file of a path is read with a warning)
+        warnings.simplefilter("ignore")
+        path, run, scn = _scenario_run(SimpleNamespace(scenario=argv[0], name=name))
     assert (path.name, run) == expected and scn.name == run
 
 
@@ -378,13 +390,13 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
         assert capsys.readouterr().err == err
 
 
-@pytest.mark.parametrize("substeps", [4, 12])
-def test_convert_says_what_law_substeps_of_every_run_became_in_the_fast_run(tmp_path, capsys, substeps):
+@pytest.mark.parametrize("substeps, adaptation", [(4, 0.005), (12, 0.02 / 12), (20, 0.001)])
+def test_convert_says_what_law_substeps_of_every_run_became_in_the_fast_run(tmp_path, capsys, substeps, adaptation):
     """gains.law_substeps of the earlier layout was N laws per period of
     every run; converted to one schedule.adaptation_period (seconds). At
-    N = 4 (5 ms) the 2 ms _fast run is one rate, and a note says so; at
-    N = 12 (1.67 ms, not a fraction of 2 ms) it cannot take it: exit 2 and
-    the line says why."""
+    N = 4 (5 ms) and N = 12 (1.67 ms) it does not divide the 2 ms _fast
+    run's period, which is one rate then, and a note says so; at N = 20
+    (1 ms) the _fast run takes it, and no note."""
     from dynmod_drake.harness.scenarios import load_scenario, variants
     old = (Path(__file__).parent / "data" / "earlier_layout_joint_direct.yaml").read_text()
     assert "  period: 0.02\n" in old
@@ -392,20 +404,17 @@ def test_convert_says_what_law_substeps_of_every_run_became_in_the_fast_run(tmp_
     path.write_text(old.replace("  period: 0.02\n", f"  period: 0.02\n  law_substeps: {substeps}\n", 1)
                     .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf")))
     new = tmp_path / "new.yaml"
-    if substeps == 4:
-        assert main(["convert", str(path), "--out", str(new)]) == 0
-        assert ("joint_direct_fast (period 0.002 s) takes the laws at every tick: schedule.adaptation_period = "
-                "0.005 s is not below its period (gains.law_substeps: 4 gave it 4 laws per tick)") in \
-            capsys.readouterr().err
-        runs = variants(load_scenario(new))
-        assert runs["joint_direct"].schedule.adaptation_period == 0.005
-        assert runs["joint_direct_fast"].schedule.adaptation_period == 0.0
+    assert main(["convert", str(path), "--out", str(new)]) == 0
+    err = capsys.readouterr().err
+    runs = variants(load_scenario(new))
+    assert runs["joint_direct"].schedule.adaptation_period == pytest.approx(adaptation, rel=1e-15)
+    if substeps == 20:
+        assert runs["joint_direct_fast"].schedule.adaptation_period == 0.001 and "note" not in err
         return
-    assert main(["convert", str(path), "--out", str(new)]) == 2
-    line = capsys.readouterr().err.splitlines()[-1]
-    assert "must be a whole multiple of schedule.adaptation_period = 0.00166667 s, got 0.002 s" in line
-    assert "(in the run joint_direct_fast)" in line
-    assert "gains.law_substeps: N gave N laws per outer period to every run" in line
+    assert (f"joint_direct_fast (period 0.002 s) takes the laws at every tick: schedule.adaptation_period = "
+            f"{adaptation:g} s does not divide its period (gains.law_substeps: {substeps} gave it {substeps} laws "
+            "per tick)") in err
+    assert runs["joint_direct_fast"].schedule.adaptation_period == 0.0
 
 
 def test_the_runs_and_aliases_of_a_scenario_file_on_the_command_line_can_be_named(tmp_path):

@@ -206,11 +206,19 @@ fast_period: 0.002
     ("{period: 0.02, jitter: 0.5, grid: 0.0005}", (0.002, 0.0, 0.0005), (0.02, 0.002, 0.0)),  # 1 ms: kept
     ("{period: 0.02, jitter: 0.5, grid: 0.004}", (0.002, 0.0, 0.0), (0.02, 0.002, 0.004)),   # 2 x 2 ms: kept
     ("{period: 0.001}", (0.002, 0.0, 0.0), (0.001, 0.0, 0.0)),       # adaptation above the period: one rate
+    # an adaptation period below the fast period that does not divide it: one rate there
+    ("{period: 0.01, adaptation_period: 0.002}\nfast_period: 0.003", (0.003, 0.0, 0.0), (0.01, 0.002, 0.0)),
+    # with jitter, the grid's default (the adaptation period) too coarse at the fast period: both defaults
+    ("{period: 0.01, jitter: 0.2, adaptation_period: 0.002}\nfast_period: 0.005", (0.005, 0.0, 0.0),
+     (0.01, 0.002, 0.0)),
+    # a grid a hair off the adaptation period (TickSchedule's tolerance): the default
+    ("{period: 0.01, jitter: 0.3, grid: 0.0020000002}", (0.002, 0.0, 0.0), (0.01, 0.002, 0.0)),
 ])
 def test_a_schedule_that_fits_the_files_period_fits_its_variants(schedule, fast, multirate):
     """NAME_fast changes the period, NAME_multirate the adaptation period; an
     adaptation period or a grid that no longer fits takes its default, the
-    file's own runs keep the file's schedule, and the variants run."""
+    file's own runs keep the file's schedule, and the variants run (each
+    variant's schedule is one TickSchedule takes)."""
     from dynmod_drake.harness.runner import run
     text = DESIRED + f"name: demo\ngains: {{Lambda: [0.5], Gamma_d: [0.5]}}\nschedule: {schedule}\n"
     runs = variants(loads_scenario(text))

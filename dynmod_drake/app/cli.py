@@ -350,14 +350,14 @@ def cmd_convert(args):
                     "and its conversion, schedule.adaptation_period, is one period in seconds for every run: "
                     "keep it in the runs it is meant for (retuned, extra_runs)")
         raise InputError(f"{e} (every move is made in {where}; this needs a change by hand{hint})") from None
-    # law_substeps: N gave the _fast run N laws per tick too; an adaptation period not below its period
-    # leaves it one rate (scenarios.variant_schedule)
+    # law_substeps: N gave the _fast run N laws per tick too; an adaptation period that does not fit its
+    # period leaves it one rate (scenarios.variant_schedule)
     if scn.schedule.adaptation_period and any(new.startswith("schedule.adaptation_period") for _, new in moves):
         fast = variants(scn)[f"{scn.name}_fast"].schedule
         if not fast.adaptation_period:
             n = round(scn.schedule.period / scn.schedule.adaptation_period)
             print(f"dynmod: note: {scn.name}_fast (period {fast.period:g} s) takes the laws at every tick: "
-                  f"schedule.adaptation_period = {scn.schedule.adaptation_period:g} s is not below its period "
+                  f"schedule.adaptation_period = {scn.schedule.adaptation_period:g} s does not divide its period "
                   f"(gains.law_substeps: {n} gave it {n} laws per tick)", file=sys.stderr)
     return 0
 
@@ -644,12 +644,12 @@ def _scenario_run(args):
     else:
         path, experiment, run_name = valid[args.scenario]
         if run_name != experiment:          # a run's name (or an alias) names its run
-            if name is not None and name != run_name:
+            if name is not None and load_scenario(path).aliases.get(name, name) != run_name:
                 raise UsageError(f"{args.scenario} is the run {run_name} of {path.name}, --name {name} another; "
                                  f"give the experiment ({experiment}) with --name, or the run alone")
             name = run_name
     scn = load_scenario(path)
-    runs, name = scenario_runs(path), name or scn.name
+    runs, name = scenario_runs(path), scn.aliases.get(name, name) if name else scn.name    # (an alias: its run)
     if name not in runs:
         raise UsageError(f"unknown run {name!r} of {path.name}; valid: {', '.join(sorted(runs))}")
     return path, name, runs[name]

@@ -96,7 +96,8 @@ def check_command_limits(scn):
                              f"{', '.join(bad)}; the commands to a real robot are clamped to its limits")
     still = [name for name, v in zip(joints.moving_names, joints.velocity_limit) if not v > 0]
     if still:
-        raise InputError(f"robot.model: {scn.robot.model} gives the joints {', '.join(still)} a velocity limit of 0 "
+        raise InputError(f"robot.model: {scn.robot.model} gives the joint{'s' * (len(still) > 1)} {', '.join(still)} "
+                         "a velocity limit of 0 "
                          "(often a placeholder); the commands to a real robot are clamped to its limits, so they "
                          "would not move")
     a = scn.hardware.speed_acceleration

@@ -746,18 +746,21 @@ def experiment_files():
 
 def scenario_path(name):
     """The scenario file a command names: the path as given (relative to the
-    working directory), else, for a relative path that is not there, the
-    shipped file of that path (``experiments/joint_direct.yaml``,
-    ``experiments/examples/...`` or ``joint_direct.yaml``: the checkout's, or
-    the installed package's), as a model's ``models/...`` path is found. A path found
-    nowhere is returned as given (the loader says what is wrong)."""
+    working directory), else, for ``experiments/...`` or a bare file name
+    that is not there, the shipped file (``experiments/joint_direct.yaml``,
+    ``experiments/examples/...``, ``joint_direct.yaml``: the checkout's, or
+    the installed package's), as a model's ``models/...`` path is found, with
+    a warning naming it. A path found nowhere is returned as given (the
+    loader says what is wrong)."""
     path = Path(name)
     if path.exists() or path.is_symlink() or path.is_absolute():
         return path
-    for shipped in (EXPERIMENTS_DIR.parent / path, EXPERIMENTS_DIR / path):
-        if shipped.is_file():
-            return shipped
-    return path
+    shipped = (EXPERIMENTS_DIR.parent / path if path.parts[0] == "experiments" else
+               EXPERIMENTS_DIR / path if len(path.parts) == 1 else None)
+    if shipped is None or not shipped.is_file():
+        return path
+    warnings.warn(f"{name} is not in the working folder: the shipped {shipped} is read", stacklevel=2)
+    return shipped
 
 
 VARIANT_SUFFIXES = ("", "_kinematic", "_paper_gains", "_fast", "_robust", "_multirate")
@@ -845,21 +848,26 @@ def default_runs(scn, runs=None):
 def variant_schedule(schedule, **changes):
     """The schedule changes of a variant (``NAME_fast``: the ``period``;
     ``NAME_multirate``: the ``adaptation_period``), with what of the file's
-    schedule no longer fits them at its default: an adaptation period not
-    below the period becomes 0 (the laws at every tick, no less often than
-    the file's), and with jitter a tick grid not finer than the jitter, or
-    not a whole multiple of the adaptation period, becomes 0 (its default:
-    the adaptation period, or the period / 40). So a schedule that fits the
-    file's own period is not refused for a variant's."""
-    s = dataclasses.replace(schedule, **changes)
-    if s.adaptation_period and s.adaptation_period >= s.period * (1 - 1e-12):
-        changes["adaptation_period"] = 0.0
-        s.adaptation_period = 0.0
-    if s.jitter and s.grid:
-        ticks = s.grid / s.adaptation_period if s.adaptation_period else 1.0
-        if s.grid > s.period * s.jitter or ticks < 1 - 1e-9 or abs(ticks - round(ticks)) > 1e-6:
-            changes["grid"] = 0.0
-    return changes
+    schedule no longer fits them (as ``TickSchedule`` takes a schedule) at
+    its default, tried in turn: the tick grid (0: the adaptation period, or
+    the period / 40), the adaptation period of ``NAME_fast`` (0: the laws at
+    every tick), both. If none fits, the changes as they are (the run is
+    refused, naming it)."""
+    from ..control.schedule import TickSchedule
+
+    def fits(more):
+        try:
+            TickSchedule.from_config(dataclasses.replace(schedule, **{**changes, **more}))
+            return True
+        except ValueError:
+            return False
+    defaults = [{}, {"grid": 0.0}]
+    if "adaptation_period" not in changes:
+        defaults += [{"adaptation_period": 0.0}, {"grid": 0.0, "adaptation_period": 0.0}]
+    else:
+        defaults += [{"adaptation_period": 0.0}]      # above the period: one rate
+    more = next((m for m in defaults if fits(m)), {})
+    return {**changes, **more}
 
 
 def variants(scn):

@@ -95,6 +95,7 @@ class FlexibleJointRobot(Diagram):
         velocity limit, each only where the model has finite limits. Never
         the springs' torque on the link. False: neither. ``self.limits``
         holds them (effort in actuator order), as ClosedArchitectureRobot's.
+        The ``voltage`` output is the vendor's, before the torque limit.
 
     Notes
     -----
