@@ -851,8 +851,9 @@ def variant_schedule(schedule, **changes):
     schedule no longer fits them (as ``TickSchedule`` takes a schedule) at
     its default, tried in turn: the tick grid (0: the adaptation period, or
     the period / 40), the adaptation period of ``NAME_fast`` (0: the laws at
-    every tick), both. If none fits, the changes as they are (the run is
-    refused, naming it)."""
+    every tick), both; ``NAME_multirate``'s adaptation period (its
+    ``multirate_period``) becomes 0 only if it is not below the period. If
+    none fits, the changes as they are (the run is refused, naming it)."""
     from ..control.schedule import TickSchedule
 
     def fits(more):
@@ -864,8 +865,8 @@ def variant_schedule(schedule, **changes):
     defaults = [{}, {"grid": 0.0}]
     if "adaptation_period" not in changes:
         defaults += [{"adaptation_period": 0.0}, {"grid": 0.0, "adaptation_period": 0.0}]
-    else:
-        defaults += [{"adaptation_period": 0.0}]      # above the period: one rate
+    elif changes["adaptation_period"] >= schedule.period:      # NAME_multirate's, not below the period: one
+        defaults += [{"adaptation_period": 0.0}]               # rate (one that does not divide it is refused)
     more = next((m for m in defaults if fits(m)), {})
     return {**changes, **more}
 
