@@ -80,7 +80,7 @@ def _shipped_names():
     return valid
 
 
-def _unknown(name, valid, what="experiment"):
+def _unknown(name, valid):
     """The UsageError of a name that is not one of ``valid``: the close ones
     (of any case) named."""
     import difflib
@@ -88,7 +88,7 @@ def _unknown(name, valid, what="experiment"):
     for v in sorted(valid):
         by_lower.setdefault(v.lower(), v)
     close = [by_lower[c] for c in difflib.get_close_matches(name.lower(), list(by_lower), n=5, cutoff=0.6)]
-    return UsageError(f"unknown {what} {name!r}" + (f"; did you mean {', '.join(close)}?" if close else "")
+    return UsageError(f"unknown experiment {name!r}" + (f"; did you mean {', '.join(close)}?" if close else "")
                       + " (dynmod list shows every experiment and run; or give the path of a scenario .yaml file)")
 
 
@@ -636,20 +636,23 @@ def _scenario_run(args):
     """(path, name, scenario) of ``args.scenario`` (a scenario file, or a
     shipped experiment's or run's name) and ``args.name`` (default: the
     file's main run, or the run named)."""
-    name, valid = args.name, _shipped_names()
+    valid, run_name = _shipped_names(), None
     if _is_path(args.scenario, valid):
         path = scenario_path(args.scenario)
     elif args.scenario not in valid:
         raise _unknown(args.scenario, valid)
     else:
         path, experiment, run_name = valid[args.scenario]
-        if run_name != experiment:          # a run's name (or an alias) names its run
-            if name is not None and load_scenario(path).aliases.get(name, name) != run_name:
-                raise UsageError(f"{args.scenario} is the run {run_name} of {path.name}, --name {name} another; "
-                                 f"give the experiment ({experiment}) with --name, or the run alone")
-            name = run_name
+        if run_name == experiment:          # an experiment's name: its main run, or --name
+            run_name = None
     scn = load_scenario(path)
-    runs, name = scenario_runs(path), scn.aliases.get(name, name) if name else scn.name    # (an alias: its run)
+    name = scn.aliases.get(args.name, args.name)         # (an alias: its run)
+    if run_name is not None:                 # a run's name (or an alias) names its run
+        if name is not None and name != run_name:
+            raise UsageError(f"{args.scenario} is the run {run_name} of {path.name}, --name {args.name} another; "
+                             f"give the experiment ({experiment}) with --name, or the run alone")
+        name = run_name
+    runs, name = scenario_runs(path), name or scn.name
     if name not in runs:
         raise UsageError(f"unknown run {name!r} of {path.name}; valid: {', '.join(sorted(runs))}")
     return path, name, runs[name]

@@ -18,7 +18,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ..control.controller import context_gains
 from ..validation import DivergedError, GainConditionWarning
-from ..models import velocity_units
+from ..models import joint_names, velocity_units
 from .metrics import compute_metrics, limit_metrics, saturation_metrics
 from .recipes import ERROR_KIND, apply_payload, build
 from .recording import sample_monitor
@@ -244,8 +244,7 @@ def _flag_physics(scn, plant, period, log, metrics, units):
     if "state" in log and plant.num_positions() == plant.num_velocities():
         n = plant.num_velocities()
         state = np.asarray(log["state"], float)
-        names = {j.velocity_start(): j.name() for j in map(plant.get_joint, plant.GetJointIndices())
-                 if j.num_velocities() == 1}
+        names = joint_names(plant)           # (nq = nv: one-dof joints, in the order of v)
         metrics["joint_limits"] = {}
         for kind, cols, lower, upper, rate in (
                 ("position", slice(0, n), plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits(), ""),
@@ -255,7 +254,7 @@ def _flag_physics(scn, plant, period, log, metrics, units):
             lim["units"] += rate
             metrics["joint_limits"][kind] = lim
             if lim["seconds_outside"] > 0:
-                joints = ", ".join(names.get(i, str(i)) for i in lim["joints"])
+                joints = ", ".join(names[i] for i in lim["joints"])
                 warnings.warn(f"joint {kind} limits of {scn.robot.model} exceeded on joints {joints} "
                               f"for {lim['seconds_outside']:.3g} s (by up to {lim['max_excess']:.3g} "
                               f"{lim['units']})")

@@ -931,7 +931,7 @@ def _model_plant(model):
 @functools.lru_cache(maxsize=32)
 def _model_facts(model):
     from pydrake.multibody.tree import BodyIndex
-    from ..models import frame_names
+    from ..models import frame_names, joint_names
     plant = _model_plant(model)
     frames = tuple(frame_names(plant))
     bodies = tuple(sorted({plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())}))
@@ -944,9 +944,9 @@ def _model_facts(model):
         if not np.all(np.isfinite(M)) or np.min(np.linalg.eigvalsh(M)) <= 1e-12 * max(1.0, np.max(np.abs(M))):
             problem = ("has a mass matrix that is not positive definite (at q = 0): every body a joint "
                        "moves needs a mass and moments of inertia about the joint's axis")
-    speed = np.minimum(-np.asarray(plant.GetVelocityLowerLimits()), np.asarray(plant.GetVelocityUpperLimits()))
-    still = tuple(j.name() for j in map(plant.get_joint, plant.GetJointIndices())
-                  if j.num_velocities() == 1 and speed[j.velocity_start()] == 0)
+    from ..robot.closed import plant_limits
+    # (the moving joints of a loaded model are revolute or prismatic: joint_names is in the order of v)
+    still = tuple(name for name, limit in zip(joint_names(plant), plant_limits(plant)[1]) if limit == 0)
     return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem, still=still)
 
 

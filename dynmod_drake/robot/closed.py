@@ -88,11 +88,21 @@ def plant_limits(plant):
     return effort, velocity
 
 
-def velocity_limit(builder, vendor, kind, velocity):
-    """The drive's speed limit: over a PI velocity vendor with a finite
-    ``velocity`` limit (per joint), a Saturation in front of the vendor's
+def drive_limits(plant, limits, kind):
+    """The limits a simulated drive applies (a robot's ``limits``): each
+    actuator's effort limit (actuator order) and, over a PI velocity vendor
+    (``kind``), each joint's velocity limit; inf where there is none, and
+    everywhere without ``limits``."""
+    n = plant.num_velocities()
+    effort, velocity = plant_limits(plant) if limits else (np.full(n, np.inf), np.full(n, np.inf))
+    return dict(effort=effort, velocity=velocity if kind == "pi_velocity" else np.full(n, np.inf))
+
+
+def velocity_limit(builder, vendor, velocity):
+    """The drive's speed limit: where ``velocity`` (per joint, from
+    :func:`drive_limits`) is finite, a Saturation in front of the vendor's
     ``command``; returns its input port (the robot's command), else None."""
-    if kind != "pi_velocity" or not np.any(np.isfinite(velocity)):
+    if not np.any(np.isfinite(velocity)):
         return None
     saturation = builder.AddNamedSystem("velocity_limit", Saturation(min_value=-velocity, max_value=velocity))
     builder.Connect(saturation.get_output_port(), vendor.GetInputPort("command"))
@@ -265,15 +275,14 @@ class ClosedArchitectureRobot(Diagram):
         plant.set_name("plant")
         self._plant = plant
         self._vendor = builder.AddNamedSystem("vendor", vendor_system)
-        effort, velocity = plant_limits(plant) if limits else (np.full(n, np.inf), np.full(n, np.inf))
+        self.limits = drive_limits(plant, limits, kind)
         # the drive's torque limit, per actuator: Drake's plant clamps its actuation input at each
         # actuator's effort limit itself, so without limits the actuators have none
         if not limits:
             for i in plant.GetJointActuatorIndices():
                 plant.get_mutable_joint_actuator(i).set_effort_limit(np.inf)
         builder.Connect(self._vendor.GetOutputPort("torque"), plant.get_actuation_input_port())
-        command = velocity_limit(builder, self._vendor, kind, velocity)
-        self.limits = dict(effort=effort, velocity=velocity if kind == "pi_velocity" else np.full(n, np.inf))
+        command = velocity_limit(builder, self._vendor, self.limits["velocity"])
         builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
         self._coulomb = None
         if coulomb is not None:

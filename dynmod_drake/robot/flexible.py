@@ -41,7 +41,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation
 
 from ..models import ARM3_SDF, load_plant
-from .closed import check_plant, export_user_ports, make_vendor, plant_limits, velocity_limit
+from .closed import check_plant, drive_limits, export_user_ports, make_vendor, velocity_limit
 from ..validation import diagonal, finite_vector
 
 __all__ = [
@@ -133,8 +133,9 @@ class FlexibleJointRobot(Diagram):
         B_r = diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
         # the drive's limits, in joint order: the motor's torque K u (each actuator's effort limit) and,
         # over a PI velocity vendor, the velocity command (each joint's velocity limit)
-        effort, velocity = plant_limits(plant) if limits else (np.full(n, np.inf), np.full(n, np.inf))
-        joint_effort = effort[np.argmax(np.abs(B_u), axis=1)]     # B_u: each joint's one actuator
+        kind, vendor_system, vendor = make_vendor(vendor)
+        self.limits = drive_limits(plant, limits, kind)
+        joint_effort = self.limits["effort"][np.argmax(np.abs(B_u), axis=1)]     # B_u: each joint's one actuator
         # the link plant: a copy without rotor inertia (the rotors are states of their own) and
         # without effort limits (its actuation input is the springs' torque, which Drake's plant
         # would clamp at the motors' limits); the plant given is left as it is
@@ -142,7 +143,6 @@ class FlexibleJointRobot(Diagram):
         for i in plant.GetJointActuatorIndices():
             plant.get_mutable_joint_actuator(i).set_default_rotor_inertia(0.0)
             plant.get_mutable_joint_actuator(i).set_effort_limit(np.inf)
-        kind, vendor_system, vendor = make_vendor(vendor)
         self.vendor_type = kind
         self.n = n
         self._K, self._K_s, self._D_r, self._B_r = K, K_s, D_r, B_r
@@ -179,8 +179,7 @@ class FlexibleJointRobot(Diagram):
         builder.Connect(rotor_out.get_output_port(1), spring.get_input_port())
         builder.Connect(spring.get_output_port(), plant.get_actuation_input_port())
 
-        command = velocity_limit(builder, self._vendor, kind, velocity)
-        self.limits = dict(effort=effort, velocity=velocity if kind == "pi_velocity" else np.full(n, np.inf))
+        command = velocity_limit(builder, self._vendor, self.limits["velocity"])
         export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors, command)
         builder.BuildInto(self)
 
