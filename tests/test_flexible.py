@@ -309,6 +309,42 @@ def test_the_motors_torque_is_clamped_at_its_effort_limit_unless_limits_are_off(
     assert np.all(np.abs(K * u) > 1.0)
 
 
+def test_the_torque_limit_follows_each_joints_own_actuator_when_the_actuators_are_permuted(tmp_path):
+    """The model's joints written in reverse order: Drake numbers the actuators
+    in file order (joint3, joint2, joint1) and the velocities along the tree
+    (joint1, joint2, joint3), so B_u is a permutation. Each joint gets its own
+    effort limit (1, 2, 0.5 N m) and rotor inertia, so a mix-up of the two
+    orders shows in the rotor accelerations (eq. 72)."""
+    text = ARM3_SDF.read_text()
+    blocks = {name: text[text.index(f'<joint name="{name}"'):text.index("</joint>", text.index(f'<joint name="{name}"'))
+                         + len("</joint>")] for name in ("joint1", "joint2", "joint3")}
+    limit = {"joint1": 1.0, "joint2": 2.0, "joint3": 0.5}
+    reordered = text.replace(blocks["joint1"], "@1").replace(blocks["joint2"], "@2").replace(blocks["joint3"], "@3")
+    for slot, name in (("@1", "joint3"), ("@2", "joint2"), ("@3", "joint1")):
+        reordered = reordered.replace(slot, blocks[name].replace("<effort>1e6</effort>",
+                                                                 f"<effort>{limit[name]}</effort>"))
+    (tmp_path / "reversed.sdf").write_text(reordered)
+    plant = load_plant(str(tmp_path / "reversed.sdf"))
+    B_u = plant.MakeActuationMatrix()
+    np.testing.assert_array_equal(B_u, np.eye(3)[::-1])          # actuator k drives joint 3 - k
+    robot = FlexibleJointRobot(plant, motor_gain=K, stiffness=1e6 * SHAPE, rotor_damping=B_R, vendor=vendor())
+    ctx = robot.CreateDefaultContext()
+    layout = continuous_layout(robot, ctx)
+    robot.GetInputPort("command").FixValue(ctx, np.zeros(3))
+    robot.set_initial_state(ctx, Q0_PAPER, np.array([0.1, -0.2, 0.3]))
+    u = np.array([0.1, -0.4, 1.8])           # K u = 6, -12, 18 N m: every joint at its limit
+    hold_voltage(robot, ctx, u, Q0_PAPER)
+    x = ctx.get_continuous_state_vector().CopyToVector()[layout]
+    q, theta, theta_dot = x[:3], x[6:9], x[9:]
+    effort = np.array([limit["joint1"], limit["joint2"], limit["joint3"]])      # joint order
+    torque = np.clip(K * u, -effort, effort)
+    xdot = robot.EvalTimeDerivatives(ctx).CopyToVector()[layout]
+    np.testing.assert_allclose(xdot[9:], (torque - 1e6 * SHAPE * (theta - q) - B_R * theta_dot) / D_R,
+                               rtol=0, atol=1e-8)
+    # the springs' torque (joint order) reaches the plant's actuation input through B_u^-1
+    np.testing.assert_allclose(robot.GetSubsystemByName("spring_to_actuators").D(), np.eye(3)[::-1])
+
+
 def test_the_drives_velocity_limit_saturates_the_velocity_command(tmp_path):
     """Over a PI velocity vendor the command reaching the vendor is clamped at
     each joint's velocity limit (as on the rigid robot); without limits it is not."""

@@ -418,15 +418,17 @@ def period_timing(starts, compute, index, dt, sent):
 
 
 def timing_summary(timing, dt, missed_at_end=0):
-    """The periods run and those missed: between two periods run
-    (``timing["missed"]``) and, ``missed_at_end``, the run's last periods
-    when the robot's clock passed its end before the loop ran them."""
+    """The periods run and those missed (``missed_periods``): between two
+    periods run (``timing["missed"]``) and the run's last periods when the
+    robot's clock passed its end before the loop ran them (``missed_at_end``,
+    counted in ``missed_periods`` too)."""
     def stats(x, key):
         if not len(x):
             return {}
         return {f"{key}_p50_ms": float(np.percentile(x, 50) * 1e3), f"{key}_p99_ms": float(np.percentile(x, 99) * 1e3),
                 f"{key}_max_ms": float(np.max(x) * 1e3)}
     return dict(periods=int(len(timing["length"])), missed_periods=int(np.sum(timing["missed"])) + int(missed_at_end),
+                missed_at_end=int(missed_at_end),
                 overruns=int(np.sum(timing["compute"] > dt)),
                 **stats(timing["lateness"], "lateness"), **stats(timing["compute"], "compute"),
                 **stats(timing["sent"], "command"))

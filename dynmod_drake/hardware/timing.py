@@ -17,7 +17,9 @@ def plot_timing(timing, summary, path, *, title):
     ax = axes[0]
     ax.plot(t, late, ".", ms=2, label="lateness")
     missed = timing["missed"] > 0
-    ax.plot(t[missed], late[missed], "rx", ms=4, label=f"after missed periods ({summary['missed_periods']})")
+    at_end = summary.get("missed_at_end", 0)       # no period follows them: not marked
+    ax.plot(t[missed], late[missed], "rx", ms=4, label=f"after missed periods ({summary['missed_periods'] - at_end})"
+            + (f"; {at_end} more missed at the end" if at_end else ""))
     ax.axhline(dt * ms, color="k", lw=0.8, ls="--", label="one robot period")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("start after nominal (ms)")
