@@ -1031,11 +1031,15 @@ def test_a_lock_file_that_is_a_folder_and_a_dangling_link_are_one_line(tmp_path,
 
 
 def test_a_scenario_file_named_in_the_working_directory_is_a_file_whatever_its_suffix(tmp_path, monkeypatch):
+    from dynmod_drake.app.cli import _resolve
     monkeypatch.chdir(tmp_path)
     for name in ("my.YAML", "myscenario"):
         _file(tmp_path, JOINT_DIRECT, "mine", file=name)
-        assert main(["reproduce", name, "mine_kinematic", "--out", f"out_{name}", *SHORT]) == 0
-        assert (tmp_path / f"out_{name}" / "mine_kinematic" / "metrics.json").is_file()
+        (path, runs), = _resolve([name, "mine_kinematic"])
+        assert path == (tmp_path / name).resolve() and "mine_kinematic" in runs
+    # and the command runs it (the file without a suffix, the one only its existence tells apart)
+    assert main(["reproduce", "myscenario", "mine_kinematic", "--out", "out", *SHORT]) == 0
+    assert (tmp_path / "out" / "mine_kinematic" / "metrics.json").is_file()
 
 
 def test_an_unknown_name_is_one_short_line_with_the_close_ones(capsys):
