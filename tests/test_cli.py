@@ -437,3 +437,35 @@ def test_the_runs_and_aliases_of_a_scenario_file_on_the_command_line_can_be_name
     assert runs.count("mine_kinematic") == 1 and "mine_diag" in runs
     with pytest.raises(cli.UsageError, match="unknown experiment 'mine_diag'"):
         cli._resolve(["mine_diag"])                     # without its file, the name is nobody's
+
+
+def test_file_colon_colon_run_makes_that_run_of_the_file_alone(tmp_path, capsys):
+    """FILE::RUN: that run (or the run of an alias) of a scenario file, and
+    no other run of the file unless named; EXPERIMENT::RUN for a shipped
+    experiment; a run the file does not make is one line naming the close
+    ones and the file's runs."""
+    from dynmod_drake.app import cli
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
+    text = (EXPERIMENTS_DIR / "joint_direct.yaml").read_text()
+    path = tmp_path / "mine.yaml"
+    path.write_text(text.replace("name: joint_direct", "name: mine")
+                    .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf"))
+                    + "aliases: {my_alias: mine_robust}\n")
+    assert cli._resolve([f"{path}::mine_kinematic"]) == [(path.resolve(), ["mine_kinematic"])]
+    assert cli._resolve([f"{path}::mine_kinematic", f"{path}::my_alias"]) == [
+        (path.resolve(), ["mine_kinematic", "mine_robust"])]
+    (_, runs), = cli._resolve([f"{path}::mine_kinematic", str(path)])      # the file too: all its runs
+    assert "mine" in runs and "mine_multirate" in runs
+    assert cli._resolve(["joint_direct::joint_direct_robust"]) == [
+        ((EXPERIMENTS_DIR / "joint_direct.yaml").resolve(), ["joint_direct_robust"])]
+    out = tmp_path / "out"
+    assert main(["reproduce", f"{path}::mine_kinematic", "--out", str(out), "--jobs", "1", "--duration", "0.05"]) == 0
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["mine_kinematic"]
+    assert "1 run in " in capsys.readouterr().out
+    assert main(["reproduce", f"{path}::mine_kinematc"]) == 2
+    err = capsys.readouterr().err
+    assert "has no run 'mine_kinematc'; did you mean mine_kinematic" in err and "(its runs: mine, " in err
+    assert len(err.strip().splitlines()) == 1
+    for bad in ("::mine", f"{path}::"):
+        assert main(["reproduce", bad]) == 2
+        assert "give a scenario file and one of its runs as FILE::RUN" in capsys.readouterr().err

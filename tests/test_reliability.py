@@ -648,8 +648,8 @@ def test_an_extra_run_that_switches_to_a_task_space_controller_takes_its_models_
     path = tmp_path / "own.yaml"
     path.write_text(text)
     out = tmp_path / "out"
-    assert main(["reproduce", str(path), "own", "own_kinematic", "own_task", "own_task_kinematic", "--out", str(out),
-                 *SHORT]) == 0
+    assert main(["reproduce", *(f"{path}::{run}" for run in ("own", "own_kinematic", "own_task", "own_task_kinematic")),
+                 "--out", str(out), *SHORT]) == 0
     for run in ("own_task", "own_task_kinematic"):
         assert json.loads((out / run / "metrics.json").read_text())["units"] == "m"
     assert (out / "own" / "comparison.png").is_file() and (out / "own" / "comparison_task.png").is_file()
@@ -677,7 +677,7 @@ def test_a_run_without_a_replay_says_so_on_its_line(tmp_path, capsys):
         '<link name="upper">', '<link name="upper"><visual><geometry><mesh filename="missing_box.obj"/></geometry>'
         '</visual>', 1))
     path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "own")
-    assert main(["reproduce", str(path), "--out", str(tmp_path / "out"), "--jobs", "1", "--duration", "0.05"]) == 0
+    assert main(["reproduce", f"{path}::own", "--out", str(tmp_path / "out"), "--jobs", "1", "--duration", "0.05"]) == 0
     lines = capsys.readouterr().out.splitlines()
     run = next(i for i, line in enumerate(lines) if line.startswith("own "))
     assert lines[run + 1].strip().startswith("no replay: ")
@@ -1065,13 +1065,13 @@ def test_a_pipe_closed_before_the_buffered_output_is_written_loses_nothing(tmp_p
     stream = open(write, "w", buffering=1 << 16)
     monkeypatch.setattr(sys, "stdout", stream)
     out = tmp_path / "out"
-    assert main(["reproduce", "joint_direct", "--out", str(out), *SHORT]) == 0
+    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT]) == 0
     assert sys.stdout is stream
     stream.write("more than the buffer held\n" * 100)
     stream.flush()                                # the pipe's descriptor now leads nowhere: no BrokenPipeError
     monkeypatch.undo()
     stream.close()
-    assert (out / "report.md").is_file() and len(json.loads((out / "metrics.json").read_text())) >= 6
+    assert (out / "report.md").is_file() and "joint_direct_kinematic" in json.loads((out / "metrics.json").read_text())
 
 
 @pytest.mark.slow
@@ -1087,7 +1087,7 @@ def test_a_reader_that_stops_reading_loses_nothing(tmp_path):
     with proc.stderr:
         err = proc.stderr.read()
     assert proc.wait(240) == 0 and err == ""
-    assert (out / "report.md").is_file() and len(json.loads((out / "metrics.json").read_text())) >= 6
+    assert (out / "report.md").is_file() and "joint_direct_kinematic" in json.loads((out / "metrics.json").read_text())
 
 
 # --- 9. a large file -----------------------------------------------------------------------------

@@ -80,30 +80,54 @@ def _shipped_names():
     return valid
 
 
-def _unknown(name, valid):
-    """The UsageError of a name that is not one of ``valid``: the close ones
-    (of any case) named."""
+def _close(name, valid):
+    """"; did you mean A, B?" with the names of ``valid`` close to ``name`` (of any case), or ""."""
     import difflib
     by_lower = {}
     for v in sorted(valid):
         by_lower.setdefault(v.lower(), v)
     close = [by_lower[c] for c in difflib.get_close_matches(name.lower(), list(by_lower), n=5, cutoff=0.6)]
-    return UsageError(f"unknown experiment {name!r}" + (f"; did you mean {', '.join(close)}?" if close else "")
-                      + " (dynmod list shows every experiment and run; or give the path of a scenario .yaml file)")
+    return f"; did you mean {', '.join(close)}?" if close else ""
+
+
+def _unknown(name, valid):
+    """The UsageError of a name that is not one of ``valid``: the close ones named."""
+    return UsageError(f"unknown experiment {name!r}{_close(name, valid)}"
+                      " (dynmod list shows every experiment and run; or give the path of a scenario .yaml file)")
+
+
+#: FILE::RUN on the command line: the run RUN (or alias) of the scenario file FILE alone
+RUN_OF_A_FILE = "::"
+
+
+def _run_of_a_file(name):
+    """(the scenario file, the run's name) of a FILE::RUN name (RUN may be an
+    alias); a run the file does not make is a UsageError naming the close ones."""
+    file, _, run = name.rpartition(RUN_OF_A_FILE)
+    if not file or not run:
+        raise UsageError(f"{name!r}: give a scenario file and one of its runs as FILE::RUN")
+    shipped = experiment_files()
+    path = shipped[file] if file in shipped and not Path(file).exists() else scenario_path(file)   # EXPERIMENT::RUN too
+    scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
+    runs = {r: r for r in scenario_runs(path)} | dict(scn.aliases)
+    if run not in runs:
+        raise UsageError(f"{file} has no run {run!r}{_close(run, runs)} (its runs: {', '.join(scenario_runs(path))})")
+    return path, runs[run]
 
 
 def _resolve(names):
     """Map requested names to [(scenario file, [run names] or None: its
     default runs)], in order. A file or an experiment named makes its
     default runs, and every run named besides (those marked ``on_demand``
-    too), whatever the order of the names."""
+    too), whatever the order of the names; FILE::RUN makes that run of the
+    file (and no other unless named)."""
     files = experiment_files()
     if not names:
         return [(path, None) for path in files.values()]
     valid = _shipped_names()
     shipped = set(valid)
     for name in names:         # the scenario files named: their runs (on-demand ones, aliases) are named too
-        if _is_path(name, shipped):
+        if RUN_OF_A_FILE not in name and _is_path(name, shipped):
             path = scenario_path(name)
             scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
             for run_name, target in [(r, r) for r in scenario_runs(path)] + list(scn.aliases.items()):
@@ -112,6 +136,12 @@ def _resolve(names):
                 valid.setdefault(run_name, (path.resolve(), scn.name, target))
     plan = {}                  # path -> [whole experiment?, runs named]
     for name in names:
+        if RUN_OF_A_FILE in name:       # FILE::RUN: that run of the file alone
+            path, run_name = _run_of_a_file(name)
+            entry = plan.setdefault(path.resolve(), [False, []])
+            if run_name not in entry[1]:
+                entry[1].append(run_name)
+            continue
         if _is_path(name, shipped):
             plan.setdefault(scenario_path(name).resolve(), [False, []])[0] = True
             continue
@@ -836,7 +866,7 @@ def main(argv=None):
                                                      "and prismatic joint)")
     rb.set_defaults(func=cmd_robots)
     rep = sub.add_parser("reproduce", help="run experiments and write plots, metrics and a report")
-    rep.add_argument("names", nargs="*", help="experiments or single runs (default: all)")
+    rep.add_argument("names", nargs="*", help="experiments, single runs or FILE::RUN (one run of a scenario file; default: all)")
     rep.add_argument("--out", default="results", help="output folder (default: results/)")
     _add_engine_options(rep, "--jobs")
     rep.add_argument("--duration", type=_seconds, default=None,

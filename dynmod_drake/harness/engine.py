@@ -155,7 +155,7 @@ class Engine:
         finally:
             bar.close()
         if lines:
-            print(f"{len(tasks)} {unit}s in {time.perf_counter() - start:.1f} s on {self.workers} "
+            print(f"{len(tasks)} {unit}{'s' if len(tasks) != 1 else ''} in {time.perf_counter() - start:.1f} s on {self.workers} "
                   f"worker{'s' if self.workers > 1 else ''}, {failed} failed")
         return [done[t.key] for t in tasks]
 
