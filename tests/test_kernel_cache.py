@@ -160,3 +160,78 @@ def test_a_cold_cache_compiles_the_regressor_kernel_in_a_helper_and_the_laws_the
     seen = json.loads(out.stdout.splitlines()[-1])
     assert seen["asked"] == seen["declared"]
     assert (seen["kernel_hits"], seen["kernel_misses"]) == (1, 0)
+
+
+_AHEAD_REST = """
+import pathlib, sys, time
+from dynmod_drake.control import kernel_cache
+kernel_cache._folder[:] = [pathlib.Path({folder!r})]
+kernel_cache.inherited()
+with kernel_cache.compiling():          # held already: taken once, no deadlock
+    kernel_cache.wait_for_kernel()
+    pathlib.Path({folder!r}, "rest").write_text(repr(time.time()))
+"""
+
+
+def test_compile_ahead_hands_each_lock_to_its_helper_and_the_rest_waits_for_the_kernel(tmp_path, monkeypatch):
+    """The two helpers of compile_ahead hold their locks from the start (the
+    command's own first build, and any other process, waits for them); the
+    one that compiles the rest waits until the kernel's has ended; a second
+    compile_ahead meanwhile starts nothing; end() stops a helper, freeing
+    its lock."""
+    import time
+    monkeypatch.setattr(kernel_cache, "_folder", [tmp_path])
+    kernel = f"import pathlib, time; time.sleep(2.0); pathlib.Path({str(tmp_path)!r}, 'kernel').write_text(repr(time.time()))"
+    helpers = kernel_cache.compile_ahead(kernel, _AHEAD_REST.format(folder=str(tmp_path)))
+    try:
+        assert len(helpers) == 2
+        assert _lock_state(tmp_path / kernel_cache.KERNEL_LOCK) == "held"
+        assert _lock_state(tmp_path / kernel_cache.LOCK) == "held"
+        assert kernel_cache.compile_ahead(kernel, "pass") == []          # busy: left to them
+        for helper in helpers:
+            assert helper.wait(120) == 0
+    finally:
+        for helper in helpers:
+            kernel_cache.end(helper)
+    assert float((tmp_path / "rest").read_text()) >= float((tmp_path / "kernel").read_text())
+    assert _lock_state(tmp_path / kernel_cache.KERNEL_LOCK) == _lock_state(tmp_path / kernel_cache.LOCK) == "free"
+    # a helper ended while it holds its lock frees it
+    sleeper, other = kernel_cache.compile_ahead("import time; time.sleep(60)", "pass")
+    other.wait(60)
+    assert _lock_state(tmp_path / kernel_cache.KERNEL_LOCK) == "held"
+    start = time.monotonic()
+    kernel_cache.end(sleeper)
+    assert time.monotonic() - start < 10 and _lock_state(tmp_path / kernel_cache.KERNEL_LOCK) == "free"
+    # a cache that holds a tick: nothing to compile ahead
+    (tmp_path / "dynamic._update-299.py311.nbi").write_text("x")
+    assert kernel_cache.compile_ahead(kernel, "pass") == []
+
+
+_COLD_REPRODUCE = """
+import json, sys
+from dynmod_drake.app.cli import main
+from dynmod_drake.control import dynamic, regressors
+assert main(["reproduce", "joint_direct_robust", "observer_tracking_robust", "--duration", "0.05", "--jobs", "1",
+             "--out", sys.argv[1]]) == 0
+stats = {name: (sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values()))
+         for name, f in (("tick", dynamic._update), ("kernel", regressors.regressor_kernel))}
+print(json.dumps(stats))
+"""
+
+
+@pytest.mark.slow
+def test_a_cold_cache_is_compiled_ahead_of_the_first_build_of_dynmod_reproduce(tmp_path):
+    """With an empty cache, ``dynmod reproduce`` starts the helpers of
+    compile_ahead at once: its own builds load the tick and the regressor
+    kernel from the cache (hits, no miss), a joint-space and a task-space run
+    alike (the tick's one signature)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", _COLD_REPRODUCE, str(tmp_path / "out")], capture_output=True,
+                         text=True, timeout=600, env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache")))
+    assert out.returncode == 0, out.stderr
+    stats = json.loads(out.stdout.splitlines()[-1])
+    assert stats["tick"][1] == 0 and stats["tick"][0] >= 1, stats
+    assert stats["kernel"] == [1, 0], stats
