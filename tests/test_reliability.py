@@ -5,6 +5,7 @@ no safety function switched off; no silently wrong result; the Python API
 checks what the loader checks; one-line messages; a file read once."""
 import json
 import os
+import shutil
 import re
 import resource
 import signal
@@ -293,6 +294,35 @@ def test_a_users_own_files_in_a_run_folder_stay_with_the_run_when_it_is_made_aga
     assert sorted(os.listdir(old)) == ["errors.png", "metrics.json", "mine", "notes.txt"]
     assert (old / "notes.txt").read_text() == "old" and (old / "mine" / "plot.png").read_text() == "old"
     assert sorted(os.listdir(tmp_path)) == ["r"]
+
+
+def test_force_keeps_a_users_own_files_in_the_run_folders_it_replaces(tmp_path, capsys):
+    """--force removes the runs of another configuration before any run
+    starts, but not the notes and folders of one's own in their folders:
+    they move into the new run (before, the whole folder went); a folder
+    left with only them (an interrupted command) is refused by name, not
+    emptied."""
+    from dynmod_drake.app.cli import check_reuse
+    from dynmod_drake.app.outputs import remove_run
+    out = tmp_path / "out"
+    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT]) == 0
+    run = out / "joint_direct_kinematic"
+    (run / "notes.txt").write_text("mine")
+    (run / "mydir").mkdir()
+    (run / "mydir" / "plot.png").write_text("mine")
+    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), "--jobs", "1", "--duration", "0.06",
+                 "--force"]) == 0
+    assert (run / "notes.txt").read_text() == "mine" and (run / "mydir" / "plot.png").read_text() == "mine"
+    assert json.loads((run / "metrics.json").read_text())["duration"] == pytest.approx(0.06)
+    remove_run(run)                                # what --force does before the runs start
+    assert sorted(os.listdir(run)) == ["mydir", "notes.txt"]
+    with pytest.raises(InputError, match="holds files that are not a dynmod run .*mydir, notes.txt"):
+        check_reuse(out, [type("T", (), {"key": "joint_direct_kinematic", "args": (0, 0, 0, 0, "x")})()], True)
+    (run / "notes.txt").unlink()
+    shutil.rmtree(run / "mydir")
+    main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT])
+    remove_run(run)                                # nothing of one's own: the folder goes
+    assert not run.exists()
 
 
 @pytest.mark.slow

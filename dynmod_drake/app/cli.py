@@ -29,7 +29,6 @@ import functools
 import json
 import math
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -47,7 +46,7 @@ from ..harness.scenarios import (check_fits_run, config_hash, default_runs, expe
                                  names_in, override, scenario_path, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
-                      replace_run_folder, run_hash, run_state, writable_file)
+                      remove_run, replace_run_folder, run_hash, run_state, writable_file)
 
 
 class UsageError(Exception):
@@ -239,7 +238,8 @@ def check_reuse(out, tasks, force):
     """Refuse (InputError) to write a run where something that is not a run
     is (a file, a symbolic link, a folder of other files), or into a folder
     that holds a run of another configuration; with ``force``, those runs
-    are removed first. A damaged run (no readable metrics) is made again."""
+    are removed first (a user's own files in their folders stay, and move
+    into the new runs). A damaged run (no readable metrics) is made again."""
     clash = []
     for t in tasks:
         state, seen = run_state(out / t.key)
@@ -252,8 +252,8 @@ def check_reuse(out, tasks, force):
             f"--out {out}: {len(clash)} run folder(s) hold results of another configuration "
             f"({', '.join(clash[:3])}{', ...' if len(clash) > 3 else ''}): give another --out, "
             "or --force to replace them")
-    for name in clash:
-        shutil.rmtree(out / name)
+    for name in clash:          # before any run starts (an interrupted command mixes no configurations)
+        remove_run(out / name)
     clear_leftovers(out, [t.key for t in tasks])
 
 

@@ -269,6 +269,20 @@ def not_the_runs(folder):
                   if not (p.name in RUN_FILES or _comparison_figure(p.name) or theirs(p.name)))
 
 
+def remove_run(folder):
+    """Remove what a run wrote in its ``folder``; a user's own files
+    (:func:`not_the_runs`) stay there, to move into the run made next (the
+    folder goes if nothing else is in it)."""
+    folder = Path(folder)
+    own = set(not_the_runs(folder))
+    if not own:
+        shutil.rmtree(folder)
+        return
+    for p in folder.iterdir():
+        if p.name not in own:
+            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+
+
 def collect_runs(out):
     """{run name: metrics} and {run name: error} of every run kept in ``out``
     (hidden folders, the temporary ones, are not runs)."""
