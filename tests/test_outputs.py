@@ -50,6 +50,46 @@ def test_ctrl_c_exits_130_and_keeps_the_finished_runs(tmp_path):
     assert all(f"| {name} |" in report for name in kept)
 
 
+def test_ctrl_c_after_the_runs_still_writes_metrics_and_the_report(tmp_path, capsys, monkeypatch):
+    """A stop while the comparisons are drawn (the runs all finished): the
+    one line with the runs kept, exit 130, metrics.json and report.md
+    written from them; before, only "dynmod: interrupted" and neither file."""
+    from dynmod_drake.app import plotting
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(plotting, "plot_comparison", stopped)
+    out = tmp_path / "res"
+    assert main(["reproduce", "joint_direct_kinematic", "joint_direct_robust", "--out", str(out), "--jobs", "1",
+                 "--duration", "0.05"]) == 130
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f"dynmod: interrupted; 2 of 2 runs finished and kept in {out} ({out / 'metrics.json'}, {out / 'report.md'})")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert {"joint_direct_kinematic", "joint_direct_robust"} <= set(metrics)
+    assert "| joint_direct_robust |" in (out / "report.md").read_text()
+
+
+def test_a_figure_is_written_whole(tmp_path, monkeypatch):
+    """A figure is saved under a temporary name and renamed: a save that
+    stops leaves the older file (or none), never a cut-short one."""
+    import matplotlib.pyplot as plt
+    from dynmod_drake.harness.files import write_figure
+    fig = plt.figure()
+    write_figure(tmp_path / "a.png", fig, dpi=20)
+    before = (tmp_path / "a.png").read_bytes()
+    assert before[:8] == b"\x89PNG\r\n\x1a\n"
+
+    def cut(self, fname, **kwargs):
+        with open(fname, "wb") as f:
+            f.write(b"\x89PNG")
+        raise KeyboardInterrupt
+    monkeypatch.setattr(type(fig), "savefig", cut)
+    with pytest.raises(KeyboardInterrupt):
+        write_figure(tmp_path / "a.png", fig, dpi=20)
+    assert (tmp_path / "a.png").read_bytes() == before and os.listdir(tmp_path) == ["a.png"]
+    plt.close(fig)
+
+
 @pytest.mark.slow
 def test_a_folder_with_runs_of_another_configuration_is_refused(tmp_path, capsys):
     out = tmp_path / "res"

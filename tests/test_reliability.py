@@ -1086,6 +1086,21 @@ def test_convert_of_an_earlier_period_that_is_not_a_number_is_one_line(tmp_path,
                                         "number > 0, got 'abc'")
 
 
+def test_a_command_started_with_its_output_closed_runs_and_writes_its_files(tmp_path):
+    """stdout (or stderr) closed when the command starts (``>&-``, some job
+    runners): Python has no stream there; the command runs, writes its
+    files and exits 0 (before: a traceback and exit 120, nothing written)."""
+    import shlex
+    cli = f"{shlex.quote(sys.executable)} -m dynmod_drake.app.cli"
+    done = subprocess.run(["bash", "-c", f"{cli} list >&-"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    out = tmp_path / "out"
+    done = subprocess.run(["bash", "-c", f"{cli} reproduce joint_direct_kinematic --duration 0.05 --jobs 1 "
+                                         f"--out {shlex.quote(str(out))} >&- 2>&-"], cwd=ROOT, timeout=300)
+    assert done.returncode == 0 and (out / "joint_direct_kinematic" / "metrics.json").is_file()
+    assert (out / "report.md").is_file()
+
+
 def test_a_pipe_closed_before_the_buffered_output_is_written_loses_nothing(tmp_path, monkeypatch):
     """stdout a buffered pipe whose reader is gone (a shell's ``| head -1``
     that has exited): the command goes on, and neither its lines nor what is

@@ -431,8 +431,6 @@ def cmd_reproduce(args):
 
 
 def _reproduce(args, ahead):
-    from .plotting import plot_comparison, plot_error_panels, plot_rms_per_period
-    from ..harness.recipes import ERROR_KIND
     from .report import shipped_scenarios, write_report
     from ..studies import robustness
     start_time = time.perf_counter()
@@ -468,7 +466,8 @@ def _reproduce(args, ahead):
     try:
         done = run_tasks(tasks + pairs, workers=workers, scheduler=None if args.meshcat else args.scheduler,
                          desc="reproduce", handle=handle)
-    except KeyboardInterrupt:
+        return _summarize(args, out, experiments, tasks, pairs, done, start_time, unit_at_start)
+    except KeyboardInterrupt:          # during the runs, or while their figures and the report are written
         if pairs:           # the CSV from the pairs' runs that finished (the others: not finished)
             robustness.write_csv(out, robustness.rows(pairs_finished))
         metrics = rebuild_metrics(out)
@@ -478,6 +477,15 @@ def _reproduce(args, ahead):
         print(f"dynmod: interrupted; {kept} of {len(tasks)} runs finished and kept in {out} "
               f"({out / 'metrics.json'}, {out / 'report.md'})", file=sys.stderr)
         return 130
+
+
+def _summarize(args, out, experiments, tasks, pairs, done, start_time, unit_at_start):
+    """After the runs of ``dynmod reproduce``: the comparisons of each
+    experiment, metrics.json, the robustness table and the report."""
+    from .plotting import plot_comparison, plot_error_panels, plot_rms_per_period
+    from ..harness.recipes import ERROR_KIND
+    from .report import write_report
+    from ..studies import robustness
     runs_done, pairs_done = done[:len(tasks)], done[len(tasks):]
     results = [d.value for d in runs_done if not d.error]
     metrics = {}
@@ -872,7 +880,17 @@ def _add_engine_options(parser, workers_flag):
                              "they must see this file system)")
 
 
+def _closed_streams_to_devnull():
+    """A standard stream whose descriptor was closed when the process
+    started (``dynmod list >&-``) is None in Python: /dev/null instead, so
+    that the command runs, writes its files and prints nowhere."""
+    for name in ("stdout", "stderr"):
+        if getattr(sys, name) is None:
+            setattr(sys, name, open(os.devnull, "w"))
+
+
 def main(argv=None):
+    _closed_streams_to_devnull()
     parser = _Parser(prog="dynmod", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true",
                         help="show the Python traceback of an error (default: one line)")

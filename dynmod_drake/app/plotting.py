@@ -6,6 +6,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..harness.files import write_figure  # noqa: E402
 from ..harness.metrics import error_norms, in_units, units_of  # noqa: E402
 
 _ERROR_LABELS = {"joint": "joint error q - q_d", "task": "task error x - x_d"}
@@ -80,7 +81,7 @@ def plot_comparison(results, *, title, error_kind, outfile):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))      # beside the curves, not on them
     fig.tight_layout()
-    fig.savefig(outfile, dpi=110)
+    write_figure(outfile, fig, dpi=110)
     plt.close(fig)
     return outfile.name
 
@@ -101,7 +102,7 @@ def plot_error_panels(results, *, title, error_kind, outfile):
         ax.label_outer()
     fig.suptitle(f"{title}: {_ERROR_LABELS[error_kind]}, same scale")
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / (1.2 + 2.0 * len(kept))))   # room for the title
-    fig.savefig(outfile, dpi=110)
+    write_figure(outfile, fig, dpi=110)
     plt.close(fig)
     return outfile.name
 
@@ -132,6 +133,6 @@ def plot_rms_per_period(results, *, title, error_kind, period, outfile):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
-    fig.savefig(outfile, dpi=110)
+    write_figure(outfile, fig, dpi=110)
     plt.close(fig)
     return outfile.name

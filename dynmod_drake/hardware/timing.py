@@ -5,6 +5,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..harness.files import write_figure  # noqa: E402
+
 
 def plot_timing(timing, summary, path, *, title):
     """Three panels: lateness of each period's start over time (missed
@@ -39,5 +41,5 @@ def plot_timing(timing, summary, path, *, title):
     axes[1].set_title(f"robot period {dt * ms:g} ms ({1 / dt:g} Hz)", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    write_figure(path, fig, dpi=110)
     plt.close(fig)

@@ -24,10 +24,21 @@ def naming(path):
 def write_text(path, text):
     """Write ``text`` to ``path`` whole (a temporary file in the same folder,
     then renamed); an OSError names ``path``."""
+    _write_whole(path, lambda tmp: tmp.write_text(text))
+
+
+def write_figure(path, fig, **options):
+    """Save the matplotlib figure ``fig`` to ``path`` whole (``options``: of
+    ``savefig``; the format from the suffix of ``path``)."""
+    path = Path(path)
+    _write_whole(path, lambda tmp: fig.savefig(tmp, format=path.suffix.lstrip(".") or None, **options))
+
+
+def _write_whole(path, write):
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        tmp.write_text(text)
+        write(tmp)
         os.replace(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)

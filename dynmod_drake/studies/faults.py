@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
-from ..harness.files import csv_text, write_text
+from ..harness.files import csv_text, write_figure, write_text
 from ..harness.metrics import fmt_number
 from ..harness.scenarios import EXPERIMENTS_DIR, FaultConfig, config_hash, override, scenario_runs
 
@@ -232,7 +232,7 @@ def plot_fault(path, fault, table, traces):
         ax_t.set_ylabel(f"error norm at level 3 ({units})")
     fig.suptitle(f"fault: {fault} (x: diverged, square: the run failed)")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    write_figure(path, fig, dpi=90)
     plt.close(fig)
 
 

@@ -60,7 +60,7 @@ from typing import Callable, Tuple
 import numpy as np
 
 from ..harness import engine as _engine
-from ..harness.files import write_json
+from ..harness.files import write_figure, write_json
 from ..harness.scenarios import EXPERIMENTS_DIR, files_digest, input_files, load_scenario
 from .sweep import make_cell, read_csv, row_failed, run_sweep
 
@@ -543,7 +543,7 @@ def plot_outer_rate(rows, png):
     ax.set_xlabel("outer period T (ms)")
     ax.set_ylabel("factor s on Lambda and Gamma_d (1 = paper)")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1, fontsize=7.5, frameon=False)
-    fig.savefig(png, dpi=110, bbox_inches="tight")     # (a colorbar shared by two panels: no tight_layout)
+    write_figure(png, fig, dpi=110, bbox_inches="tight")     # (a colorbar shared by two panels: no tight_layout)
     plt.close(fig)
 
 
@@ -576,7 +576,7 @@ def plot_two_rate(rows, png):
         _colorbar(fig, mesh, list(axes), "max |e| over the last 5 s (deg), converged cells")
     fig.suptitle("two_rate: joint_direct, the paper's gains; the laws on every measurement at T_a, "
                  "the command at T, held (grey: diverged at t)", fontsize=11)
-    fig.savefig(png, dpi=110, bbox_inches="tight")
+    write_figure(png, fig, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -599,7 +599,7 @@ def plot_inner_bandwidth(rows, png):
     axes[0].set_ylabel("vendor speed f: K_P, K_I x f, vendor period 0.5 ms / f")
     _colorbar(fig, mesh, list(axes), "max |e| over the last 5 s (deg)")
     fig.suptitle("inner_bandwidth: tracking error of joint_direct (grey: diverged at t)", fontsize=11)
-    fig.savefig(png, dpi=110, bbox_inches="tight")
+    write_figure(png, fig, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -640,7 +640,7 @@ def plot_vendor_uncertainty(rows, png):
     fig.suptitle("vendor_uncertainty: joint_direct at T = 20 ms, vendor gains and motor constants "
                  "unknown to the controller", fontsize=10)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    write_figure(png, fig, dpi=110)
     plt.close(fig)
 
 
