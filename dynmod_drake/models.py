@@ -442,7 +442,8 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
     fixed-base arm the model says. ``visual_only``: without the file's
     collision geometry (:func:`without_collisions`; a view of the robot, its
     dynamics the same). Returns a dict of what was done beyond
-    the file: ``added_actuators``, ``welded_roots``, ``held`` ({joint:
+    the file: ``added_actuators`` (``zero_effort``: those of them whose
+    file gives an effort limit of 0, added without one), ``welded_roots``, ``held`` ({joint:
     position}), ``driven`` (names), ``rotor_inertia`` ({joint: [kg m^2,
     "file" | "given" | "assumed"]}), ``mimic`` (the names of the joints in a
     URDF ``<mimic>`` pair, all held). The visual geometry of the file is
@@ -566,15 +567,17 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
     actuated = {plant.get_joint_actuator(i).joint().name(): plant.get_joint_actuator(i)
                 for i in plant.GetJointActuatorIndices()}
     added = [name for name in driven if name not in actuated]
+    # <limit effort="0"> (Drake adds no actuator for it): often a placeholder, taken as no limit here; a
+    # drive that applies the model's limits refuses it (the scenario's checks: robot.limits)
+    zero_effort = [name for name in added if not efforts.get(name, math.inf) > 0]
     for name in added:
         effort = efforts.get(name, math.inf)
-        if not effort > 0:
-            raise ModelError("model", f"joint {name!r} has <limit effort=\"{effort:g}\"> and no actuator in "
-                                      f"{model.file}: the actuator dynmod adds needs an effort limit > 0 (or none)")
-        actuated[name] = plant.AddJointActuator(f"{name}_actuator", joints[name], effort)
+        actuated[name] = plant.AddJointActuator(f"{name}_actuator", joints[name], effort if effort > 0 else math.inf)
     if added:
         warnings.warn(f"{model.file}: joints {added} have no actuator in the file: each got one (effort limit "
-                      f"from the file's <limit effort>, or none)", ModelWarning, stacklevel=2)
+                      f"from the file's <limit effort>, or none"
+                      + (f"; the effort limit 0 of {zero_effort}, a placeholder, taken as none)" if zero_effort
+                         else ")"), ModelWarning, stacklevel=2)
     if model.rotor_inertia and len(model.rotor_inertia) not in (1, len(driven)):
         raise ModelError("rotor_inertia", f"rotor_inertia must have 1 or {len(driven)} entries (one per driven "
                                           f"joint), got {len(model.rotor_inertia)}")
@@ -595,7 +598,8 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         if source != "file":
             actuator.set_default_rotor_inertia(value / ratio ** 2)
         rotor[name] = [value, source]
-    return dict(added_actuators=added, welded_roots=[b.name() for b in roots], held=held, driven=driven,
+    return dict(added_actuators=added, zero_effort=zero_effort, welded_roots=[b.name() for b in roots], held=held,
+                driven=driven,
                 rotor_inertia=rotor, mimic=sorted({name for pair in mimics for name in pair}))
 
 

@@ -720,14 +720,32 @@ def test_a_dry_run_with_a_lockstep_comparison_is_refused(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def test_an_effort_limit_of_zero_without_an_actuator_is_refused_naming_the_joint(tmp_path, capsys):
+@pytest.mark.filterwarnings("ignore:.*have no actuator in the file")
+def test_an_effort_limit_of_zero_is_refused_by_a_drive_that_applies_the_limits_and_taken_as_none_otherwise(
+        tmp_path, capsys):
+    """<limit effort="0"> (example-robot-data's double pendulum: a
+    placeholder; Drake adds no actuator for it): the actuator dynmod adds
+    has no effort limit, a drive that applies the model's limits refuses it
+    naming the joint (it would hold the joint still), and with
+    ``robot.limits: false`` the run goes (as for a velocity limit of 0)."""
+    from dynmod_drake.models import load_model
     model = tmp_path / "zero.urdf"
-    text = TWO_LINK.read_text()
-    model.write_text(re.sub(r"<transmission.*?</transmission>", "", text, flags=re.S)
-                     .replace('effort="100"', 'effort="0"', 1))
-    for argv in (["robots", model], ["reproduce", _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "own"),
-                                     "--out", tmp_path / "out", *SHORT]):
-        _refused(capsys, argv, "joint 'shoulder' has <limit effort=\"0\"> and no actuator")
+    for transmission in (True, False):         # with a transmission or without, the same
+        text = TWO_LINK.read_text() if transmission else re.sub(r"<transmission.*?</transmission>", "",
+                                                                TWO_LINK.read_text(), flags=re.S)
+        model.write_text(text.replace('effort="100"', 'effort="0"', 1))
+        with pytest.warns(UserWarning, match=r"the effort limit 0 of \['shoulder'\], a placeholder, taken as none"):
+            plant, info = load_model(str(model))
+        assert info["zero_effort"] == ["shoulder"]
+        assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()
+                if plant.get_joint_actuator(i).joint().name() == "shoulder"] == [np.inf]
+    assert main(["robots", str(model)]) == 0
+    path = _file(tmp_path, OWN.replace(str(TWO_LINK), str(model)), "own")
+    _refused(capsys, ["reproduce", path, "--out", tmp_path / "out", *SHORT],
+             "gives the joint shoulder an effort limit of 0 (often a placeholder)", "robot.limits: false")
+    path.write_text(path.read_text().replace("\nrobot:\n", "\nrobot:\n  limits: false\n", 1))
+    assert "limits: false" in path.read_text()
+    assert main(["reproduce", f"{path}::own", "--out", str(tmp_path / "out"), *SHORT]) == 0
 
 
 # --- 5. dynmod run: its numbers, and no safety function that a number switches off -----------
@@ -997,6 +1015,18 @@ def test_from_scenario_of_a_path_says_it_takes_a_scenario():
         OuterLoopController.from_scenario(str(EXPERIMENTS_DIR / "joint_direct.yaml"))
 
 
+def test_from_scenario_takes_a_keyword_in_place_of_the_scenarios():
+    """A keyword argument of the constructor replaces the scenario's (before:
+    "dict() got multiple values for keyword argument 'desired'")."""
+    from dynmod_drake.control.controller import OuterLoopController
+    from dynmod_drake.models import RobotModel
+    scn = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"]
+    assert not OuterLoopController.from_scenario(scn).HasInputPort("desired")
+    assert OuterLoopController.from_scenario(scn, desired=None).HasInputPort("desired")
+    model = RobotModel(scn.robot.model)
+    assert OuterLoopController.from_scenario(scn, model=model, error_limit=0.5) is not None
+
+
 # --- 8. one line naming the file or the option, exit 2, no traceback --------------------------
 
 @pytest.mark.parametrize("content, message", [
@@ -1155,10 +1185,15 @@ def test_a_large_file_is_refused_and_a_file_is_parsed_once(tmp_path, capsys, mon
 
 def test_dynmod_robots_names_the_file_not_its_placeholder(tmp_path, capsys):
     """A model dynmod robots cannot take: the line names the file (once), not the usage's MODEL."""
-    text = TWO_LINK.read_text().replace('effort="100"', 'effort="0"')
-    model = tmp_path / "no_effort.urdf"
-    model.write_text(re.sub(r"(?s)<transmission.*?</transmission>", "", text))
-    line = _refused(capsys, ["robots", model], f"no actuator in {model}")
+    inertial = ("<inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz><ixy>0</ixy>"
+                "<ixz>0</ixz><iyz>0</iyz></inertia></inertial>")
+    joint = '<joint name="{}" type="revolute"><parent>{}</parent><child>{}</child><axis><xyz>0 1 0</xyz></axis></joint>'
+    model = tmp_path / "loop.sdf"
+    model.write_text(f'<?xml version="1.0"?><sdf version="1.7"><model name="loop">'
+                     f'<link name="a">{inertial}</link><link name="b">{inertial}</link>'
+                     + joint.format("j1", "world", "a") + joint.format("j2", "a", "b")
+                     + joint.format("j3", "world", "b") + "</model></sdf>")
+    line = _refused(capsys, ["robots", model], f"{model}: joint 'j3' closes a kinematic loop")
     assert "MODEL" not in line and line.count(str(model)) == 1
     line = _refused(capsys, ["robots", tmp_path / "absent.urdf"], "model file not found")
     assert "MODEL" not in line

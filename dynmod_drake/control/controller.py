@@ -96,17 +96,21 @@ def controller_arguments(scn, *, kinematic_baseline=None, **options):
     Scenario: its controller, gains, law, schedule and diagnostics, desired
     trajectory, the robot's model and vendor type, its ``divergence_limit``
     as the error limit; ``options``: further keyword arguments (e.g. missed
-    ticks)."""
+    ticks), or any of these in place of the scenario's (``desired=None``:
+    the desired trajectory through the ``desired`` input port)."""
     if not hasattr(scn, "robot") or not hasattr(scn, "controller"):
         raise TypeError(f"from_scenario takes a Scenario (harness.scenarios.load_scenario(path) of a file), got "
                         f"{type(scn).__name__} {scn!r:.80}")
-    options.setdefault("error_limit", scn.divergence_limit)
-    return dict(controller=scn.controller, model=RobotModel.from_config(scn.robot), gains=scn.gains, law=scn.law,
-                schedule=scn.schedule, diagnostics=scn.diagnostics, desired=scn.desired,
-                vendor=scn.robot.vendor.type,
-                task_frame=scn.robot.task_frame, kinematics=scn.kinematics, task_feedback=scn.task_feedback,
-                kinematic_baseline=scn.kinematic_baseline if kinematic_baseline is None else kinematic_baseline,
-                baseline_q_r=scn.baseline_q_r, check_at=scn.q0, **options)
+    arguments = dict(controller=scn.controller, gains=scn.gains, law=scn.law,
+                     schedule=scn.schedule, diagnostics=scn.diagnostics, desired=scn.desired,
+                     vendor=scn.robot.vendor.type,
+                     task_frame=scn.robot.task_frame, kinematics=scn.kinematics, task_feedback=scn.task_feedback,
+                     kinematic_baseline=scn.kinematic_baseline if kinematic_baseline is None else kinematic_baseline,
+                     baseline_q_r=scn.baseline_q_r, check_at=scn.q0, error_limit=scn.divergence_limit)
+    arguments.update(options)
+    if "model" not in arguments:
+        arguments["model"] = RobotModel.from_config(scn.robot)
+    return arguments
 
 
 def context_gains(*, controller, vendor="pi_velocity", kinematic_baseline=False, kinematics="arm3",
@@ -610,7 +614,9 @@ class OuterLoopController(Diagram):
     def from_scenario(cls, scn, *, kinematic_baseline=None, **options):
         """The controller of a Scenario (its controller, gains, desired
         trajectory, the robot's model and vendor type); ``options``: further
-        keyword arguments of the constructor (e.g. missed ticks)."""
+        keyword arguments of the constructor (e.g. missed ticks), or any of
+        those in place of the scenario's (``desired=None``: the desired
+        trajectory through the ``desired`` input port; ``model=``)."""
         return cls(**controller_arguments(scn, kinematic_baseline=kinematic_baseline, **options))
 
     # -- use ---------------------------------------------------------------

@@ -918,14 +918,19 @@ class ModelFacts:
     bodies: tuple
     problem: str            # "" or why no run can use the model
     still: tuple = ()       # the moving joints whose velocity limit in the file is 0
+    no_effort: tuple = ()   # the moving joints whose effort limit in the file is 0 (loaded without one)
 
 
 @functools.lru_cache(maxsize=32)
-def _model_plant(model):
-    from ..models import load_plant
+def _model_loaded(model):
+    from ..models import load_model
     with warnings.catch_warnings():      # what the model needed (an actuator, a weld): the run's warnings say it
         warnings.simplefilter("ignore")
-        return load_plant(model)
+        return load_model(model)
+
+
+def _model_plant(model):
+    return _model_loaded(model)[0]
 
 
 @functools.lru_cache(maxsize=32)
@@ -947,7 +952,8 @@ def _model_facts(model):
     from ..robot.closed import plant_limits
     # (the moving joints of a loaded model are revolute or prismatic: joint_names is in the order of v)
     still = tuple(name for name, limit in zip(joint_names(plant), plant_limits(plant)[1]) if limit == 0)
-    return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem, still=still)
+    return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem, still=still,
+                      no_effort=tuple(_model_loaded(model)[1]["zero_effort"]))
 
 
 def model_facts(model, path):
@@ -1182,6 +1188,12 @@ def _validate(scn, source, resolved):
                          f"{', '.join(facts.still)} a velocity limit of 0 (often a placeholder): the drive, "
                          "which saturates each velocity command at the joint's limit, would hold "
                          f"{'them' if len(facts.still) > 1 else 'it'} still; give the limit in the file, or set "
+                         "robot.limits: false")
+    if facts.no_effort and robot.limits and not robot.ideal_inner_loop:
+        raise InputError(f"robot.model: {robot.model} gives the joint{'s' if len(facts.no_effort) > 1 else ''} "
+                         f"{', '.join(facts.no_effort)} an effort limit of 0 (often a placeholder): the drive, "
+                         "which saturates each joint's torque at its limit, would hold "
+                         f"{'them' if len(facts.no_effort) > 1 else 'it'} still; give the limit in the file, or set "
                          "robot.limits: false")
     _check_controller("", scn, n)
     _check_controller("retuned.", scn.retuned, n, partial=True)
