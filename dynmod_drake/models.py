@@ -492,8 +492,10 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         drake_log.propagate, drake_log.handlers = saved[1], saved[2]
         if quiet_root is not None:
             logging.root.removeHandler(quiet_root)
+    floating = set()       # bodies on a URDF <joint type="floating">, which Drake leaves free (no joint, no pose)
     for record in noted:
         text = re.sub(r"Failure at \S+ in ", "", " ".join(record.getMessage().split()).split("warning: ", 1)[-1])
+        floating.update(re.findall(r"type floating .*Leaving '([^']+)' as a free body", text))
         if "inertia" in text.lower():
             warnings.warn(f"{model.file}: Drake found an inertia physically invalid and uses its own in its "
                           f"place (check the file's <inertial>): {text[:400]}", ModelWarning, stacklevel=2)
@@ -561,9 +563,13 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
     for body in roots:
         plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
     if roots:
+        on_floating = [b.name() for b in roots if b.name() in floating]
         warnings.warn(f"{model.file}: the root {'bodies' if len(roots) > 1 else 'body'} "
                       f"{', '.join(repr(b.name()) for b in roots)} not attached to the world: welded to it at "
-                      f"robot.base_pose {list(model.base_pose) or 'origin'}", ModelWarning, stacklevel=2)
+                      f"robot.base_pose {list(model.base_pose) or 'origin'}"
+                      + (f" (the file's floating joint of {', '.join(map(repr, on_floating))} is no joint in Drake, "
+                         "and its <origin> is not kept: robot.base_pose places the robot)" if on_floating else ""),
+                      ModelWarning, stacklevel=2)
     actuated = {plant.get_joint_actuator(i).joint().name(): plant.get_joint_actuator(i)
                 for i in plant.GetJointActuatorIndices()}
     added = [name for name in driven if name not in actuated]
@@ -633,6 +639,15 @@ def load_model(model_file, *, time_step=0.0, builder=None, held_joints=None):
     order = joint_names(plant)
     if model.joints and order != list(model.joints):
         raise ModelError("joints", f"joints must be listed in the model's order (base to tip): {order}")
+    # a kinematics-only file (no <inertial>): its joints move no mass, their dynamics the rotors' alone
+    massless = [name for name in info["driven"]
+                if not sum(plant.get_body(b).default_mass()
+                           for b in plant.GetBodiesKinematicallyAffectedBy([plant.GetJointByName(name).index()])) > 0]
+    if massless:
+        warnings.warn(f"{model.file}: the joint{'s' if len(massless) > 1 else ''} {', '.join(massless)} move"
+                      f"{'' if len(massless) > 1 else 's'} no mass (the links past {'them' if len(massless) > 1 else 'it'} "
+                      "have no <inertial> or a mass of 0): the dynamics there are the rotor inertia alone",
+                      ModelWarning, stacklevel=2)
     return plant, info
 
 

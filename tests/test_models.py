@@ -296,3 +296,41 @@ def test_scaled_copies_of_two_files_of_one_name_do_not_overwrite_each_other(tmp_
     out_a, out_b = (scaled_model(p, length_scale=1.1, folder=tmp_path / "copies") for p in (a, b))
     assert out_a != out_b and out_a.read_text() != out_b.read_text()
     assert scaled_model(a, length_scale=1.1, folder=tmp_path / "copies") == out_a
+
+
+def test_a_kinematics_only_file_and_a_floating_joint_are_said(tmp_path):
+    """A file without <inertial>: its joints move no mass, which the model
+    warning names (the run's dynamics would be the rotor inertia alone); a
+    URDF floating joint (no joint in Drake, its <origin> dropped by Drake's
+    parser) is named in the weld's warning; the shipped arms say neither."""
+    limit = '<limit lower="-2" upper="2" effort="10" velocity="2"/>'
+    inertial = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+    bare = tmp_path / "bare.urdf"
+    bare.write_text(f'<robot name="k"><link name="world"/><link name="a"/><link name="b">{inertial}</link>'
+                    f'<link name="c"/>'
+                    f'<joint name="j1" type="revolute"><parent link="world"/><child link="a"/><axis xyz="0 0 1"/>{limit}</joint>'
+                    f'<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/>{limit}</joint>'
+                    f'<joint name="j3" type="revolute"><parent link="b"/><child link="c"/><axis xyz="0 1 0"/>{limit}</joint>'
+                    '</robot>')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_plant(str(bare))
+    said = [str(w.message) for w in caught if "move no mass" in str(w.message) or "moves no mass" in str(w.message)]
+    assert said == [f"{bare}: the joint j3 moves no mass (the links past it have no <inertial> or a mass of 0): "
+                    "the dynamics there are the rotor inertia alone"]     # j1 and j2 move b
+    floating = tmp_path / "floating.urdf"
+    floating.write_text(f'<robot name="f"><link name="world"/><link name="base">{inertial}</link>'
+                        f'<link name="l1">{inertial}</link>'
+                        '<joint name="float" type="floating"><parent link="world"/><child link="base"/>'
+                        '<origin xyz="0 0 0.5"/></joint>'
+                        f'<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 1 0"/>'
+                        f'{limit}</joint></robot>')
+    with pytest.warns(ModelWarning, match=r"the file's floating joint of 'base' is no joint in Drake, and its "
+                                          r"<origin> is not kept: robot.base_pose places the robot"):
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*have no actuator in the file")
+            load_plant(str(floating))
+    for shipped in ("arm3.sdf", "ur10.urdf"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            load_plant(str(MODELS_DIR / shipped))
