@@ -325,6 +325,21 @@ def test_force_keeps_a_users_own_files_in_the_run_folders_it_replaces(tmp_path, 
     assert not run.exists()
 
 
+@pytest.mark.parametrize("name, text", [("report.md", "# My notes\n"), ("metrics.json", '{"accuracy": 0.9}'),
+                                        ("metrics.json", "not json")])
+def test_a_report_or_metrics_file_of_ones_own_in_out_is_refused_not_overwritten(tmp_path, capsys, name, text):
+    """``--out .`` in a folder with a report.md or metrics.json of one's own:
+    refused before any run, the file kept (before: replaced without a
+    word); those a dynmod command wrote are taken (the rerun below)."""
+    (tmp_path / name).write_text(text)
+    _refused(capsys, ["reproduce", "joint_direct_kinematic", "--out", tmp_path, *SHORT],
+             f"{tmp_path / name} is a file of your own, not dynmod's", "move it or give another --out")
+    assert (tmp_path / name).read_text() == text and not (tmp_path / "joint_direct_kinematic").exists()
+    (tmp_path / name).unlink()
+    for _ in range(2):
+        assert main(["reproduce", "joint_direct_kinematic", "--out", str(tmp_path), *SHORT]) == 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("damage", ["no metrics", "cut short"])
 def test_a_half_written_run_is_made_again_by_the_same_command(tmp_path, damage):

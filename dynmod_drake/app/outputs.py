@@ -123,6 +123,9 @@ def claim(path, flag="--out", *, files=(), folders=()):
         if (path / name).is_symlink() or (path / name).exists() and not (path / name).is_file():
             raise InputError(f"{flag} {path}: {path / name} is not a file (this command writes that file); "
                              f"remove it or give another {flag}")
+        if (path / name).is_file() and not _written_by_dynmod(path / name):
+            raise InputError(f"{flag} {path}: {path / name} is a file of your own, not dynmod's (this command "
+                             f"writes that file): move it or give another {flag}")
     for name in folders:
         if (path / name).is_symlink() or (path / name).exists() and not (path / name).is_dir():
             raise InputError(f"{flag} {path}: {path / name} is not a folder (this command writes in it); "
@@ -161,6 +164,30 @@ def _stored(path):
     except (OSError, ValueError):
         return None
     return data.get("config_hash", "") if isinstance(data, dict) else None
+
+
+#: the first line of every report.md dynmod writes
+REPORT_TITLE = "# dynmod_drake: reproduction report"
+
+
+def _written_by_dynmod(path):
+    """Whether the summary file ``path`` (``report.md``, ``metrics.json``;
+    any other name: yes) is one a dynmod command wrote: a report under its
+    title, a JSON object of runs (each an object) and of ``_`` entries."""
+    path = Path(path)
+    if path.name not in ("report.md", "metrics.json"):
+        return True
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return False
+    if path.name == "report.md":
+        return text.split("\n", 1)[0].strip() == REPORT_TITLE
+    try:
+        data = json.loads(text)
+    except ValueError:
+        return False
+    return isinstance(data, dict) and all(isinstance(v, dict) for k, v in data.items() if not k.startswith("_"))
 
 
 def run_state(folder):

@@ -7,6 +7,7 @@ from ..harness.metrics import fmt_number, physics_flags
 from ..harness.recipes import ERROR_KIND
 from ..harness.scenarios import experiment_files, load_scenario, names_in, variants
 from ..validation import InputError
+from .outputs import REPORT_TITLE
 
 _COLUMNS = (("final_error", "final |e|"), ("max_error_first_5s", "max |e| first 5 s"),
             ("max_error_last_5s", "max |e| last 5 s"), ("rms_error", "RMS |e|"),
@@ -91,7 +92,7 @@ def write_report(out, metrics, extra_scenarios=()):
             scenarios[user.name] = user
     for scn in extra_scenarios:         # the files of this command come first
         scenarios[scn.name] = scn
-    lines = ["# dynmod_drake: reproduction report", "",
+    lines = [REPORT_TITLE, "",
              "Each experiment of the paper is run six ways: `NAME` (the outer period with gains",
              "stable there), `NAME_kinematic` (the conventional kinematic controller),",
              "`NAME_paper_gains` (the paper's gains at the paper's period, reported as they come",
@@ -306,7 +307,7 @@ def write_maps_section(out):
     CSVs present in ``out/maps``; creates report.md if there is none."""
     out = Path(out)
     path = out / "report.md"
-    text = path.read_text() if path.is_file() else "# dynmod_drake: reproduction report\n"
+    text = path.read_text() if path.is_file() else REPORT_TITLE + "\n"
     head = text.split("\n" + MAPS_HEADER + "\n", 1)[0].rstrip("\n")
     if not _map_csvs(out) and not (out / "maps" / "speedup.json").is_file():
         write_text(path, head + "\n")
