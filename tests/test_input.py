@@ -95,6 +95,22 @@ def test_a_bad_value_is_one_line_naming_the_file_and_field_exit_2(tmp_path, caps
     assert not out.exists()                        # nothing made: the file is refused before --out
 
 
+@pytest.mark.parametrize("written, value", [("010", None), ("-07", None), ("00", None), ("10", 10), ("0", 0),
+                                            ("0x10", 16)])
+def test_a_whole_number_with_a_leading_zero_is_refused(written, value):
+    """YAML 1.1 reads 010 in base 8 (8): a seed written so would be another
+    seed, silently; refused in one line at its place. Hexadecimal is as written."""
+    from dynmod_drake.harness.scenarios import loads_scenario
+    text = JOINT_DIRECT.replace("schedule:\n", f"schedule:\n  jitter_seed: {written}\n", 1)
+    assert f"jitter_seed: {written}\n" in text
+    if value is None:
+        with pytest.raises(ValueError, match=rf"malformed YAML at line \d+, column \d+: {written} is a number in "
+                                             "base 8 in YAML 1.1 .*write it without the leading zero"):
+            loads_scenario(text)
+    else:
+        assert loads_scenario(text).schedule.jitter_seed == value
+
+
 @pytest.mark.parametrize("written", ["2e-2", "2E-2", "+2e-2", "20e-3", "0.2e-1", ".2e-1", "2.0e-2"])
 def test_an_exponent_without_a_dot_is_a_number(written):
     """YAML 1.2's floats (no dot, or an unsigned exponent) are the number they

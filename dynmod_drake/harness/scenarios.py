@@ -389,6 +389,20 @@ class _StrictLoader(yaml.SafeLoader):
             seen[key] = key_node.start_mark.line + 1
         return super().construct_mapping(node, deep=deep)
 
+    def construct_yaml_int(self, node):
+        """An integer; one written with a leading zero (``010``) is an error:
+        YAML 1.1 reads it in base 8 (8 here), which no one writing a seed or
+        a count means."""
+        text = self.construct_scalar(node)
+        if re.fullmatch(r"[-+]?0[0-7_]+", text):
+            raise yaml.constructor.ConstructorError(
+                None, None, f"{text} is a number in base 8 in YAML 1.1 ({super().construct_yaml_int(node)}): "
+                            "write it without the leading zero", node.start_mark)
+        return super().construct_yaml_int(node)
+
+
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _StrictLoader.construct_yaml_int)
+
 
 # YAML 1.2's exponent floats (2e-2, 1E5, 2.5e3) are numbers too: YAML 1.1, which PyYAML follows,
 # wants a dot and a signed exponent (2.0e-2), while Drake's loader, which reads the file after
