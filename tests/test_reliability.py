@@ -325,6 +325,18 @@ def test_force_keeps_a_users_own_files_in_the_run_folders_it_replaces(tmp_path, 
     assert not run.exists()
 
 
+def test_the_report_says_when_an_experiments_runs_are_of_different_durations(tmp_path):
+    """One run made again with another --duration (and --force): the folder
+    holds runs of two durations, and the report says which are which."""
+    out = str(tmp_path / "out")
+    assert main(["reproduce", "joint_direct_kinematic", "joint_direct_robust", "--out", out, *SHORT]) == 0
+    assert "different durations" not in (tmp_path / "out" / "report.md").read_text()
+    assert main(["reproduce", "joint_direct_kinematic", "--out", out, "--jobs", "1", "--duration", "0.06",
+                 "--force"]) == 0
+    assert ("The runs here are of different durations: 0.05 s: joint_direct_robust; 0.06 s: joint_direct_kinematic."
+            in (tmp_path / "out" / "report.md").read_text())
+
+
 @pytest.mark.parametrize("name, text", [("report.md", "# My notes\n"), ("metrics.json", '{"accuracy": 0.9}'),
                                         ("metrics.json", "not json")])
 def test_a_report_or_metrics_file_of_ones_own_in_out_is_refused_not_overwritten(tmp_path, capsys, name, text):
