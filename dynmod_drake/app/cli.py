@@ -418,19 +418,6 @@ def cmd_robots(args):
 
 
 def cmd_reproduce(args):
-    from ..control import kernel_cache
-    from ..control.dynamic import compile_ahead
-    # a cold cache: the kernels compile from now on, beside the planning and the first build (on the
-    # engine's own workers, which share this cache folder; not those of a --scheduler)
-    ahead = [] if args.scheduler else compile_ahead()
-    try:
-        return _reproduce(args, ahead)
-    finally:
-        for helper in ahead:
-            kernel_cache.end(helper)
-
-
-def _reproduce(args, ahead):
     from .report import shipped_scenarios, write_report
     from ..studies import robustness
     start_time = time.perf_counter()
@@ -456,7 +443,7 @@ def _reproduce(args, ahead):
     keep_failure, pair_store, pairs_finished = _keep_failure(out), TaskStore(out / robustness.RUNS_FOLDER), []
     for t in pairs:
         pair_store.remove(t)
-    unit_at_start = _unit_at_start(tasks + pairs, ahead)
+    unit_at_start = _unit_at_start(tasks + pairs)
 
     def handle(d):          # each finished run is on disk as soon as it finishes
         keep_failure(d)
@@ -550,19 +537,14 @@ PLANT_UNITS_FROM = 30.0
 UNIT_AT_START_FROM = 50.0
 
 
-def _unit_at_start(tasks, ahead=()):
+def _unit_at_start(tasks):
     """The plant unit measured now (the median of three) if the ``tasks``
-    cost UNIT_AT_START_FROM times the unit's own run or more, else None;
-    measured after the helpers ``ahead`` compiling beside this process
-    (the runs would wait for them anyway)."""
-    from ..control import kernel_cache
+    cost UNIT_AT_START_FROM times the unit's own run or more, else None."""
     from ..harness.engine import run_cost
     from ..studies.bench import PLANT_UNIT_SECONDS, bench_scenario, plant_unit
     unit_run = run_cost(PLANT_UNIT_SECONDS, bench_scenario(PLANT_UNIT_SECONDS).simulator.max_step_size, math.inf)
     if sum(t.cost for t in tasks) < UNIT_AT_START_FROM * unit_run:       # (the plant alone: no ticks)
         return None
-    for helper in ahead:
-        kernel_cache.wait_for(helper)
     return plant_unit(3)
 
 

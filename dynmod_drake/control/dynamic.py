@@ -828,29 +828,4 @@ class DiagnosticDynamicLoop(DynamicLoop):
         discrete_state.get_mutable_vector(self._xdiag).SetFromVector(bar_new)
 
 
-def compile_ahead():
-    """At the start of a command that will build controllers, with a cache
-    that holds no compiled tick: the helpers of ``kernel_cache.compile_ahead``
-    (the regressor kernel; the laws and the tick, :func:`_compile_the_tick`),
-    for ``kernel_cache.end`` when the command ends (README, "First run")."""
-    from .regressors import _COMPILE_ELSEWHERE
-    return kernel_cache.compile_ahead(_COMPILE_ELSEWHERE,
-                                      "from dynmod_drake.control.dynamic import _compile_the_tick; _compile_the_tick()")
-
-
-def _compile_the_tick():
-    """What the helper of :func:`compile_ahead` that holds the compile lock
-    runs: the laws of the tick, then (the regressor kernel's helper ended)
-    the warm-up of a DynamicLoop of the 3-DOF arm with its joint reference,
-    which loads the kernel and compiles the tick."""
-    from ..models import ARM3_SDF, load_plant
-    from .laws import compile_tick_laws
-    from .regressors import DynamicRegressor
-    kernel_cache.inherited()
-    compile_tick_laws()
-    kernel_cache.wait_for_kernel()
-    DynamicLoop(regressor=DynamicRegressor(load_plant(ARM3_SDF)), period=0.02, Lambda=0.5, Gamma_d=0.5,
-                Lambda_I=100.0, alpha_bar=2.0)
-
-
 kernel_cache.check(_update)      # numba's cache holds the kernels of these sources (kernel_cache)

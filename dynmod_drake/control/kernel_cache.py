@@ -23,14 +23,6 @@ a first run with a cold cache compiled the regressor kernel, then the laws,
 then the tick, on one core. :func:`in_a_helper` starts a process that
 compiles the regressor kernel into the cache while this one compiles the
 laws; this one then loads the kernel (the timings: README, "First run").
-
-A command that will build controllers (``dynmod reproduce``) need not wait
-until its first build to start: :func:`compile_ahead`, called when it
-starts, hands the compile lock to a process that compiles the laws and the
-tick, and the lock of the regressor kernel (:data:`KERNEL_LOCK`) to one that
-compiles the kernel, both at once. Each holds its lock (the descriptor it
-inherited) until it ends, so the command's own first build waits for them
-and loads what they wrote.
 """
 import contextlib
 import hashlib
@@ -49,8 +41,6 @@ except ImportError:           # no POSIX file locks: every process compiles for 
 STAMP = "dynmod_sources.sha256"
 #: the lock file in the cache folder held while a process compiles (:func:`compiling`)
 LOCK = "dynmod_compile.lock"
-#: the lock file held by the helper of :func:`compile_ahead` that compiles the regressor kernel
-KERNEL_LOCK = "dynmod_kernel.lock"
 #: the modules of this package with compiled functions (numba's cache files start with their name)
 MODULES = ("dynamic", "laws", "regressors", "trajectories")
 #: the longest a helper process of :func:`in_a_helper` is waited for, s (it compiles one kernel: seconds)
@@ -155,82 +145,21 @@ def cached(module, function):
         return False
 
 
-def in_a_helper(statement, holding=None):
+def in_a_helper(statement):
     """A process (``subprocess.Popen``) that runs the Python ``statement``
     beside this one, meant to compile kernels into the cache folder, with
     this package first on its path; None without a cache folder (nothing
     it compiled would reach this process) or if it cannot start. Its output
     is discarded: what it compiled, this process loads from the cache, and
-    what it did not, this process compiles. ``holding``: an open lock file
-    whose lock the process inherits (it holds it until it ends)."""
+    what it did not, this process compiles."""
     if not _folder:
         return None
     first = f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r}); "   # not the cwd's
     try:
         return subprocess.Popen([sys.executable, "-c", first + statement], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                pass_fds=(holding.fileno(),) if holding is not None else ())
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None
-
-
-def _take(lock):
-    """The lock file ``lock`` of the cache folder, open and locked now, or
-    None if another process holds it or it cannot be taken."""
-    try:
-        handle = open(_folder[0] / lock, "a")
-    except OSError:
-        return None
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        return handle
-    except OSError:          # held (another process compiles) or no flock here
-        handle.close()
-        return None
-
-
-def compile_ahead(kernel, rest):
-    """With a cache folder that holds no compiled tick (``dynamic._update``):
-    start the helper that compiles the regressor kernel (the statement
-    ``kernel``, holding :data:`KERNEL_LOCK`; not if the cache holds the
-    kernel) and the one that compiles the rest (``rest``, holding the
-    compile lock; it calls :func:`inherited` first and
-    :func:`wait_for_kernel` before it needs the kernel), at once. Returns
-    the helpers started, for :func:`end` when the command ends; none if the
-    cache holds a tick, another process holds a lock (it compiles), or
-    there is no cache folder or no flock."""
-    if not _folder or fcntl is None or cached("dynamic", "_update"):
-        return []
-    jobs = ([(KERNEL_LOCK, kernel)] if not cached("regressors", "regressor_kernel") else []) + [(LOCK, rest)]
-    handles = [_take(lock) for lock, _ in jobs]
-    try:
-        if None in handles:
-            return []
-        helpers = [in_a_helper(statement, holding=handle) for (_, statement), handle in zip(jobs, handles)]
-        return [helper for helper in helpers if helper is not None]
-    finally:
-        for handle in handles:
-            if handle is not None:
-                handle.close()       # (a helper's copy holds its lock until it ends)
-
-
-def inherited():
-    """In a helper of :func:`compile_ahead`: this process holds the compile
-    lock already (its :func:`compiling` blocks do not take it again)."""
-    _held.on = True
-
-
-def wait_for_kernel():
-    """Wait until no helper of :func:`compile_ahead` compiles the regressor
-    kernel (its lock is free: the kernel is in the cache, or it failed)."""
-    if not _folder or fcntl is None:
-        return
-    try:
-        with open(_folder[0] / KERNEL_LOCK, "a") as handle:
-            fcntl.flock(handle, fcntl.LOCK_EX)
-            fcntl.flock(handle, fcntl.LOCK_UN)
-    except OSError:
-        pass
 
 
 def wait_for(helper, timeout=HELPER_TIMEOUT):
