@@ -36,7 +36,7 @@ def line_points(cmds, path):
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("replay")
-    assert main(["reproduce", *RUNS, "--out", str(out), "--duration", str(DURATION)]) == 0
+    assert main(["reproduce", *RUNS, "--out", str(out), "--duration", str(DURATION), "--jobs", "1"]) == 0
     return out
 
 
