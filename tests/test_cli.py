@@ -458,6 +458,19 @@ def test_file_colon_colon_run_makes_that_run_of_the_file_alone(tmp_path, capsys)
     assert "mine" in runs and "mine_multirate" in runs
     assert cli._resolve(["joint_direct::joint_direct_robust"]) == [
         ((EXPERIMENTS_DIR / "joint_direct.yaml").resolve(), ["joint_direct_robust"])]
+    import os
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        (tmp_path / "joint_direct").mkdir()        # a folder named like the experiment (an --out): still the experiment
+        assert cli._resolve(["joint_direct::joint_direct_robust"]) == [
+            ((EXPERIMENTS_DIR / "joint_direct.yaml").resolve(), ["joint_direct_robust"])]
+        odd = tmp_path / "my::mine.yaml"           # a file whose own name holds "::" is that file
+        odd.write_text(path.read_text())
+        (odd_path, odd_runs), = cli._resolve([str(odd)])
+        assert odd_path == odd.resolve() and odd_runs is None
+    finally:
+        os.chdir(cwd)
     out = tmp_path / "out"
     assert main(["reproduce", f"{path}::mine_kinematic", "--out", str(out), "--jobs", "1", "--duration", "0.05"]) == 0
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["mine_kinematic"]

@@ -469,8 +469,10 @@ def test_periods_the_robot_clock_passed_are_counted_as_missed_also_at_the_end(at
     assert result.reason == "completed"
     # (more than 50 only after a stall of more than an outer period, whose excess the controller drops)
     assert hw["missed_periods"] >= 1 and hw["periods"] + hw["missed_periods"] >= 50, hw
-    # the periods missed between two periods run are those the timing marks; the rest are at the end
-    assert hw["missed_periods"] - hw["missed_at_end"] == int(np.sum(result.timing["missed"]))
-    if at == 48:
+    # a jump in the middle: missed between two periods run (marked in the timing), none at the end; a jump
+    # at the end: missed at the end
+    if at == 20:
+        assert hw["missed_at_end"] == 0 and np.sum(result.timing["missed"]) >= 1, hw
+    else:
         assert hw["missed_at_end"] >= 1, hw
     assert result.metrics["sim_seconds"] == pytest.approx(0.1)

@@ -307,19 +307,19 @@ def test_force_keeps_a_users_own_files_in_the_run_folders_it_replaces(tmp_path, 
     out = tmp_path / "out"
     assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT]) == 0
     run = out / "joint_direct_kinematic"
-    (run / "notes.txt").write_text("mine")
+    mine = ("notes.txt", "my_sketch.png", "my_notes.json", "mydir/plot.png")   # a run's own kinds of file too
     (run / "mydir").mkdir()
-    (run / "mydir" / "plot.png").write_text("mine")
+    for name in mine:
+        (run / name).write_text("mine")
     assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), "--jobs", "1", "--duration", "0.06",
                  "--force"]) == 0
-    assert (run / "notes.txt").read_text() == "mine" and (run / "mydir" / "plot.png").read_text() == "mine"
+    assert all((run / name).read_text() == "mine" for name in mine)
     assert json.loads((run / "metrics.json").read_text())["duration"] == pytest.approx(0.06)
     remove_run(run)                                # what --force does before the runs start
-    assert sorted(os.listdir(run)) == ["mydir", "notes.txt"]
-    with pytest.raises(InputError, match="holds files that are not a dynmod run .*mydir, notes.txt"):
+    assert sorted(os.listdir(run)) == ["my_notes.json", "my_sketch.png", "mydir", "notes.txt"]
+    with pytest.raises(InputError, match="holds files that are not a dynmod run .*my_notes.json, my_sketch.png"):
         check_reuse(out, [type("T", (), {"key": "joint_direct_kinematic", "args": (0, 0, 0, 0, "x")})()], True)
-    (run / "notes.txt").unlink()
-    shutil.rmtree(run / "mydir")
+    shutil.rmtree(run)
     main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT])
     remove_run(run)                                # nothing of one's own: the folder goes
     assert not run.exists()
@@ -337,15 +337,17 @@ def test_the_report_says_when_an_experiments_runs_are_of_different_durations(tmp
             in (tmp_path / "out" / "report.md").read_text())
 
 
-@pytest.mark.parametrize("name, text", [("report.md", "# My notes\n"), ("metrics.json", '{"accuracy": 0.9}'),
-                                        ("metrics.json", "not json")])
-def test_a_report_or_metrics_file_of_ones_own_in_out_is_refused_not_overwritten(tmp_path, capsys, name, text):
+@pytest.mark.parametrize("name, text, said", [
+    ("report.md", "# My notes\n", "is a file of your own, not dynmod's"),
+    ("metrics.json", '{"accuracy": 0.9}', "is a file of your own, not dynmod's"),
+    ("metrics.json", "not json", "is not JSON that can be read (damaged, or not dynmod's)")])
+def test_a_report_or_metrics_file_of_ones_own_in_out_is_refused_not_overwritten(tmp_path, capsys, name, text, said):
     """``--out .`` in a folder with a report.md or metrics.json of one's own:
     refused before any run, the file kept (before: replaced without a
     word); those a dynmod command wrote are taken (the rerun below)."""
     (tmp_path / name).write_text(text)
     _refused(capsys, ["reproduce", "joint_direct_kinematic", "--out", tmp_path, *SHORT],
-             f"{tmp_path / name} is a file of your own, not dynmod's", "move it or give another --out")
+             f"{tmp_path / name} {said}", "move it or give another --out")
     assert (tmp_path / name).read_text() == text and not (tmp_path / "joint_direct_kinematic").exists()
     (tmp_path / name).unlink()
     for _ in range(2):
@@ -1042,7 +1044,7 @@ def test_from_scenario_of_a_path_says_it_takes_a_scenario():
         OuterLoopController.from_scenario(str(EXPERIMENTS_DIR / "joint_direct.yaml"))
 
 
-def test_from_scenario_takes_a_keyword_in_place_of_the_scenarios():
+def test_from_scenario_takes_a_keyword_in_place_of_the_scenarios(monkeypatch):
     """A keyword argument of the constructor replaces the scenario's (before:
     "dict() got multiple values for keyword argument 'desired'")."""
     from dynmod_drake.control.controller import OuterLoopController
@@ -1051,7 +1053,12 @@ def test_from_scenario_takes_a_keyword_in_place_of_the_scenarios():
     assert not OuterLoopController.from_scenario(scn).HasInputPort("desired")
     assert OuterLoopController.from_scenario(scn, desired=None).HasInputPort("desired")
     model = RobotModel(scn.robot.model)
-    assert OuterLoopController.from_scenario(scn, model=model, error_limit=0.5) is not None
+    limits = lambda c: {getattr(c.GetSubsystemByName(s.get_name()), "_limit", None)     # noqa: E731
+                        for s in c.GetSystems()} - {None}
+    assert limits(OuterLoopController.from_scenario(scn)) == {scn.divergence_limit}
+    with monkeypatch.context() as m:       # the model given is the one used: the scenario's is not even read
+        m.setattr(RobotModel, "from_config", classmethod(lambda cls, robot: pytest.fail("read the scenario's model")))
+        assert limits(OuterLoopController.from_scenario(scn, model=model, error_limit=0.5)) == {0.5}
 
 
 # --- 8. one line naming the file or the option, exit 2, no traceback --------------------------
@@ -1151,6 +1158,14 @@ def test_a_command_started_with_its_output_closed_runs_and_writes_its_files(tmp_
     cli = f"{shlex.quote(sys.executable)} -m dynmod_drake.app.cli"
     done = subprocess.run(["bash", "-c", f"{cli} list >&-"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stderr == "", done.stderr
+    # all three closed: each becomes /dev/null, so no file the command opens later takes descriptor 0, 1
+    # or 2 (what a C library writes to 2 would go into it)
+    probe = (f"from dynmod_drake.app.cli import _closed_streams_to_devnull as f; f(); import os; "
+             f"fd = os.open({str(tmp_path / 'x')!r}, os.O_CREAT | os.O_WRONLY); "
+             f"open({str(tmp_path / 'fd')!r}, 'w').write(str(fd))")
+    done = subprocess.run(["bash", "-c", f"{shlex.quote(sys.executable)} -c {shlex.quote(probe)} <&- >&- 2>&-"],
+                          cwd=ROOT, timeout=120)
+    assert done.returncode == 0 and int((tmp_path / "fd").read_text()) > 2
     out = tmp_path / "out"
     done = subprocess.run(["bash", "-c", f"{cli} reproduce joint_direct_kinematic --duration 0.05 --jobs 1 "
                                          f"--out {shlex.quote(str(out))} >&- 2>&-"], cwd=ROOT, timeout=300)

@@ -99,6 +99,11 @@ def _unknown(name, valid):
 RUN_OF_A_FILE = "::"
 
 
+def _names_a_run_of_a_file(name):
+    """Whether ``name`` is FILE::RUN (not a file whose own name holds "::")."""
+    return RUN_OF_A_FILE in name and not Path(name).is_file()
+
+
 def _run_of_a_file(name):
     """(the scenario file, the run's name) of a FILE::RUN name (RUN may be an
     alias); a run the file does not make is a UsageError naming the close ones."""
@@ -106,7 +111,8 @@ def _run_of_a_file(name):
     if not file or not run:
         raise UsageError(f"{name!r}: give a scenario file and one of its runs as FILE::RUN")
     shipped = experiment_files()
-    path = shipped[file] if file in shipped and not Path(file).exists() else scenario_path(file)   # EXPERIMENT::RUN too
+    # EXPERIMENT::RUN too: a shipped experiment's name is the experiment, as on its own (_is_path)
+    path = shipped[file] if file in shipped and not _is_path(file, shipped) else scenario_path(file)
     scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
     runs = {r: r for r in scenario_runs(path)} | dict(scn.aliases)
     if run not in runs:
@@ -126,7 +132,7 @@ def _resolve(names):
     valid = _shipped_names()
     shipped = set(valid)
     for name in names:         # the scenario files named: their runs (on-demand ones, aliases) are named too
-        if RUN_OF_A_FILE not in name and _is_path(name, shipped):
+        if not _names_a_run_of_a_file(name) and _is_path(name, shipped):
             path = scenario_path(name)
             scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
             for run_name, target in [(r, r) for r in scenario_runs(path)] + list(scn.aliases.items()):
@@ -135,7 +141,7 @@ def _resolve(names):
                 valid.setdefault(run_name, (path.resolve(), scn.name, target))
     plan = {}                  # path -> [whole experiment?, runs named]
     for name in names:
-        if RUN_OF_A_FILE in name:       # FILE::RUN: that run of the file alone
+        if _names_a_run_of_a_file(name):       # FILE::RUN: that run of the file alone
             path, run_name = _run_of_a_file(name)
             entry = plan.setdefault(path.resolve(), [False, []])
             if run_name not in entry[1]:
@@ -453,7 +459,7 @@ def cmd_reproduce(args):
     try:
         done = run_tasks(tasks + pairs, workers=workers, scheduler=None if args.meshcat else args.scheduler,
                          desc="reproduce", handle=handle)
-        return _summarize(args, out, experiments, tasks, pairs, done, start_time, unit_at_start)
+        _summarize(args, out, experiments, tasks, pairs, done)
     except KeyboardInterrupt:          # during the runs, or while their figures and the report are written
         if pairs:           # the CSV from the pairs' runs that finished (the others: not finished)
             robustness.write_csv(out, robustness.rows(pairs_finished))
@@ -464,9 +470,10 @@ def cmd_reproduce(args):
         print(f"dynmod: interrupted; {kept} of {len(tasks)} runs finished and kept in {out} "
               f"({out / 'metrics.json'}, {out / 'report.md'})", file=sys.stderr)
         return 130
+    return _finish(sum(bool(d.error) for d in done), start_time, in_plant_units=True, unit_at_start=unit_at_start)
 
 
-def _summarize(args, out, experiments, tasks, pairs, done, start_time, unit_at_start):
+def _summarize(args, out, experiments, tasks, pairs, done):
     """After the runs of ``dynmod reproduce``: the comparisons of each
     experiment, metrics.json, the robustness table and the report."""
     from .plotting import plot_comparison, plot_error_panels, plot_rms_per_period
@@ -512,7 +519,6 @@ def _summarize(args, out, experiments, tasks, pairs, done, start_time, unit_at_s
         _print_robustness(rows)
     write_report(out, metrics, [scn for _, scn in experiments])
     print(f"wrote {metrics_file} and {out / 'report.md'}")
-    return _finish(sum(bool(d.error) for d in done), start_time, in_plant_units=True, unit_at_start=unit_at_start)
 
 
 def _read_metrics(out):
@@ -863,12 +869,21 @@ def _add_engine_options(parser, workers_flag):
 
 
 def _closed_streams_to_devnull():
-    """A standard stream whose descriptor was closed when the process
-    started (``dynmod list >&-``) is None in Python: /dev/null instead, so
-    that the command runs, writes its files and prints nowhere."""
-    for name in ("stdout", "stderr"):
-        if getattr(sys, name) is None:
-            setattr(sys, name, open(os.devnull, "w"))
+    """A standard descriptor (0, 1, 2) closed when the process started
+    (``dynmod list >&-``; Python's stream is None then) becomes /dev/null,
+    so that the command runs, writes its files and prints nowhere, and no
+    file it opens later takes that descriptor (what Drake, numba or a worker
+    writes to 2 would go into it)."""
+    for fd, name in ((0, "stdin"), (1, "stdout"), (2, "stderr")):
+        try:
+            os.fstat(fd)
+        except OSError:
+            devnull = os.open(os.devnull, os.O_RDWR)      # (the lowest free descriptor: fd itself, in order)
+            if devnull != fd:
+                os.dup2(devnull, fd)
+                os.close(devnull)
+            if getattr(sys, name) is None:
+                setattr(sys, name, os.fdopen(fd, "r" if fd == 0 else "w"))
 
 
 def main(argv=None):

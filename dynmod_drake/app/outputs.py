@@ -123,9 +123,10 @@ def claim(path, flag="--out", *, files=(), folders=()):
         if (path / name).is_symlink() or (path / name).exists() and not (path / name).is_file():
             raise InputError(f"{flag} {path}: {path / name} is not a file (this command writes that file); "
                              f"remove it or give another {flag}")
-        if (path / name).is_file() and not _written_by_dynmod(path / name):
-            raise InputError(f"{flag} {path}: {path / name} is a file of your own, not dynmod's (this command "
-                             f"writes that file): move it or give another {flag}")
+        problem = _not_dynmods(path / name) if (path / name).is_file() else None
+        if problem:
+            raise InputError(f"{flag} {path}: {path / name} {problem} (this command writes that file): move it "
+                             f"or give another {flag}")
     for name in folders:
         if (path / name).is_symlink() or (path / name).exists() and not (path / name).is_dir():
             raise InputError(f"{flag} {path}: {path / name} is not a folder (this command writes in it); "
@@ -170,24 +171,27 @@ def _stored(path):
 REPORT_TITLE = "# dynmod_drake: reproduction report"
 
 
-def _written_by_dynmod(path):
-    """Whether the summary file ``path`` (``report.md``, ``metrics.json``;
-    any other name: yes) is one a dynmod command wrote: a report under its
-    title, a JSON object of runs (each an object) and of ``_`` entries."""
+def _not_dynmods(path):
+    """None if the summary file ``path`` (``report.md``, ``metrics.json``;
+    any other name: None) is one a dynmod command wrote (a report under its
+    title, a JSON object of runs, each an object, and of ``_`` entries),
+    else what it is instead."""
     path = Path(path)
     if path.name not in ("report.md", "metrics.json"):
-        return True
+        return None
+    own = "is a file of your own, not dynmod's"
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError):
-        return False
+        return "cannot be read as text (not dynmod's)"
     if path.name == "report.md":
-        return text.split("\n", 1)[0].strip() == REPORT_TITLE
+        return None if text.split("\n", 1)[0].strip() == REPORT_TITLE else own
     try:
         data = json.loads(text)
     except ValueError:
-        return False
-    return isinstance(data, dict) and all(isinstance(v, dict) for k, v in data.items() if not k.startswith("_"))
+        return "is not JSON that can be read (damaged, or not dynmod's)"
+    ours = isinstance(data, dict) and all(isinstance(v, dict) for k, v in data.items() if not k.startswith("_"))
+    return None if ours else own
 
 
 def run_state(folder):
@@ -279,17 +283,22 @@ RUN_FILES = (RUN_METRICS, RUN_FAILED, "log.npz", "timing.npz")
 def not_the_runs(folder):
     """The names in a run folder that neither its run (its fixed files, the
     figures and the replay its metrics list) nor a command's figures of
-    several runs wrote: a user's own files. Of a folder whose metrics
-    cannot be read, every file a run could have written (figures, logs,
-    replays) counts as the run's."""
+    several runs wrote: a user's own files. A failed run wrote its
+    ``failed.json`` alone, and a folder without a run's files (what
+    :func:`remove_run` leaves) holds nothing of a run; of a folder whose
+    metrics cannot be read but that holds a run's log, every file a run
+    could have written (figures, logs, replays) counts as the run's."""
+    folder = Path(folder)
     try:
-        metrics = json.loads((Path(folder) / RUN_METRICS).read_text())
+        metrics = json.loads((folder / RUN_METRICS).read_text())
     except (OSError, ValueError):
         metrics = None
     if isinstance(metrics, dict):
         replay = metrics.get("replay") if isinstance(metrics.get("replay"), dict) else {}
         written = set(metrics.get("figures") or []) | {replay.get("file")}
         theirs = lambda name: name in written           # noqa: E731
+    elif not any((folder / name).exists() for name in (RUN_METRICS, "log.npz")):
+        theirs = lambda name: False                     # noqa: E731  (failed.json, if any, is in RUN_FILES)
     else:
         theirs = lambda name: name.endswith((".png", ".npz", ".html", ".json"))     # noqa: E731
     return sorted(p.name for p in Path(folder).iterdir()

@@ -140,7 +140,7 @@ def write_report(out, metrics, extra_scenarios=()):
             durations.setdefault(metrics[run].get("duration"), []).append(run)
         if len(durations) > 1:         # (a run made again with another --duration and --force, or a long extra run)
             lines += ["The runs here are of different durations: " + "; ".join(
-                f"{fmt_number(d)} s: {', '.join(names)}" for d, names in sorted(
+                f"{'unknown' if d is None else fmt_number(d) + ' s'}: {', '.join(names)}" for d, names in sorted(
                     durations.items(), key=lambda item: (item[0] is None, item[0] or 0))) + ".", ""]
         ratios = _kinematic_ratios(name, all_runs, runs, metrics)
         if ratios:

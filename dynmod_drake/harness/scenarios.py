@@ -1205,10 +1205,10 @@ def _validate(scn, source, resolved):
                          "robot.limits: false")
     if facts.no_effort and robot.limits and not robot.ideal_inner_loop:
         raise InputError(f"robot.model: {robot.model} gives the joint{'s' if len(facts.no_effort) > 1 else ''} "
-                         f"{', '.join(facts.no_effort)} an effort limit of 0 (often a placeholder): the drive, "
-                         "which saturates each joint's torque at its limit, would hold "
-                         f"{'them' if len(facts.no_effort) > 1 else 'it'} still; give the limit in the file, or set "
-                         "robot.limits: false")
+                         f"{', '.join(facts.no_effort)} an effort limit of 0 (often a placeholder): a drive that "
+                         "applies the model's limits cannot apply it (it would hold "
+                         f"{'them' if len(facts.no_effort) > 1 else 'it'} still); give the limit in the file, or set "
+                         "robot.limits: false (no effort limit there then)")
     _check_controller("", scn, n)
     _check_controller("retuned.", scn.retuned, n, partial=True)
     for key, extra in scn.extra_runs.items():
