@@ -70,6 +70,9 @@ def test_a_scenario_path_not_in_the_working_folder_is_the_shipped_file(tmp_path,
     (["ur10_tracking", "--name", "ur10_kinematic"], ("ur10_tracking.yaml", "ur10_tracking_kinematic")),
     (["ur10_kinematic", "--name", "ur10_kinematic"], ("ur10_tracking.yaml", "ur10_tracking_kinematic")),
     (["experiments/joint_pid.yaml", "--name", "joint_pid_fast"], ("joint_pid.yaml", "joint_pid_fast")),
+    (["experiments/joint_pid.yaml::joint_pid_fast"], ("joint_pid.yaml", "joint_pid_fast")),       # FILE::RUN
+    (["ur10_tracking::ur10_kinematic", "--name", "ur10_tracking_kinematic"],
+     ("ur10_tracking.yaml", "ur10_tracking_kinematic")),
 ])
 def test_dynmod_run_and_ursim_take_a_shipped_experiments_or_runs_name(argv, expected, tmp_path, monkeypatch):
     from types import SimpleNamespace
@@ -90,6 +93,13 @@ def test_dynmod_run_of_a_run_name_with_another_name_or_an_unknown_name_is_refuse
     assert "joint_direct_kinematic is the run joint_direct_kinematic of joint_direct.yaml" in capsys.readouterr().err
     assert main(["run", "Joint_Direct", "--robot", "sim", "--out", str(tmp_path / "o")]) == 2
     assert "unknown experiment 'Joint_Direct'; did you mean joint_direct," in capsys.readouterr().err
+    argv = ["run", "joint_direct::joint_direct_kinematic", "--name", "joint_direct_fast", "--robot", "sim", "--out",
+            str(tmp_path / "o")]
+    assert main(argv) == 2
+    assert "is the run joint_direct_kinematic of joint_direct.yaml, --name joint_direct_fast another" in \
+        capsys.readouterr().err
+    assert main(["run", "joint_direct::joint_direct_kinematc", "--robot", "sim", "--out", str(tmp_path / "o")]) == 2
+    assert "has no run 'joint_direct_kinematc'; did you mean joint_direct_kinematic" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

@@ -677,11 +677,14 @@ def cmd_map(args):
 
 
 def _scenario_run(args):
-    """(path, name, scenario) of ``args.scenario`` (a scenario file, or a
-    shipped experiment's or run's name) and ``args.name`` (default: the
-    file's main run, or the run named)."""
+    """(path, name, scenario) of ``args.scenario`` (a scenario file, a
+    shipped experiment's or run's name, or FILE::RUN) and ``args.name``
+    (default: the file's main run, or the run named)."""
     valid, run_name = _shipped_names(), None
-    if _is_path(args.scenario, valid):
+    if _names_a_run_of_a_file(args.scenario):
+        path, run_name = _run_of_a_file(args.scenario)
+        experiment = load_scenario(path).name
+    elif _is_path(args.scenario, valid):
         path = scenario_path(args.scenario)
     elif args.scenario not in valid:
         raise _unknown(args.scenario, valid)
@@ -945,7 +948,7 @@ def main(argv=None):
     mp.add_argument("--no-progress", action="store_true", help="no progress bar")
     mp.set_defaults(func=cmd_map)
     hw = sub.add_parser("run", help="run a scenario's controller on a robot in real time (sim: the rehearsal)")
-    hw.add_argument("scenario", help="scenario .yaml file, or a shipped experiment's or run's name")
+    hw.add_argument("scenario", help="scenario .yaml file, a shipped experiment's or run's name, or FILE::RUN")
     hw.add_argument("--robot", required=True, choices=("sim", "ur"),
                     help="ur: a UR through ur_rtde; sim: a simulated UR controller in another process")
     hw.add_argument("--host", default=None, help="the UR's IP address (--robot ur)")
@@ -964,8 +967,8 @@ def main(argv=None):
     hw.set_defaults(func=cmd_run)
     urs = sub.add_parser("ursim", help="a simulated UR controller on 127.0.0.1 for the real ur_rtde client "
                                        "(RTDE 30004, dashboard 29999, script port 30003)")
-    urs.add_argument("scenario", help="scenario .yaml file, or a shipped experiment's or run's name (its closed "
-                     "robot is the arm)")
+    urs.add_argument("scenario", help="scenario .yaml file, a shipped experiment's or run's name, or FILE::RUN "
+                     "(its closed robot is the arm)")
     urs.add_argument("--name", default=None, help="which run of the file (default: its main run)")
     urs.add_argument("--version", default="5.11", choices=("3.15", "5.11"),
                      help="the controller: 3.15 a CB3 at 125 Hz, 5.11 an e-Series at 500 Hz (default)")
