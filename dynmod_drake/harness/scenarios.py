@@ -951,7 +951,7 @@ def _model_plant(model):
 def _model_facts(model):
     from pydrake.multibody.tree import BodyIndex
     from ..models import frame_names, joint_names
-    plant = _model_plant(model)
+    plant, info = _model_loaded(model)
     frames = tuple(frame_names(plant))
     bodies = tuple(sorted({plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())}))
     n = plant.num_velocities()
@@ -967,7 +967,7 @@ def _model_facts(model):
     # (the moving joints of a loaded model are revolute or prismatic: joint_names is in the order of v)
     still = tuple(name for name, limit in zip(joint_names(plant), plant_limits(plant)[1]) if limit == 0)
     return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem, still=still,
-                      no_effort=tuple(_model_loaded(model)[1]["zero_effort"]))
+                      no_effort=tuple(info["zero_effort"]))
 
 
 def model_facts(model, path):
@@ -1197,18 +1197,15 @@ def _validate(scn, source, resolved):
         raise InputError(f"desired.degrees: a task-space target is in m (controller {scn.controller}); "
                          "degrees applies to joint angles")
     _check_vendor(scn, n)
-    if facts.still and robot.limits and robot.vendor.type == "pi_velocity" and not robot.ideal_inner_loop:
-        raise InputError(f"robot.model: {robot.model} gives the joint{'s' if len(facts.still) > 1 else ''} "
-                         f"{', '.join(facts.still)} a velocity limit of 0 (often a placeholder): the drive, "
-                         "which saturates each velocity command at the joint's limit, would hold "
-                         f"{'them' if len(facts.still) > 1 else 'it'} still; give the limit in the file, or set "
-                         "robot.limits: false")
-    if facts.no_effort and robot.limits and not robot.ideal_inner_loop:
-        raise InputError(f"robot.model: {robot.model} gives the joint{'s' if len(facts.no_effort) > 1 else ''} "
-                         f"{', '.join(facts.no_effort)} an effort limit of 0 (often a placeholder): a drive that "
-                         "applies the model's limits cannot apply it (it would hold "
-                         f"{'them' if len(facts.no_effort) > 1 else 'it'} still); give the limit in the file, or set "
-                         "robot.limits: false (no effort limit there then)")
+    # a limit of 0 in the file (often a placeholder) would hold its joints still under a drive that applies
+    # the model's limits: the velocity command's saturation (PI velocity vendor), the torque's
+    for joints, limit, applies in ((facts.still, "a velocity limit", robot.vendor.type == "pi_velocity"),
+                                   (facts.no_effort, "an effort limit", True)):
+        if joints and applies and robot.limits and not robot.ideal_inner_loop:
+            raise InputError(f"robot.model: {robot.model} gives the joint{'s' if len(joints) > 1 else ''} "
+                             f"{', '.join(joints)} {limit} of 0 (often a placeholder): a drive that applies the "
+                             f"model's limits would hold {'them' if len(joints) > 1 else 'it'} still; give the "
+                             "limit in the file, or set robot.limits: false")
     _check_controller("", scn, n)
     _check_controller("retuned.", scn.retuned, n, partial=True)
     for key, extra in scn.extra_runs.items():
