@@ -16,7 +16,6 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
 
 from dynmod_drake.harness.runner import run
 from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, load_scenario, override, variants

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource
 
 from dynmod_drake.control.baselines import KinematicCommand
 from dynmod_drake.control.schedule import TickSchedule

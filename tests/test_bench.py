@@ -79,8 +79,6 @@ def test_regressor_update_evaluates_y_d_at_the_sampled_inputs_and_holds_the_stat
     controller state, and leaves DynamicLoop as it was."""
     from unittest import mock
 
-    import numpy as np
-
     from dynmod_drake.studies import bench
     from dynmod_drake.control.dynamic import DynamicLoop
     from dynmod_drake.control.regressors import DynamicRegressor

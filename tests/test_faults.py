@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from dynmod_drake.control.schedule import SampledBlock, TickSchedule
 from dynmod_drake.harness.recipes import build

@@ -7,7 +7,6 @@ from pydrake.multibody.tree import JointIndex
 from dynmod_drake.control.composite import Composite, momentum_split
 from dynmod_drake.control.dynamic import DynamicLoop
 from dynmod_drake.control.regressors import DynamicRegressor
-from dynmod_drake.harness.runner import run
 from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, load_scenario, variants
 
 

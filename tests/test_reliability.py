@@ -19,7 +19,7 @@ import pytest
 
 from dynmod_drake.app.cli import _resolve, main
 from dynmod_drake.app.report import _counterpart
-from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, Gains, config_hash, default_runs, load_scenario,
+from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, config_hash, default_runs, load_scenario,
                                             loads_scenario, variants)
 from dynmod_drake.validation import InputError
 

@@ -6,7 +6,6 @@ import pytest
 import yaml
 
 from dynmod_drake.control.config import ScheduleConfig
-from dynmod_drake.harness.runner import build
 from dynmod_drake.harness import scenarios
 from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, config_hash, convert_earlier_layout, experiment_files,
                                             load_scenario, loads_scenario, names_in, override, scenario_runs,

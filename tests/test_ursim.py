@@ -11,7 +11,6 @@ the whole module holds the lock of ``loopback_ur_ports`` (conftest). Runs
 are a few seconds long."""
 import json
 from pathlib import Path
-import os
 import re
 import signal
 import socket

@@ -8,7 +8,6 @@ reference), the q_r on which the proposed controller builds its q_c, sent
 without the dynamic compensation (a second reading of "q_r as the joint
 position command", paper Sec. VI).
 """
-import numpy as np
 
 from ..validation import diagonal
 from .references import JointReferencePorts
