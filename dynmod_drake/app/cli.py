@@ -889,8 +889,9 @@ def _closed_streams_to_devnull():
                 setattr(sys, name, os.fdopen(fd, "r" if fd == 0 else "w"))
 
 
-def main(argv=None):
-    _closed_streams_to_devnull()
+def make_parser():
+    """The command line's parser: every subcommand and option (``main`` parses with it; the tests
+    parse each command line the README and docs/ show)."""
     parser = _Parser(prog="dynmod", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true",
                         help="show the Python traceback of an error (default: one line)")
@@ -982,7 +983,12 @@ def main(argv=None):
     cv.add_argument("scenario", help="scenario .yaml file")
     cv.add_argument("--out", default=None, help="a new file to write (default: stdout); comments are not kept")
     cv.set_defaults(func=cmd_convert)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None):
+    _closed_streams_to_devnull()
+    args = make_parser().parse_args(argv)
     previous = _catch_signals()
     stdout, sys.stdout = sys.stdout, _ClosedPipeSafe(sys.stdout)
     shown, sys_showwarning = set(), warnings.showwarning
