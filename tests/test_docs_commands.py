@@ -96,3 +96,23 @@ def test_each_command_quoted_in_the_text_names_its_subcommands_options(where, li
     for word in words[1:]:
         if word.startswith("--"):
             assert word.split("=")[0] in options[command], f"{where}: {line!r}: dynmod {command} has no {word}"
+
+
+def _python_blocks(path):
+    return re.findall(r"^```python\n(.*?)^```", path.read_text(), re.S | re.M)
+
+
+def test_the_python_blocks_of_docs_run_as_written():
+    """Every Python block of docs/ runs from the repository's folder (the README's own example is
+    run by tests/test_own_robot.py); the sampled-data check prints what its text says: at 20 ms the
+    w_hat law with T Lambda tau^2 = 0.9 holds and with 1.1 diverges (docs/sampled_data.md, 2.4)."""
+    import subprocess
+    import sys
+    blocks = {path.name: _python_blocks(path) for path in DOCS[1:]}
+    assert sum(map(len, blocks.values())) >= 1
+    for name, codes in blocks.items():
+        for code in codes:
+            out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+            assert out.returncode == 0, f"docs/{name}: a Python block fails:\n{out.stderr[-2000:]}"
+            if name == "sampled_data.md":
+                assert out.stdout.split("\n")[:2] == ["0.02 0.9 False", "0.02 1.1 True"], out.stdout
