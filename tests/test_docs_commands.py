@@ -102,6 +102,7 @@ def _python_blocks(path):
     return re.findall(r"^```python\n(.*?)^```", path.read_text(), re.S | re.M)
 
 
+@pytest.mark.slow           # two simulations of 6 s
 def test_the_python_blocks_of_docs_run_as_written():
     """Every Python block of docs/ runs from the repository's folder (the README's own example is
     run by tests/test_own_robot.py); the sampled-data check prints what its text says: at 20 ms the
