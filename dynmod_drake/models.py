@@ -83,10 +83,11 @@ def _is_sequence(value):
 
 
 def _number(where, value, field):
-    """``value`` as a float (a ModelError of ``field`` naming ``where`` if it is not a number)."""
+    """``value`` as a float (a ModelError of ``field`` naming ``where`` if it is not a finite number)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) and not (
-            isinstance(value, np.ndarray) and value.ndim == 0 and np.issubdtype(value.dtype, np.number)):
-        raise ModelError(field, f"{where} must be a number, got {value!r}")
+            isinstance(value, np.ndarray) and value.ndim == 0 and np.issubdtype(value.dtype, np.number)) \
+            or not math.isfinite(value):
+        raise ModelError(field, f"{where} must be a finite number, got {value!r}")
     return float(value)
 
 

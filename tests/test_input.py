@@ -36,6 +36,14 @@ BAD_VALUES = [
      "controller must be one of 'joint_direct', 'joint_composite', 'joint_composite_cf', "
      "'filter_regulation', 'observer_regulation', 'observer_tracking', got 'joint_foo'"),
     ("K_I: [15.0]", "K_I: [15.0, 1.0]", "robot.vendor.K_I must be 1 or 3 finite numbers > 0, got [15.0, 1.0]"),
+    # the model's own fields: refused as such, before the model is loaded with them
+    ("  task_frame: tool_tip", "  task_frame: tool_tip\n  hold: {joint3: .nan}", "robot.hold.joint3 must be a finite number, got nan"),
+    ("  task_frame: tool_tip", "  task_frame: tool_tip\n  hold: {joint3: -.inf}",
+     "robot.hold.joint3 must be a finite number, got -inf"),
+    ("  task_frame: tool_tip", "  task_frame: tool_tip\n  base_pose: [0, 0, .nan, 0, 0, 0]",
+     "robot.base_pose[2] must be a finite number, got nan"),
+    ("  task_frame: tool_tip", "  task_frame: tool_tip\n  rotor_inertia: [0.6, .inf, 0.1]",
+     "robot.rotor_inertia[1] must be a finite number, got inf"),
     ("\nextra_runs:\n", "\nextra_runs:\n  X: {gains: {Lambda: [.nan]}}\n",
      "extra_runs.X.gains.Lambda must be 1 or 3 finite numbers > 0, got [nan]"),
     ("\nextra_runs:\n", "\nextra_runs:\n  X: {law: {type: fancy}}\n",
@@ -180,3 +188,20 @@ def test_warnings_reach_the_console_line():
     line = _run_line(RunResult("r", metrics))
     assert line.splitlines()[1] == "    warnings: the Jacobian is singular at q0 | T Lambda tau^2 > 2"
     assert len(_run_line(RunResult("r", dict(metrics, warnings=[]))).splitlines()) == 1
+
+
+@pytest.mark.parametrize("field, message", [
+    ("hold: {elbow: .nan}", "robot.hold.elbow must be a finite number, got nan"),
+    ("hold: {elbow: .inf}", "robot.hold.elbow must be a finite number, got inf"),
+    ("base_pose: [0, 0, 0, 0, 0, .nan]", "robot.base_pose[5] must be a finite number, got nan"),
+    ("rotor_inertia: [.inf, 0.1]", "robot.rotor_inertia[0] must be a finite number, got inf"),
+])
+def test_a_model_field_that_is_not_finite_is_refused_as_such_before_the_model_is_loaded_with_it(
+        tmp_path, capsys, field, message):
+    """A file of one's own robot with every gain sized from the model (the model is loaded to size
+    them): a joint held at NaN is not a "mass matrix not positive definite" of the model."""
+    from pathlib import Path
+    model = Path(__file__).parent / "data" / "two_link.urdf"
+    path = _file(tmp_path, f"robot:\n  model: {model}\n  {field}\n")
+    assert main(["reproduce", str(path), "--out", str(tmp_path / "res"), "--jobs", "1"]) == 2
+    assert capsys.readouterr().err == f"dynmod: error: {path}: {message}\n"

@@ -976,8 +976,13 @@ def test_the_python_api_of_the_robot_and_its_model_names_what_is_wrong():
         RobotModel(str(TWO_LINK), joints="shoulder")
     with pytest.raises(ModelError, match="rotor_inertia must be a list of numbers, got 0.5"):
         RobotModel(str(TWO_LINK), rotor_inertia=0.5)
-    with pytest.raises(ModelError, match="hold.elbow must be a number, got 'abc'"):
+    with pytest.raises(ModelError, match="hold.elbow must be a finite number, got 'abc'"):
         RobotModel(str(TWO_LINK), hold={"elbow": "abc"})
+    for value in (float("nan"), float("inf")):      # never a joint welded at NaN
+        with pytest.raises(ModelError, match=f"hold.elbow must be a finite number, got {value}"):
+            RobotModel(str(TWO_LINK), hold={"elbow": value})
+        with pytest.raises(ModelError, match=re.escape(f"base_pose[5] must be a finite number, got {value}")):
+            RobotModel(str(TWO_LINK), base_pose=[0.0] * 5 + [value])
     with pytest.raises(ValueError, match="time_step must be a finite number of seconds >= 0"):
         load_plant(str(TWO_LINK), time_step=-1.0)
     for vendor, text in (({"K_P": ["30"], "K_I": [15.0]}, "vendor K_P must be 1 or 2 finite numbers >= 0"),

@@ -989,9 +989,12 @@ def model_facts(model, path):
 
 
 def robot_model(scn):
-    """The RobotModel of a scenario's robot."""
-    from ..models import RobotModel
-    return RobotModel.from_config(scn.robot)
+    """The RobotModel of a scenario's robot (an InputError naming the field of ``robot`` it refuses)."""
+    from ..models import ModelError, RobotModel
+    try:
+        return RobotModel.from_config(scn.robot)
+    except ModelError as e:
+        raise InputError(f"robot.{e}") from None
 
 
 def scenario_plant(scn, source="scenario"):
