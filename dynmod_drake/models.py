@@ -12,6 +12,7 @@ unattached root is welded to the world. What is refused (a driven floating
 joint, a closed kinematic loop, a joint type the regressor does not support)
 is refused before any simulation, with the joint named.
 """
+import contextlib
 import logging
 import re
 import math
@@ -437,6 +438,30 @@ def without_collisions(path):
     return _SDF_URI.sub(lambda m: m[1] + uri(m[2]) + m[3], text)
 
 
+@contextlib.contextmanager
+def drake_log_collected():
+    """Drake's log records of level WARNING and above meanwhile, in the list
+    this yields, instead of on stderr (the records below are dropped)."""
+    drake_log, noted = logging.getLogger("drake"), []
+    saved = drake_log.level, drake_log.propagate, list(drake_log.handlers)
+    collect = logging.Handler(logging.WARNING)
+    collect.emit = noted.append
+    drake_log.handlers, drake_log.propagate = [collect], False
+    drake_log.setLevel(logging.WARNING)
+    # pydrake configures the root logger (logging.basicConfig) at its first message if the root has
+    # no handler: every INFO record of another library (Dask's) would then be printed
+    quiet_root = logging.NullHandler() if not logging.root.handlers else None
+    if quiet_root is not None:
+        logging.root.addHandler(quiet_root)
+    try:
+        yield noted
+    finally:
+        drake_log.setLevel(saved[0])
+        drake_log.propagate, drake_log.handlers = saved[1], saved[2]
+        if quiet_root is not None:
+            logging.root.removeHandler(quiet_root)
+
+
 def add_model(plant, model, *, held_joints=None, visual_only=False):
     """Parse a model (a :class:`RobotModel` or a file name; ``held_joints``:
     more held joints) into a plant that is not finalized yet, and make it the
@@ -461,23 +486,13 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
     parser.package_map().AddMap(pm)
     # the parser's notes on tags it ignores (safety_controller, ...) are kept quiet; what it says of
     # an inertia it found physically invalid (and replaced by its own) is a ModelWarning
-    drake_log, noted = logging.getLogger("drake"), []
-    saved = drake_log.level, drake_log.propagate, list(drake_log.handlers)
-    collect = logging.Handler(logging.WARNING)
-    collect.emit = noted.append
-    drake_log.handlers, drake_log.propagate = [collect], False
-    drake_log.setLevel(logging.WARNING)
-    # pydrake configures the root logger (logging.basicConfig) at its first message if the root has
-    # no handler: every INFO record of another library (Dask's) would then be printed
-    quiet_root = logging.NullHandler() if not logging.root.handlers else None
-    if quiet_root is not None:
-        logging.root.addHandler(quiet_root)
     text = without_collisions(path) if visual_only else None
     try:
-        if text is None:
-            parser.AddModels(str(path))
-        else:
-            parser.AddModelsFromString(text, path.suffix.lower()[1:])
+        with drake_log_collected() as noted:
+            if text is None:
+                parser.AddModels(str(path))
+            else:
+                parser.AddModelsFromString(text, path.suffix.lower()[1:])
     except (RuntimeError, ValueError) as e:      # (a malformed attribute's value arrives as a ValueError)
         raise ModelError("model", f"Drake cannot parse {model.file}: {' '.join(str(e).split())[:400]}") from None
     except SystemExit as e:
@@ -488,11 +503,6 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         if "limits" in failure:
             hint = f" ({_bad_urdf_limit(path) or 'check the joints'}: a <limit> needs lower <= upper and velocity >= 0)"
         raise ModelError("model", f"Drake cannot load {model.file}: {failure[:400]}{hint}") from None
-    finally:
-        drake_log.setLevel(saved[0])
-        drake_log.propagate, drake_log.handlers = saved[1], saved[2]
-        if quiet_root is not None:
-            logging.root.removeHandler(quiet_root)
     floating = set()       # bodies on a URDF <joint type="floating">, which Drake leaves free (no joint, no pose)
     for record in noted:
         text = re.sub(r"Failure at \S+ in ", "", " ".join(record.getMessage().split()).split("warning: ", 1)[-1])

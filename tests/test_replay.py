@@ -360,3 +360,37 @@ def test_a_model_that_mentions_a_collision_tag_is_replayed_with_its_links(tmp_pa
     model.write_text(text)
     r = _replayed(tmp_path, model, 2)
     assert r["file"] == "replay.html" and (tmp_path / "replay.html").is_file(), r
+
+
+PLANE_ARM = """<mujoco model="plane_arm">
+  <worldbody>
+    <geom name="ground" type="plane" size="1 1 0.1"/>
+    <body name="upper" pos="0 0 0.1">
+      <joint name="shoulder" type="hinge" axis="0 1 0"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1"/>
+      <body name="lower" pos="0.3 0 0">
+        <joint name="elbow" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="0.5"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_what_drake_says_of_a_replays_view_is_in_the_runs_line_not_raw_on_stderr(tmp_path, capfd):
+    """A model with a ground plane (a HalfSpace, which Meshcat does not display): Drake's log line
+    while the replay is built is one of the replay's notes, shown under the run's line; stderr
+    holds dynmod's own lines only."""
+    (tmp_path / "plane_arm.xml").write_text(PLANE_ARM)
+    (tmp_path / "own.yaml").write_text("name: own\nrobot:\n  model: plane_arm.xml\n"
+                                       "  vendor: {type: pi_velocity, bandwidth: 2.0}\n")
+    out = tmp_path / "o"
+    assert main(["reproduce", f"{tmp_path / 'own.yaml'}::own", "--out", str(out), "--duration", "0.3",
+                 "--jobs", "1"]) == 0
+    captured = capfd.readouterr()
+    assert [line for line in captured.err.splitlines() if not line.startswith("dynmod: ")] == []
+    notes = json.loads((out / "own" / "metrics.json").read_text())["replay"]["notes"]
+    assert len(notes) == 1 and "HalfSpace" in notes[0]
+    assert f"\n    replay: {notes[0]}\n" in captured.out
+    assert (out / "own" / "replay.html").is_file()

@@ -225,6 +225,8 @@ def _run_line(result):
     skipped = (m.get("replay") or {}).get("skipped")
     if skipped:
         line += f"\n    {skipped}"
+    for note in (m.get("replay") or {}).get("notes", []):
+        line += f"\n    replay: {note}"
     return line
 
 

@@ -240,23 +240,28 @@ def _write_replay(scn, log, outdir, mc):
     bad = ~np.all(np.isfinite(state), axis=1)
     t = np.asarray(log["t"])[:np.argmax(bad) if bad.any() else len(state)]   # up to the first non-finite state
     fps, times, rows = _sample(t, MAX_FRAMES)
-    from ..models import ModelError
-    try:
-        diagram, plant, context, plant_context, visualizer = _viewer(scn, mc, 1 / fps)
-    except ModelError as e:      # a file Drake's geometry cannot load: no replay, the run stands
-        return dict(file=None, skipped=f"no replay: {' '.join(str(e).split())[:300]}")
-    nq = plant.num_positions()
+    from ..models import ModelError, drake_log_collected
+    # what Drake says of the view (e.g. that Meshcat does not display a HalfSpace, a ground plane)
+    # goes into the replay's "notes", which the run's line shows, not on stderr; its other lines
+    # (on contact, which a replay has none of) are dropped, as the model's parse drops them
+    with drake_log_collected() as noted:
+        try:
+            diagram, plant, context, plant_context, visualizer = _viewer(scn, mc, 1 / fps)
+        except ModelError as e:      # a file Drake's geometry cannot load: no replay, the run stands
+            return dict(file=None, skipped=f"no replay: {' '.join(str(e).split())[:300]}")
+        nq = plant.num_positions()
 
-    bodies = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())]
-    seen = []                                   # every body origin in every frame
-    visualizer.StartRecording(set_transforms_while_recording=True)
-    for time_k, row in zip(times, rows):
-        context.SetTime(time_k)
-        plant.SetPositions(plant_context, state[row, :nq])
-        diagram.ForcedPublish(context)
-        seen += [body.EvalPoseInWorld(plant_context).translation() for body in bodies]
-    visualizer.StopRecording()
-    visualizer.PublishRecording()
+        bodies = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())]
+        seen = []                                   # every body origin in every frame
+        visualizer.StartRecording(set_transforms_while_recording=True)
+        for time_k, row in zip(times, rows):
+            context.SetTime(time_k)
+            plant.SetPositions(plant_context, state[row, :nq])
+            diagram.ForcedPublish(context)
+            seen += [body.EvalPoseInWorld(plant_context).translation() for body in bodies]
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+    notes = sorted({text for text in (" ".join(record.getMessage().split()) for record in noted) if "Meshcat" in text})
 
     seen_points = np.array(seen).T
     if plant.HasFrameNamed(scn.robot.task_frame):      # the task frame's path (a model may have no such frame)
@@ -272,4 +277,4 @@ def _write_replay(scn, log, outdir, mc):
     out = Path(outdir) / "replay.html"
     out.write_text(mc.StaticHtml())
     return {"file": out.name, "frames": len(times), "fps": fps, "bytes": out.stat().st_size,
-            "seconds": time.perf_counter() - start}
+            "seconds": time.perf_counter() - start, **({"notes": notes} if notes else {})}
