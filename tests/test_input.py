@@ -81,6 +81,14 @@ APPENDED = [
     ("law: robust", "law: expected a mapping of the fields robust, type (e.g. law: {type: ...}), got 'robust'"),
     ("simulator: {max_step_size: 0.0}", "simulator.max_step_size must be a finite number > 0, got 0.0"),
     ("simulator: {max_step_size: -0.001}", "simulator.max_step_size must be a finite number > 0, got -0.001"),
+    # Drake's SimulatorConfig is checked as the project's own sections are
+    ("simulator: {max_step_size: fast}", "field 'simulator.max_step_size' must be a number, got 'fast'"),
+    ("simulator: {use_error_control: 'yes'}", "field 'simulator.use_error_control' must be true or false, got 'yes'"),
+    ("simulator: {bogus: 1}", "unknown field 'simulator.bogus' (valid: accuracy, integration_scheme, max_step_size, "
+                              "publish_every_time_step, start_time, target_realtime_rate, use_error_control)"),
+    ("simulator: 5", "simulator: expected a mapping of the fields accuracy, integration_scheme, max_step_size, "
+                     "publish_every_time_step, start_time, target_realtime_rate, use_error_control "
+                     "(e.g. simulator: {integration_scheme: ...}), got 5"),
 ]
 
 

@@ -283,12 +283,20 @@ def where_else(key):
     return ""
 
 
+def _schema_types(schema):
+    """{field: type} of a dataclass or of a Drake config struct (``simulator``: SimulatorConfig)."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    return {f.name: f.type for f in schema.__fields__}
+
+
 def _check_fields(schema, data, where, n=None):
     """Check ``data`` (parsed YAML) against a dataclass schema, naming the
     dotted path of any unknown or ill-typed field. A field with a check of
     its own (:data:`FIELD_RULES`; ``n`` joints if known) is refused by it,
     with the message the Python API gives for the same value."""
-    fields = {f.name: f for f in dataclasses.fields(schema)}
+    fields = _schema_types(schema)
     if not isinstance(data, dict):
         if not where:
             raise ValueError(f"scenario: expected a mapping of fields, got {shown(data)}")
@@ -305,12 +313,12 @@ def _check_fields(schema, data, where, n=None):
         if key not in fields:
             raise ValueError(f"unknown field {shown(path)} (valid: {', '.join(sorted(fields))}"
                              f"{where_else(key)})")
-        ftype = typing.get_type_hints(schema)[key]
+        ftype = fields[key]
         if typing.get_origin(ftype) is typing.Union:      # Optional[X]
             if value is None:
                 continue
             ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
-        if dataclasses.is_dataclass(ftype):
+        if dataclasses.is_dataclass(ftype) or hasattr(ftype, "__fields__"):
             _check_fields(ftype, value, path, n)
         elif typing.get_origin(ftype) is dict:
             if not isinstance(value, dict):
