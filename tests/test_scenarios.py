@@ -347,6 +347,27 @@ extra_runs:
         load_scenario(path)
 
 
+def test_a_field_an_include_file_gives_wrong_is_refused_naming_that_file(tmp_path):
+    """Where the user must look: a field of the included changes that is unknown, not allowed or
+    does not fit the run names the include file; a field of the scenario's own does not."""
+    text = DESIRED + "\nname: x\nextra_runs:\n  oracle:\n    include: changes.yaml\n"
+    path = tmp_path / "x.yaml"
+    path.write_text(text)
+    named = f"(extra_runs.oracle.include: {tmp_path / 'changes.yaml'})"
+    for changes, message in (("gains: {Lambdaa: [0.1]}", "unknown field 'extra_runs.oracle.gains.Lambdaa'"),
+                             ("gains: {Lambda: [-1.0]}", "extra_runs.oracle.gains.Lambda must be"),
+                             ("schedule: {adaptation_period: 0.003}", "(in the run x_oracle)")):
+        (tmp_path / "changes.yaml").write_text(changes + "\n")
+        with pytest.raises(ValueError) as refused:
+            load_scenario(path)
+        assert message in str(refused.value) and str(refused.value).endswith(named), str(refused.value)
+    (tmp_path / "changes.yaml").write_text("description: from the include\n")
+    path.write_text(text + "    gains: {Lambda: [-1.0]}\n")        # the scenario's own field
+    with pytest.raises(ValueError) as refused:
+        load_scenario(path)
+    assert "extra_runs.oracle.gains.Lambda must be" in str(refused.value) and "changes.yaml" not in str(refused.value)
+
+
 def test_the_oracle_estimates_are_written_from_the_best_circle(tmp_path):
     """experiments/oracle_estimates.py: the estimates of the robust run at
     the last log sample of the circle (from --start on) where its RMS error

@@ -613,8 +613,30 @@ def _include(extra, where, folder, included):
     changes = _parse(text, f"{where}.include: {path}")
     if not isinstance(changes, dict) or "include" in changes:
         raise InputError(f"{where}.include: {path} must be a mapping of changes (without an include)")
-    included.append((str(path.resolve()), info.st_mtime_ns, info.st_size))
+    included.append((str(path.resolve()), info.st_mtime_ns, info.st_size, where, _leaf_paths(changes)))
     return _merged(changes, extra)
+
+
+def _leaf_paths(mapping, prefix=""):
+    """The dotted paths of the values of a nested mapping."""
+    paths = set()
+    for key, value in mapping.items():
+        path = f"{prefix}{key}"
+        paths |= _leaf_paths(value, path + ".") if isinstance(value, dict) and value else {path}
+    return paths
+
+
+def _naming_the_include(error, included, run_name):
+    """``error`` (an InputError) with the include file that gave the field it names, if one did:
+    a field ``extra_runs.X.PATH`` the file of ``extra_runs.X.include`` holds, or any field of a run
+    (``in the run NAME_X``) made with one."""
+    text = str(error)
+    for path, _, _, where, leaves in included:
+        fields = re.findall(re.escape(where) + r"\.([\w.]+\w)", text)
+        if any(f == leaf or f.startswith(leaf + ".") or leaf.startswith(f + ".") for f in fields for leaf in leaves) \
+                or f"(in the run {run_name}_{where.split('.', 1)[1]})" in text:
+            return InputError(f"{text} ({where}.include: {path})")
+    return error
 
 
 def loads_scenario(text, *, source="<string>", name="", folder=None):
@@ -653,19 +675,24 @@ def _from_document(text, data, source, name, folder=None):
         except InputError as e:
             raise InputError(f"{source}: {e}") from None
         text = yaml.safe_dump(data, sort_keys=False)
+    given = data.get("name") if isinstance(data, dict) else None
+    run_name = given if isinstance(given, str) and given else name
     try:
-        _check_fields(Scenario, data if data is not None else {}, "", _joints_of(data))
-        scn = yaml_load_typed(schema=Scenario, data=text)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise InputError(f"{source}: {e}") from None
-    if not scn.name:
-        scn.name = name
-    if folder is not None:
-        _beside_the_file(scn, Path(folder))
-    from .defaults import apply_defaults     # what the file left out, from its model
-    apply_defaults(scn, data if isinstance(data, dict) else {}, source)
-    validate(scn, source)
-    return scn, included
+        try:
+            _check_fields(Scenario, data if data is not None else {}, "", _joints_of(data))
+            scn = yaml_load_typed(schema=Scenario, data=text)
+        except (RuntimeError, ValueError, TypeError) as e:
+            raise InputError(f"{source}: {e}") from None
+        if not scn.name:
+            scn.name = name
+        if folder is not None:
+            _beside_the_file(scn, Path(folder))
+        from .defaults import apply_defaults     # what the file left out, from its model
+        apply_defaults(scn, data if isinstance(data, dict) else {}, source)
+        validate(scn, source)
+    except InputError as e:
+        raise _naming_the_include(e, included, run_name) from None
+    return scn, [entry[:3] for entry in included]
 
 
 def _beside_the_file(scn, folder):
