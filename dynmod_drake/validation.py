@@ -453,6 +453,15 @@ def check_observer_gains(where, beta, gamma):
                          f"got beta = {beta:g} with gamma = {gamma:g}")
 
 
+def check_run_choices(controller, task_feedback, kinematic_baseline, baseline_q_r, vendor):
+    """The relations between a run's choices: the measured task feedback replaces an observer, the
+    q_r of eq. (45) is a PID position vendor's."""
+    if task_feedback == "measured" and controller == "filter_regulation":
+        raise InputError("task_feedback: 'measured' replaces the observer (observer_tracking, observer_regulation)")
+    if kinematic_baseline and baseline_q_r == "eq45" and vendor != "pid_position":
+        raise InputError("baseline_q_r: 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
+
+
 def check_kinematics(kinematics, n, model="the robot"):
     """``kinematics: arm3`` is the paper's 3-DOF arm with tool (a_k = [l2,
     l3, lE] estimated): a robot of 3 driven joints."""

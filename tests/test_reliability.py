@@ -1278,3 +1278,24 @@ def test_a_zero_velocity_limit_is_refused_where_the_drive_applies_it(tmp_path, c
     from dynmod_drake.hardware.session import check_command_limits
     with pytest.raises(InputError, match="gives the joint shoulder a velocity limit of 0"):
         check_command_limits(load_scenario(free))
+
+
+@pytest.mark.parametrize("field, value", [
+    ("controller", "joint_foo"), ("kinematics", "bogus"), ("task_feedback", "bogus"),
+    ("baseline_q_r", "bogus"), ("kinematic_baseline", "no"), ("kinematic_baseline", 1)])
+def test_the_controllers_choices_are_refused_by_the_api_with_the_loaders_message(tmp_path, field, value):
+    """OuterLoopController takes what a file takes: a text where a flag goes (kinematic_baseline="no"
+    built the kinematic controller) or an unknown choice is refused with the loader's own line."""
+    import yaml
+    from dynmod_drake import OuterLoopController
+    data = yaml.safe_load(OBSERVER_TRACKING)
+    data[field] = value
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(InputError) as loader:
+        load_scenario(path)
+    assert str(loader.value).startswith(f"{path}: {field} ")
+    with pytest.raises(InputError) as api:
+        OuterLoopController.from_scenario(load_scenario(EXPERIMENTS_DIR / "observer_tracking.yaml"),
+                                          **{field: value})
+    assert str(api.value) == str(loader.value)[len(f"{path}: "):]

@@ -38,12 +38,19 @@ from .regressors import DynamicRegressor
 from .schedule import SampledBlock, TickSchedule
 from .trajectories import Sinusoid, desired_source
 from ..validation import (DivergedError, check_diagnostics, check_gains, check_kinematics, check_law,
-                          check_observer_gains, check_schedule, check_sinusoid, finite_vector, per_joint,
-                          positive_scalar)
+                          check_observer_gains, check_run_choices, check_schedule, check_sinusoid, checked_choice, checked_flag,
+                          finite_vector, per_joint, positive_scalar)
 
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
 TASK_CONTROLLERS = ("filter_regulation", "observer_regulation", "observer_tracking")
 CONTROLLERS = JOINT_CONTROLLERS + TASK_CONTROLLERS
+#: the task-space kinematics: the paper's arm (a_k = [l2, l3, lE] estimated) or the model's own
+KINEMATICS = ("arm3", "known")
+#: the observer-based schemes' feedback: the observer's x_o (eq. 21) or the measured x (Sec. VI)
+TASK_FEEDBACK = ("observer", "measured")
+#: the kinematic baseline's q_r over a PID position vendor: integrated q_r', or the q_r of eq. (45)
+BASELINE_Q_R = ("integrated", "eq45")
+VENDORS = ("pi_velocity", "pid_position")
 #: The error norm (rad, or m in task space) beyond which a controller stops a run as diverged.
 DEFAULT_ERROR_LIMIT = 1.0
 
@@ -154,10 +161,14 @@ class OuterLoop:
                  vendor="pi_velocity", held_joints=None, task_frame="tool_tip", kinematics="arm3",
                  task_feedback="observer", kinematic_baseline=False, baseline_q_r="integrated", check_at=None,
                  missed_tick_probability=0.0, missed_seed=0, error_limit=DEFAULT_ERROR_LIMIT, builder, prefix=""):
-        if controller not in CONTROLLERS:
-            raise ValueError(f"unknown controller {controller!r}; valid: {sorted(CONTROLLERS)}")
-        if vendor not in ("pi_velocity", "pid_position"):
-            raise ValueError(f"vendor must be 'pi_velocity' or 'pid_position', got {vendor!r}")
+        # the loader's checks of these fields, with its messages
+        checked_choice("controller", controller, CONTROLLERS)
+        checked_choice("vendor", vendor, VENDORS)
+        checked_choice("kinematics", kinematics, KINEMATICS)
+        checked_choice("task_feedback", task_feedback, TASK_FEEDBACK)
+        checked_choice("baseline_q_r", baseline_q_r, BASELINE_Q_R)
+        kinematic_baseline = checked_flag("kinematic_baseline", kinematic_baseline)
+        check_run_choices(controller, task_feedback, kinematic_baseline, baseline_q_r, vendor)
         if error_limit is not None:
             error_limit = positive_scalar("error_limit", error_limit)
         self._model = load_plant(RobotModel.of(model, held_joints))
@@ -260,19 +271,13 @@ class OuterLoop:
         n, T = self.n, self.schedule
         observer = controller != "filter_regulation"
         measured = task_feedback == "measured"
-        if task_feedback not in ("observer", "measured") or (measured and not observer):
-            raise ValueError(f"task_feedback must be 'observer', or 'measured' with observer_tracking/"
-                             f"regulation; got {task_feedback!r} with {controller}")
         if observer:
             check_observer_gains("gains", g.beta, g.gamma)
         if kinematics == "arm3":
             check_kinematics(kinematics, n)
             kin = Arm3Kinematics()
-        elif kinematics == "known":
-            kin = KnownKinematics(PlantKinematics(self._model, task_frame))
         else:
-            raise ValueError(f"unknown kinematics {kinematics!r}; valid: 'arm3' (a_k = [l2, l3, lE] "
-                             "estimated) or 'known' (the model's own)")
+            kin = KnownKinematics(PlantKinematics(self._model, task_frame))
         self.kinematics = kin
         # the robust law keeps the kinematic loop's sampled steps inside their stable region
         # (docs/robust_law.md); the kinematic baseline keeps the paper's kinematic loop
@@ -337,10 +342,6 @@ class OuterLoop:
         """The conventional kinematic controller: the vendor gets q_r'
         (velocity vendor) or q_r = q(0) + int q_r' (position vendor), or with
         baseline_q_r "eq45" the q_r of eq. (45)."""
-        if baseline_q_r not in ("integrated", "eq45"):
-            raise ValueError(f"baseline_q_r must be 'integrated' or 'eq45', got {baseline_q_r!r}")
-        if baseline_q_r == "eq45" and not self._pid:
-            raise ValueError("baseline_q_r 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
         K_c = per_joint("gains.K_c", g.K_c, self.n) if baseline_q_r == "eq45" else None
         block = self._add("kinematic_baseline", KinematicCommand(
             n=self.n, schedule=self.schedule, mode="position" if self._pid else "velocity", K_c=K_c,

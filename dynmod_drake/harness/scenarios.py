@@ -36,14 +36,14 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from ..control.config import DiagnosticsConfig, Gains, LawConfig, RobustLawConfig, ScheduleConfig
-from ..control.controller import CONTROLLERS, TASK_CONTROLLERS
+from ..control.controller import BASELINE_Q_R, CONTROLLERS, KINEMATICS, TASK_CONTROLLERS, TASK_FEEDBACK, VENDORS
 from ..control.schedule import TickSchedule
 from ..control.trajectories import Sinusoid
 from ..models import data_dir
 from ..validation import (DIAGNOSTICS_RULES, GAIN_RULES, LAW_RULES, NON_NEGATIVE, POSITIVE, PROBABILITY,
                           ROBUST_LAW_RULES, SCHEDULE_RULES, SINUSOID_RULES, InputError, Rules, check_diagnostics,
                           check_fields, check_gains, check_kinematics, check_law, check_observer_gains,
-                          check_robust_diagnostics,
+                          check_robust_diagnostics, check_run_choices,
                           check_schedule, check_sinusoid, check_tick_grid, checked_choice, checked_multiple,
                           checked_name, checked_number, choice, flag, number, numbers_of, seed, shown, text)
 
@@ -1120,8 +1120,8 @@ def validate(scn, source="scenario", *, resolved=False):
 #: the checks of each field, by dataclass (the relations between fields: ``_validate``, ``_check_run``)
 SCENARIO_RULES = Rules("Scenario", {
     "name": text(), "figures": text(), "description": text(), "controller": choice(*CONTROLLERS),
-    "kinematic_baseline": flag(), "baseline_q_r": choice("integrated", "eq45"),
-    "kinematics": choice("arm3", "known"), "task_feedback": choice("observer", "measured"),
+    "kinematic_baseline": flag(), "baseline_q_r": choice(*BASELINE_Q_R),
+    "kinematics": choice(*KINEMATICS), "task_feedback": choice(*TASK_FEEDBACK),
     "duration": number(**POSITIVE), "q0": numbers_of(joints="each"), "fast_period": number(**POSITIVE),
     "multirate_period": number(**POSITIVE),
     "divergence_limit": number(**POSITIVE),
@@ -1134,7 +1134,7 @@ ROBOT_RULES = Rules("RobotConfig", {
     "coulomb_smoothing": number(**POSITIVE), "ideal_inner_loop": flag(), "start_holding": flag(),
 })
 VENDOR_RULES = Rules("VendorConfig", {
-    "type": choice("pi_velocity", "pid_position"), "period": number(**POSITIVE),
+    "type": choice(*VENDORS), "period": number(**POSITIVE),
     "K_P": numbers_of(joints="per_joint", optional=True, **POSITIVE),
     "K_I": numbers_of(joints="per_joint", optional=True, **POSITIVE), "bandwidth": number(**NON_NEGATIVE),
     "K_D": numbers_of(joints="per_joint", optional=True, **NON_NEGATIVE),
@@ -1150,8 +1150,8 @@ FLEXIBLE_RULES = Rules("FlexibleConfig", {
 #: an extra run's own fields (its changes of the sections: ``_check_controller``; all of it
 #: once more in each resolved run, ``_check_run_fields``)
 EXTRA_RUN_RULES = Rules("ExtraRun", {
-    "kinematics": choice("arm3", "known"), "kinematic_baseline": flag(),
-    "baseline_q_r": choice("integrated", "eq45"), "duration": number(**POSITIVE), "description": text(),
+    "kinematics": choice(*KINEMATICS), "kinematic_baseline": flag(),
+    "baseline_q_r": choice(*BASELINE_Q_R), "duration": number(**POSITIVE), "description": text(),
     "on_demand": flag(), "include": text(),
 })
 
@@ -1375,10 +1375,7 @@ def _check_run(run):
         check_observer_gains("gains", g.beta, g.gamma)
     if run.controller in TASK_CONTROLLERS:
         check_kinematics(run.kinematics, _model_facts(robot_model(run)).n, run.robot.model)
-    if run.task_feedback == "measured" and run.controller == "filter_regulation":
-        raise InputError("task_feedback: 'measured' replaces the observer (observer_tracking, observer_regulation)")
-    if run.kinematic_baseline and run.baseline_q_r == "eq45" and vendor.type != "pid_position":
-        raise InputError("baseline_q_r: 'eq45' (the q_r of Sec. III-D) needs a pid_position vendor")
+    check_run_choices(run.controller, run.task_feedback, run.kinematic_baseline, run.baseline_q_r, vendor.type)
     if robot.ideal_inner_loop:
         if vendor.type != "pid_position" or vendor.velocity_reference != "interpolate":
             raise InputError("robot.ideal_inner_loop follows the reference of a pid_position vendor "
