@@ -492,3 +492,46 @@ def test_file_colon_colon_run_makes_that_run_of_the_file_alone(tmp_path, capsys)
     for bad in ("::mine", f"{path}::"):
         assert main(["reproduce", bad]) == 2
         assert "give a scenario file and one of its runs as FILE::RUN" in capsys.readouterr().err
+
+
+@pytest.mark.slow           # five commands
+def test_the_comparisons_show_every_run_of_the_experiment_kept_in_out_of_this_configuration(tmp_path, monkeypatch):
+    """Runs made by separate commands into one --out are compared as one experiment: the main run
+    made again alone keeps the comparison of all of them (it was removed with the run's folder
+    and not drawn again, while metrics.json still listed it); a run of another configuration is
+    left out, and the report says which runs are of another version of the file; metrics.json
+    lists only the figures that are on disk."""
+    import json
+    from dynmod_drake.app import plotting
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
+    compared = []
+    drawn = plotting.plot_comparison
+    monkeypatch.setattr(plotting, "plot_comparison", lambda runs, **kw: compared.append(
+        sorted(r.name for r in runs)) or drawn(runs, **kw))
+    text = (EXPERIMENTS_DIR / "joint_direct.yaml").read_text()
+    path = tmp_path / "mine.yaml"
+    path.write_text(text.replace("name: joint_direct", "name: mine")
+                    .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf")))
+    out = tmp_path / "out"
+    short = ["--out", str(out), "--jobs", "1", "--duration", "0.05"]
+
+    def listed_and_on_disk():
+        metrics = json.loads((out / "metrics.json").read_text())
+        figures = [f for key in ("_comparisons", "_error_panels") for f in metrics.get(key, {}).get("mine", [])]
+        return figures, [f for f in figures if (out / "mine" / f).is_file()]
+
+    assert main(["reproduce", f"{path}::mine_kinematic", f"{path}::mine_robust"] + short) == 0
+    assert compared.pop() == ["mine_kinematic", "mine_robust"]
+    assert main(["reproduce", f"{path}::mine"] + short) == 0
+    assert compared.pop() == ["mine", "mine_kinematic", "mine_robust"]
+    assert main(["reproduce", f"{path}::mine"] + short) == 0        # again: the same comparison
+    assert compared.pop() == ["mine", "mine_kinematic", "mine_robust"]
+    figures, on_disk = listed_and_on_disk()
+    assert figures == on_disk == ["comparison.png", "errors_same_scale.png"]
+    path.write_text(path.read_text().replace("alpha_bar: 2.0", "alpha_bar: 1.5"))     # every run another configuration
+    assert main(["reproduce", f"{path}::mine", "--force"] + short) == 0
+    assert compared == []                   # the two others are of the earlier configuration: no comparison
+    figures, on_disk = listed_and_on_disk()
+    assert figures == on_disk == []
+    assert ("The runs mine_kinematic, mine_robust were made from another version of the experiment's file"
+            in (out / "report.md").read_text())

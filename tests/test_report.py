@@ -104,3 +104,17 @@ extra_runs:
         del metrics[r]
     assert _kinematic_ratios("x", runs, shown, metrics) == [
         "`x` / `x_kinematic` = 0.5", "`x` / `x_other_kinematic` = 2"]
+
+
+def test_a_report_written_again_keeps_the_maps_section_of_a_speedup_alone(tmp_path):
+    """``dynmod map speedup`` writes maps/speedup.json and no map CSV; a later command's report
+    (written from what is on disk) keeps its section."""
+    import json
+    from dynmod_drake.app.report import write_report
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "speedup.json").write_text(json.dumps(dict(
+        cells=4, duration_s=0.1, repeats=1, wall_seconds_1_worker=2.0, wall_seconds_2_workers=1.25,
+        speedup=1.6, target=1.6, met=True, cpu_count=2)))
+    write_report(tmp_path, {})
+    text = (tmp_path / "report.md").read_text()
+    assert "### Sweep speed-up" in text and "speed-up **1.60x**" in text

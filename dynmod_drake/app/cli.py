@@ -45,7 +45,7 @@ from ..harness.files import naming, write_json
 from ..harness.scenarios import (check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
                                  names_in, override, scenario_path, scenario_runs)
 from ..validation import InputError
-from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, release,
+from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, kept_run, release,
                       remove_run, replace_run_folder, run_hash, run_state, writable_file)
 
 
@@ -304,6 +304,18 @@ def _keep_failure(out):
     return handle
 
 
+#: the entries of metrics.json that list the figures of several runs, {experiment: figure(s)}
+COMPARISON_KEYS = ("_comparisons", "_error_panels", "_rms_per_period")
+
+
+def _on_disk(folder, listed):
+    """Of ``listed`` (a figure's name, or a list of them), those in ``folder``; None if none is."""
+    if isinstance(listed, str):
+        return listed if (folder / listed).is_file() else None
+    kept = [f for f in listed or [] if isinstance(f, str) and (folder / f).is_file()]
+    return kept or None
+
+
 def rebuild_metrics(out, extra=None):
     """``out/metrics.json`` from the runs kept on disk (and the figures of
     the comparisons, ``extra``, plus those of earlier commands); returns it."""
@@ -317,6 +329,11 @@ def rebuild_metrics(out, extra=None):
                if k.startswith("_") and k != "_failed"}
     for key, value in (extra or {}).items():
         metrics.setdefault(key, {}).update(value)
+    for key in COMPARISON_KEYS:        # the figures of several runs that are on disk (a run made again removes them)
+        figures = metrics.get(key)
+        if isinstance(figures, dict):       # (None: the experiment has no such figure)
+            kept = {name: None if listed is None else _on_disk(out / name, listed) for name, listed in figures.items()}
+            metrics[key] = {name: f for name, f in kept.items() if f is not None or figures[name] is None}
     metrics.update(runs)
     if failed:
         metrics["_failed"] = failed
@@ -487,7 +504,11 @@ def _summarize(args, out, experiments, tasks, pairs, done):
     metrics = {}
     by_name = {r.name: r for r in results}
     for path, scn in experiments:
-        all_runs = [by_name[n] for n in scenario_runs(path) if n in by_name]
+        # this command's runs and those an earlier one kept in --out with the configuration this one
+        # would give them: the comparisons show every run of the experiment that is there
+        all_runs = [by_name[n] if n in by_name else _kept(out, n, run, args.duration)
+                    for n, run in scenario_runs(path).items()]
+        all_runs = [r for r in all_runs if r is not None]
         # one set of figures per kind of error (a joint-space file's task-space extra run: its own)
         kind = ERROR_KIND[scn.controller]
         kinds = sorted({r.metrics["error_kind"] for r in all_runs}, key=lambda k: k != kind)
@@ -521,6 +542,16 @@ def _summarize(args, out, experiments, tasks, pairs, done):
         _print_robustness(rows)
     write_report(out, metrics, [scn for _, scn in experiments])
     print(f"wrote {metrics_file} and {out / 'report.md'}")
+
+
+def _kept(out, name, run, duration):
+    """The run ``name`` of scenario ``run`` as an earlier command kept it in ``out``, if of the
+    configuration this command would give it (``duration``: --duration), else None."""
+    if not (out / name / RUN_METRICS).is_file():
+        return None
+    if duration is not None:
+        run = override(run, {"duration": duration}, where="")
+    return kept_run(out / name, config_hash(run))
 
 
 def _read_metrics(out):

@@ -26,6 +26,8 @@ import sys
 import uuid
 from pathlib import Path
 
+import numpy as np
+
 from ..validation import InputError
 
 LOCK_FILE = ".dynmod.lock"
@@ -317,6 +319,21 @@ def remove_run(folder):
     for p in folder.iterdir():
         if p.name not in own:
             shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+
+
+def kept_run(folder, digest):
+    """The run an earlier command kept in ``folder`` (a RunResult of its
+    metrics and log) if it is of the configuration ``digest``, else None."""
+    from ..harness.runner import RunResult
+    folder = Path(folder)
+    try:
+        metrics = json.loads((folder / RUN_METRICS).read_text())
+        if not isinstance(metrics, dict) or metrics.get("config_hash") != digest:
+            return None
+        with np.load(folder / "log.npz") as log:
+            return RunResult(folder.name, metrics, {k: log[k] for k in log.files})
+    except (OSError, ValueError):
+        return None
 
 
 def collect_runs(out):

@@ -5,7 +5,7 @@ from pathlib import Path
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
 from ..harness.recipes import ERROR_KIND
-from ..harness.scenarios import experiment_files, load_scenario, names_in, variants
+from ..harness.scenarios import config_hash, experiment_files, load_scenario, names_in, override, variants
 from ..validation import InputError
 from .outputs import REPORT_TITLE
 
@@ -67,6 +67,16 @@ def _kinematic_ratios(name, all_runs, runs, metrics):
                 out.append(f"`{proposed}` (diverged at {pm['diverged_at']:.3g} s) / `{run}`, per period "
                            f"before: {min(r):.3g} to {max(r):.3g} ({len(r)} periods)")
     return out
+
+
+def _of_another_configuration(run, m):
+    """Whether the run kept with metrics ``m`` was made from another configuration than the
+    scenario ``run`` gives now (at the duration it was made with); False if it records none."""
+    if not m.get("config_hash"):
+        return False
+    if m.get("duration") is not None:
+        run = override(run, {"duration": m["duration"]}, where="")
+    return config_hash(run) != m["config_hash"]
 
 
 def shipped_scenarios(run_names):
@@ -142,6 +152,13 @@ def write_report(out, metrics, extra_scenarios=()):
             lines += ["The runs here are of different durations: " + "; ".join(
                 f"{'unknown' if d is None else fmt_number(d) + ' s'}: {', '.join(names)}" for d, names in sorted(
                     durations.items(), key=lambda item: (item[0] is None, item[0] or 0))) + ".", ""]
+        stale = [run for run in runs if _of_another_configuration(all_runs[run], metrics[run])]
+        if stale:                      # (a run made again with --force after the file changed)
+            which = ("Every run here was" if len(stale) == len(runs) else
+                     f"The run {stale[0]} was" if len(stale) == 1 else f"The runs {', '.join(stale)} were")
+            lines += [which + " made from another version of the experiment's file (or of a file it reads) than "
+                      "it is now" + ("" if len(stale) == len(runs) else ", the others from the file as it is")
+                      + ".", ""]
         ratios = _kinematic_ratios(name, all_runs, runs, metrics)
         if ratios:
             lines += ["RMS error after the first period of the desired trajectory, proposed / kinematic: "
@@ -171,7 +188,7 @@ def write_report(out, metrics, extra_scenarios=()):
     from ..studies.faults import report_section as faults_section
     lines += faults_section(out)
     write_text(out / "report.md", "\n".join(lines) + "\n")
-    if _map_csvs(out):
+    if _has_maps(out):
         write_maps_section(out)
 
 
@@ -182,6 +199,11 @@ def _map_csvs(out):
     from ..studies.maps import MAP_NAMES
     d = Path(out) / "maps"
     return [name for name in MAP_NAMES if (d / f"{name}.csv").is_file()]
+
+
+def _has_maps(out):
+    """Whether ``out/maps`` holds what the Maps section shows: a map's CSV or the sweep's speed-up."""
+    return bool(_map_csvs(out)) or (Path(out) / "maps" / "speedup.json").is_file()
 
 
 def _ms(x):
@@ -316,7 +338,7 @@ def write_maps_section(out):
     path = out / "report.md"
     text = path.read_text() if path.is_file() else REPORT_TITLE + "\n"
     head = text.split("\n" + MAPS_HEADER + "\n", 1)[0].rstrip("\n")
-    if not _map_csvs(out) and not (out / "maps" / "speedup.json").is_file():
+    if not _has_maps(out):
         write_text(path, head + "\n")
         return
     write_text(path, head + "\n\n" + "\n".join(maps_section(out)) + "\n")
