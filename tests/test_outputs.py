@@ -145,3 +145,20 @@ def test_a_resumed_map_reuses_only_cells_of_the_same_configuration(tmp_path, mon
                                   progress=False)
     assert stats["skipped"] == 0 and calls == [10.0, 10.0, 5.0, 5.0]
     assert {r["config"] for r in sweep.read_csv(csv)} == {c["config"] for c in cells(5.0)}
+
+
+def test_an_out_with_parent_steps_is_the_folder_the_system_means_and_creates_no_other(tmp_path, monkeypatch):
+    """``--out a/../b/`` is b (no folder a made on the way); through a symbolic link, its ``..`` is
+    the link's target's parent, as for the system."""
+    from pathlib import Path
+    from dynmod_drake.app.outputs import claim, release
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "real" / "x").mkdir(parents=True)
+    (tmp_path / "lnk").symlink_to(tmp_path / "real" / "x")
+    try:
+        assert claim("a/../b/") == Path("b")
+        assert claim(str(tmp_path / "lnk" / ".." / "c")).resolve() == (tmp_path / "real" / "c").resolve()
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "lnk", "real"]
+        assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["c", "x"]
+    finally:
+        release()

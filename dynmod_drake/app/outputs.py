@@ -36,12 +36,22 @@ RUN_FAILED = "failed.json"       # NAME/failed.json: the message of a run that r
 _CLAIMED = {}                    # resolved folder -> (the open lock file of this process, the folders it created)
 
 
+def _without_parent_steps(path):
+    """``path`` with its ``..`` taken as the system takes them (``a/../b`` is ``b``, and creating it
+    creates no ``a``), relative if it was."""
+    path = Path(path)
+    if ".." not in path.parts:
+        return path
+    real = os.path.realpath(path)
+    return Path(real if path.is_absolute() else os.path.relpath(real))
+
+
 def writable_dir(path, flag="--out"):
     """``path`` as a folder that exists (created) and can be written, checked
     by writing a file in it; else an InputError, before any work."""
     if isinstance(path, str) and not path.strip():
         raise InputError(f"{flag}: an empty path (give a folder; '.' for the working directory)")
-    path = Path(path)
+    path = _without_parent_steps(path)
     if path.is_symlink() and not path.exists():
         raise InputError(f"{flag} {path}: is a symbolic link to {os.readlink(path)}, which does not exist "
                          "(give a folder)")
@@ -93,6 +103,7 @@ def claim(path, flag="--out", *, files=(), folders=()):
     that is or lies in one run's folder is refused: that run's files would
     be overwritten, or removed with the folder when the run is written again."""
     if not (isinstance(path, str) and not path.strip()):
+        path = _without_parent_steps(path)
         run = run_folder_around(path)
         if run is not None:
             where = "is" if run == Path(path).resolve() else "lies in"
