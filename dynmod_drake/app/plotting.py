@@ -30,8 +30,9 @@ def plot_run(log, *, title, error_kind, outdir, joint_units=None):
     written = []
 
     def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(outdir / name, dpi=110)
+        with np.errstate(over="ignore", invalid="ignore"):      # (why: files.write_figure)
+            fig.tight_layout()
+            fig.savefig(outdir / name, dpi=110)
         plt.close(fig)
         written.append(name)
 

@@ -8,6 +8,8 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 
 @contextlib.contextmanager
 def naming(path):
@@ -31,7 +33,11 @@ def write_figure(path, fig, **options):
     """Save the matplotlib figure ``fig`` to ``path`` whole (``options``: of
     ``savefig``; the format from the suffix of ``path``)."""
     path = Path(path)
-    _write_whole(path, lambda tmp: fig.savefig(tmp, format=path.suffix.lstrip(".") or None, **options))
+    # matplotlib's tick placement overflows on the signals of a run that diverged far (errors of
+    # 1e306): the figure is drawn all the same, and numpy's warning would be a line of the command
+    # that says nothing of the run
+    with np.errstate(over="ignore", invalid="ignore"):
+        _write_whole(path, lambda tmp: fig.savefig(tmp, format=path.suffix.lstrip(".") or None, **options))
 
 
 def _write_whole(path, write):
