@@ -112,7 +112,7 @@ class RobotModel:
         is this project's package (``package://dynmod_drake/...``).
     base_pose : [x, y, z, roll, pitch, yaw] (m, rad) at which a root body
         that the file does not attach to the world is welded to it (empty:
-        the origin).
+        the origin; refused for a file that attaches every root itself).
     rotor_inertia : the reflected rotor inertia of each driven joint (kg
         m^2; one value for all, or one per joint). Empty: the file's, and
         if the file gives none at all the value of
@@ -571,6 +571,9 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         raise ModelError("base_pose", f"base_pose must be [x, y, z, roll, pitch, yaw], got {list(model.base_pose)}")
     X_WB = (RigidTransform(RollPitchYaw(model.base_pose[3:]), model.base_pose[:3]) if model.base_pose
             else RigidTransform())
+    if model.base_pose and not roots:
+        raise ModelError("base_pose", f"{model.file} attaches every root body to the world itself: base_pose "
+                                      f"{list(model.base_pose)} would place none (leave it out)")
     for body in roots:
         plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
     if roots:

@@ -213,3 +213,35 @@ def test_a_model_field_that_is_not_finite_is_refused_as_such_before_the_model_is
     path = _file(tmp_path, f"robot:\n  model: {model}\n  {field}\n")
     assert main(["reproduce", str(path), "--out", str(tmp_path / "res"), "--jobs", "1"]) == 2
     assert capsys.readouterr().err == f"dynmod: error: {path}: {message}\n"
+
+
+def test_degrees_on_a_robot_with_a_prismatic_joint_is_refused_naming_the_joint(tmp_path, capsys):
+    """``desired.degrees: true`` converts every joint's desired from degrees: a slide's metres would be
+    scaled by pi/180 without a word."""
+    from pathlib import Path
+    text = (Path(__file__).parent / "data" / "two_link.urdf").read_text()
+    assert '<joint name="elbow" type="revolute">' in text
+    (tmp_path / "slide.urdf").write_text(text.replace('<joint name="elbow" type="revolute">',
+                                                      '<joint name="elbow" type="prismatic">'))
+    path = _file(tmp_path, f"robot:\n  model: {tmp_path / 'slide.urdf'}\n  vendor: {{type: pi_velocity, bandwidth: 2.0}}\n"
+                           "desired: {bias: [10.0, 0.1], amplitude: [5.0, 0.0], omega: 1.0, degrees: true}\n")
+    assert main(["reproduce", str(path), "--out", str(tmp_path / "res"), "--jobs", "1"]) == 2
+    assert capsys.readouterr().err == (f"dynmod: error: {path}: desired.degrees: the joint elbow of "
+                                       f"{tmp_path / 'slide.urdf'} is prismatic (desired in m); degrees applies to "
+                                       "joint angles: give the desired in rad and m (degrees: false)\n")
+
+
+def test_a_base_pose_for_a_model_that_attaches_its_root_itself_is_refused(tmp_path, capsys):
+    """The UR10's file welds its base to the world: a base_pose would place nothing (the run was the
+    same as without it, without a word)."""
+    from dynmod_drake.models import ModelError, RobotModel, load_plant
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
+    ur10 = str(EXPERIMENTS_DIR.parent / "models" / "ur10.urdf")
+    path = _file(tmp_path, f"robot:\n  model: {ur10}\n  base_pose: [0, 0, 1, 3.14159, 0, 0]\n"
+                           "  vendor: {type: pi_velocity, bandwidth: 2.0}\n")
+    assert main(["reproduce", str(path), "--out", str(tmp_path / "res"), "--jobs", "1"]) == 2
+    assert capsys.readouterr().err == (f"dynmod: error: {path}: robot.base_pose: {ur10} attaches every root body "
+                                       "to the world itself: base_pose [0.0, 0.0, 1.0, 3.14159, 0.0, 0.0] would "
+                                       "place none (leave it out)\n")
+    with pytest.raises(ModelError, match="attaches every root body to the world itself"):
+        load_plant(RobotModel(ur10, base_pose=[0, 0, 1, 0, 0, 0]))

@@ -968,6 +968,7 @@ class ModelFacts:
     problem: str            # "" or why no run can use the model
     still: tuple = ()       # the moving joints whose velocity limit in the file is 0
     no_effort: tuple = ()   # the moving joints whose effort limit in the file is 0 (loaded without one)
+    prismatic: tuple = ()   # the moving joints that are prismatic (their coordinate in m)
 
 
 @functools.lru_cache(maxsize=32)
@@ -985,7 +986,7 @@ def _model_plant(model):
 @functools.lru_cache(maxsize=32)
 def _model_facts(model):
     from pydrake.multibody.tree import BodyIndex
-    from ..models import frame_names, joint_names
+    from ..models import frame_names, joint_names, velocity_units
     plant, info = _model_loaded(model)
     frames = tuple(frame_names(plant))
     bodies = tuple(sorted({plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())}))
@@ -1001,8 +1002,9 @@ def _model_facts(model):
     from ..robot.closed import plant_limits
     # (the moving joints of a loaded model are revolute or prismatic: joint_names is in the order of v)
     still = tuple(name for name, limit in zip(joint_names(plant), plant_limits(plant)[1]) if limit == 0)
+    prismatic = tuple(name for name, unit in zip(joint_names(plant), velocity_units(plant) if n else []) if unit == "m")
     return ModelFacts(n=n, frames=frames, bodies=bodies, problem=problem, still=still,
-                      no_effort=tuple(info["zero_effort"]))
+                      no_effort=tuple(info["zero_effort"]), prismatic=prismatic)
 
 
 def model_facts(model, path):
@@ -1230,10 +1232,7 @@ def _validate(scn, source, resolved):
         raise InputError("robot.coulomb: Coulomb friction is not modelled for flexible joints")
     if flex.stiffness and robot.start_holding:
         raise InputError("robot.start_holding is not supported with flexible joints")
-    check_sinusoid("desired", scn.desired, 3 if task else n)
-    if task and scn.desired.degrees:
-        raise InputError(f"desired.degrees: a task-space target is in m (controller {scn.controller}); "
-                         "degrees applies to joint angles")
+    _check_desired(scn, facts)
     _check_vendor(scn, n)
     # a limit of 0 in the file (often a placeholder) would hold its joints still under a drive that applies
     # the model's limits: the velocity command's saturation (PI velocity vendor), the torque's
@@ -1308,6 +1307,21 @@ def _check_faults(scn, facts):
                              f"{scn.robot.model} {facts.n}")
 
 
+def _check_desired(run, facts):
+    """The desired trajectory of a run: one entry (or one per coordinate) of the joints or of the
+    task-space target; ``degrees`` only where every coordinate is an angle."""
+    task = run.controller in TASK_CONTROLLERS
+    check_sinusoid("desired", run.desired, 3 if task else facts.n)
+    if task and run.desired.degrees:
+        raise InputError(f"desired.degrees: a task-space target is in m (controller {run.controller}); "
+                         "degrees applies to joint angles")
+    if run.desired.degrees and facts.prismatic:
+        raise InputError(f"desired.degrees: the joint{'s' * (len(facts.prismatic) > 1)} "
+                         f"{', '.join(facts.prismatic)} of {run.robot.model} {'are' if len(facts.prismatic) > 1 else 'is'} "
+                         "prismatic (desired in m); degrees applies to joint angles: give the desired in rad "
+                         "and m (degrees: false)")
+
+
 def _check_run_fields(run, n, facts):
     """The fields of one resolved run that its changes may have set (the
     file's own are checked by ``_validate``)."""
@@ -1315,7 +1329,7 @@ def _check_run_fields(run, n, facts):
     check_fields("robot", run.robot, ROBOT_RULES, n)
     check_fields("robot.vendor", run.robot.vendor, VENDOR_RULES, n)
     check_fields("robot.flexible", run.robot.flexible, FLEXIBLE_RULES, n)
-    check_sinusoid("desired", run.desired, 3 if run.controller in TASK_CONTROLLERS else n)
+    _check_desired(run, facts)
     _check_controller("", run, n)
     _check_faults(run, facts)
     check_hardware(run.hardware)
