@@ -245,3 +245,14 @@ def test_a_base_pose_for_a_model_that_attaches_its_root_itself_is_refused(tmp_pa
                                        "place none (leave it out)\n")
     with pytest.raises(ModelError, match="attaches every root body to the world itself"):
         load_plant(RobotModel(ur10, base_pose=[0, 0, 1, 0, 0, 0]))
+
+
+def test_a_path_the_file_system_cannot_hold_is_bad_input_in_one_line(tmp_path, capsys):
+    """A name of more than 255 bytes in a path given on the command line (a scenario, --out, a model):
+    exit 2 and one line, as for a missing file (it was an OSError with exit 1)."""
+    long = str(tmp_path / ("b" * 300))
+    for argv in (["reproduce", long + ".yaml"], ["reproduce", "joint_direct_kinematic", "--out", long],
+                 ["robots", long + ".urdf"]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("dynmod: error: a path longer than the file system allows") and err.count("\n") == 1

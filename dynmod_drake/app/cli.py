@@ -25,6 +25,7 @@ traceback before it, the same exit code); Ctrl-C exits with 130, keeping every f
 (one writer per folder) and writes each run's folder whole (docs/reliability.md).
 """
 import argparse
+import errno
 import functools
 import json
 import math
@@ -1041,6 +1042,12 @@ def main(argv=None):
         return 128 + (_STOPPED_BY[0] or signal.SIGINT)
     except Exception as e:
         _traceback(args)
+        if isinstance(e, OSError) and e.errno == errno.ENAMETOOLONG:     # a path given: bad input
+            name = str(e.filename or "")
+            print(f"dynmod: error: a path longer than the file system allows ({len(name)} characters; a name in "
+                  f"it of more than 255 bytes, or all of it more than 4096): {name[:60]!r}"
+                  + ("..." if len(name) > 60 else ""), file=sys.stderr)
+            return 2
         from ..harness.engine import error_message
         print(f"dynmod: error: {error_message(e)}" + ("" if args.debug else " (--debug shows the traceback)"),
               file=sys.stderr)
