@@ -205,7 +205,7 @@ def resolve_model_path(path, packages=None):
             raise FileNotFoundError(f"model file not found: {text!r} ({' '.join(str(e).split())})") from None
     p = Path(text)
     for candidate in (p, Path.cwd() / p, MODELS_DIR / p, MODELS_DIR.parent / p):
-        if candidate.is_file():
+        if os.path.isfile(candidate):        # (os.path: False for a name too long, no OSError)
             return candidate.resolve()
     unset = " (an environment variable in it is not set)" if "$" in text else ""
     raise FileNotFoundError(f"model file not found: {text!r}{unset} (looked in ., {MODELS_DIR})")

@@ -247,12 +247,40 @@ def test_a_base_pose_for_a_model_that_attaches_its_root_itself_is_refused(tmp_pa
         load_plant(RobotModel(ur10, base_pose=[0, 0, 1, 0, 0, 0]))
 
 
-def test_a_path_the_file_system_cannot_hold_is_bad_input_in_one_line(tmp_path, capsys):
-    """A name of more than 255 bytes in a path given on the command line (a scenario, --out, a model):
-    exit 2 and one line, as for a missing file (it was an OSError with exit 1)."""
-    long = str(tmp_path / ("b" * 300))
-    for argv in (["reproduce", long + ".yaml"], ["reproduce", "joint_direct_kinematic", "--out", long],
-                 ["robots", long + ".urdf"]):
+def test_a_path_the_file_system_cannot_hold_is_bad_input_in_one_line_naming_where_it_is(tmp_path, capsys,
+                                                                                       monkeypatch):
+    """A name of more than 255 bytes in a path, on the command line (a scenario, --out, a model) or in
+    a file (robot.model, an include, faults.controller_model): exit 2 and one line naming the argument
+    or the field, as for a missing file (it was an OSError with exit 1)."""
+    monkeypatch.chdir(tmp_path)
+    long = "b" * 300
+    (tmp_path / "m.yaml").write_text((EXPERIMENTS_DIR / "joint_direct.yaml").read_text().replace(
+        "models/arm3.sdf", str(EXPERIMENTS_DIR.parent / "models" / "arm3.sdf")))
+    (tmp_path / "model.yaml").write_text(f"name: p\nrobot: {{model: {long}.urdf}}\n")
+    (tmp_path / "include.yaml").write_text((tmp_path / "m.yaml").read_text().replace(
+        "\nextra_runs:\n", f"\nextra_runs:\n  a: {{include: {long}.yaml}}\n", 1))
+    (tmp_path / "faults.yaml").write_text((tmp_path / "m.yaml").read_text() + f"faults: {{controller_model: {long}.urdf}}\n")
+    for argv, named in ((["reproduce", long + ".yaml"], f"dynmod: error: {long}.yaml: cannot read the scenario file"),
+                        (["reproduce", "joint_direct_kinematic", "--out", long], f"dynmod: error: --out {long}: "),
+                        (["bench", "--out", long + ".json"], f"dynmod: error: --out {long}.json: a file name of 305 bytes"),
+                        (["robots", long + ".urdf"], f"dynmod: error: model file not found: '{long}.urdf'"),
+                        (["reproduce", "model.yaml"], "dynmod: error: model.yaml: robot.model: cannot load"),
+                        (["reproduce", "include.yaml"], "dynmod: error: include.yaml: extra_runs.a.include: no file"),
+                        (["reproduce", "faults.yaml"], "dynmod: error: faults.yaml: faults.controller_model: cannot load")):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
-        assert err.startswith("dynmod: error: a path longer than the file system allows") and err.count("\n") == 1
+        assert err.startswith(named) and err.count("\n") == 1, (argv, err[:300])
+
+
+def test_a_path_too_long_that_no_check_saw_is_still_one_line_and_exit_2(capsys, monkeypatch):
+    """The last net: an OSError "File name too long" from anywhere in a command is bad input."""
+    import errno
+    from dynmod_drake.app import cli
+
+    def too_long(_args):
+        raise OSError(errno.ENAMETOOLONG, "File name too long", "c" * 300)
+    monkeypatch.setattr(cli, "cmd_list", too_long)
+    assert main(["list"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("dynmod: error: a path longer than the file system allows (300 characters; a name in it of "
+                   f"more than 255 bytes, or all of it more than 4096): {'c' * 60!r}...\n")

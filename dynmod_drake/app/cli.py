@@ -64,7 +64,7 @@ def _is_path(name, known=()):
     suffix (any case), a path with a folder, or a file that exists and is
     not the name of a shipped run."""
     return Path(name).suffix.lower() in (".yaml", ".yml") or os.sep in name or (
-        name not in known and Path(name).is_file())
+        name not in known and os.path.isfile(name))      # (os.path: False for a name too long, no OSError)
 
 
 def _shipped_names():
@@ -102,7 +102,7 @@ RUN_OF_A_FILE = "::"
 
 def _names_a_run_of_a_file(name):
     """Whether ``name`` is FILE::RUN (not a file whose own name holds "::")."""
-    return RUN_OF_A_FILE in name and not Path(name).is_file()
+    return RUN_OF_A_FILE in name and not os.path.isfile(name)
 
 
 def _run_of_a_file(name):
@@ -376,7 +376,7 @@ def cmd_convert(args):
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read the scenario file ({getattr(e, 'strerror', None) or e})") from None
     out = Path(args.out) if args.out else None
-    if out is not None and (out.exists() or out.is_symlink()):
+    if out is not None and os.path.lexists(out):         # (os.path: a name too long is none; writing says it)
         raise InputError(f"--out {out}: exists already (give a new file: nothing is overwritten)")
     if out is not None and not out.parent.is_dir():
         raise InputError(f"--out {out}: no folder {out.parent} to write it in")

@@ -52,10 +52,11 @@ def writable_dir(path, flag="--out"):
     if isinstance(path, str) and not path.strip():
         raise InputError(f"{flag}: an empty path (give a folder; '.' for the working directory)")
     path = _without_parent_steps(path)
-    if path.is_symlink() and not path.exists():
+    # (os.path: a path the file system cannot hold is absent, no OSError; mkdir says it below)
+    if os.path.islink(path) and not os.path.exists(path):
         raise InputError(f"{flag} {path}: is a symbolic link to {os.readlink(path)}, which does not exist "
                          "(give a folder)")
-    if path.exists() and not path.is_dir():
+    if os.path.exists(path) and not os.path.isdir(path):
         raise InputError(f"{flag} {path}: is a file, not a folder (give a folder)")
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -72,9 +73,14 @@ def writable_file(path, flag="--out"):
     """``path`` as a file that can be written (its folder is checked as for
     :func:`writable_dir`; an existing folder is refused)."""
     path = Path(path)
-    if path.is_dir():
+    if os.path.isdir(path):         # (os.path: a name too long is none; the write check says it)
         raise InputError(f"{flag} {path}: is a folder, not a file (give a file name)")
-    writable_dir(path.parent if str(path.parent) else Path("."), flag=f"{flag} {path}: its folder")
+    folder = path.parent if str(path.parent) else Path(".")
+    writable_dir(folder, flag=f"{flag} {path}: its folder")
+    longest = os.pathconf(folder, "PC_NAME_MAX")
+    if len(os.fsencode(path.name)) > longest:         # refused now, not when the file is written at the end
+        raise InputError(f"{flag} {path}: a file name of {len(os.fsencode(path.name))} bytes, more than the "
+                         f"{longest} the file system allows")
     return path
 
 
@@ -150,7 +156,7 @@ def claim(path, flag="--out", *, files=(), folders=()):
 def _absent_folders(path):
     """The folders that creating ``path`` creates, innermost first."""
     absent, path = [], Path(path).absolute()
-    while not path.exists() and not path.is_symlink() and path != path.parent:
+    while not os.path.lexists(path) and path != path.parent:
         absent.append(path)
         path = path.parent
     return absent

@@ -23,6 +23,7 @@ One scenario file defines one experiment; ``variants`` derives its six runs
 import copy
 import functools
 import dataclasses
+import os
 import re
 import typing
 import warnings
@@ -602,7 +603,7 @@ def _include(extra, where, folder, included):
     path = Path(name)
     candidates = [path] if path.is_absolute() else [Path(folder or ".") / path, Path.cwd() / path,
                                                     EXPERIMENTS_DIR / path]
-    path = next((p for p in candidates if p.is_file()), None)
+    path = next((p for p in candidates if os.path.isfile(p)), None)     # (a name too long: none)
     if path is None:
         looked = ", ".join(str(p.parent) for p in candidates)
         raise InputError(f"{where}.include: no file {name!r} (looked in {looked})")
@@ -709,10 +710,10 @@ def _beside_the_file(scn, folder):
     for part in (scn, scn.retuned, *scn.extra_runs.values()):
         robot, faults = part.robot, part.faults
         if robot is not None:
-            robot.model = beside(robot.model, Path.is_file)
-            robot.packages = {name: beside(path, Path.is_dir) for name, path in robot.packages.items()}
+            robot.model = beside(robot.model, os.path.isfile)     # (os.path: a name too long is no file)
+            robot.packages = {name: beside(path, os.path.isdir) for name, path in robot.packages.items()}
         if faults is not None:
-            faults.controller_model = beside(faults.controller_model, Path.is_file)
+            faults.controller_model = beside(faults.controller_model, os.path.isfile)
 
 
 #: the largest scenario file read (a scenario is a description; the shipped ones are below 30 kB)
@@ -802,11 +803,11 @@ def scenario_path(name):
     a warning naming it. A path found nowhere is returned as given (the
     loader says what is wrong)."""
     path = Path(name)
-    if path.exists() or path.is_symlink() or path.is_absolute():
+    if os.path.lexists(path) or path.is_absolute():      # (os.path: False for a name too long, no OSError)
         return path
     shipped = (EXPERIMENTS_DIR.parent / path if path.parts[0] == "experiments" else
                EXPERIMENTS_DIR / path if len(path.parts) == 1 else None)
-    if shipped is None or not shipped.is_file():
+    if shipped is None or not os.path.isfile(shipped):
         return path
     warnings.warn(f"{name} is not in the working folder: the shipped {shipped} is read", stacklevel=2)
     return shipped
