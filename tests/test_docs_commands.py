@@ -25,7 +25,7 @@ def _lines():
             if line.lstrip().startswith("```"):
                 block = not block
             elif block:
-                m = re.search(r"(?:^|\bdo |; )\s*(?:\$ )?(dynmod\s.*)", line)
+                m = re.search(r"(?:^|\bdo |; |&& )\s*(?:\$ )?(dynmod\s.*)", line)
                 if m:
                     yield where, m.group(1), True
             else:
@@ -63,7 +63,8 @@ def test_each_command_line_in_a_code_block_parses_and_names_what_exists(where, l
         args = cli.make_parser().parse_args(words)
     except SystemExit:
         pytest.fail(f"{where}: {line!r} does not parse: {capsys.readouterr().err.strip()}")
-    unknown = [w for w in words if w.startswith("--") and w.split("=")[0] not in _options(cli.make_parser())[args.command]]
+    after = words[words.index(args.command) + 1:]       # (the top level's options come before the subcommand)
+    unknown = [w for w in after if w.startswith("--") and w.split("=")[0] not in _options(cli.make_parser())[args.command]]
     assert not unknown, f"{where}: {line!r}: dynmod {args.command} has no {unknown[0]} (an abbreviation?)"
     placeholder = re.compile(r"^(my|your)[\w.]*\.ya?ml$")      # a user's own file, named as an example
     named = list(getattr(args, "names", None) or [])
@@ -81,21 +82,23 @@ def test_each_command_line_in_a_code_block_parses_and_names_what_exists(where, l
 
 
 def _options(parser):
-    """{subcommand: its option strings} and the top level's."""
+    """{subcommand: its option strings}, and the top level's under None."""
     sub = next(a for a in parser._actions if a.dest == "command")
-    top = set(parser._option_string_actions)
-    return {name: set(p._option_string_actions) | top for name, p in sub.choices.items()}
+    return {None: set(parser._option_string_actions)} | {name: set(p._option_string_actions)
+                                                         for name, p in sub.choices.items()}
 
 
 @pytest.mark.parametrize("where,line", QUOTED, ids=[w for w, _ in QUOTED])
 def test_each_command_quoted_in_the_text_names_its_subcommands_options(where, line):
     options = _options(cli.make_parser())
     words = [w for w in re.split(r"[\s\[\]|]+", line) if w]
-    command = next((w for w in words[1:] if not w.startswith("-")), None)
-    assert command in options, f"{where}: {line!r}: no subcommand {command!r}"
-    for word in words[1:]:
+    at = next((i for i, w in enumerate(words) if i and not w.startswith("-")), None)
+    command = words[at] if at else None
+    assert command in options and command is not None, f"{where}: {line!r}: no subcommand {command!r}"
+    for i, word in enumerate(words[1:], 1):
         if word.startswith("--"):
-            assert word.split("=")[0] in options[command], f"{where}: {line!r}: dynmod {command} has no {word}"
+            valid = options[command] if i > at else options[None]
+            assert word.split("=")[0] in valid, f"{where}: {line!r}: dynmod {command if i > at else ''} has no {word}"
 
 
 def _python_blocks(path):

@@ -151,14 +151,34 @@ def test_an_out_with_parent_steps_is_the_folder_the_system_means_and_creates_no_
     """``--out a/../b/`` is b (no folder a made on the way); through a symbolic link, its ``..`` is
     the link's target's parent, as for the system."""
     from pathlib import Path
-    from dynmod_drake.app.outputs import claim, release
+    from dynmod_drake.app.outputs import claim, release, writable_file
     monkeypatch.chdir(tmp_path)
     (tmp_path / "real" / "x").mkdir(parents=True)
     (tmp_path / "lnk").symlink_to(tmp_path / "real" / "x")
     try:
         assert claim("a/../b/") == Path("b")
+        assert writable_file("d/../e/x.json") == Path("e/x.json")         # (bench --out)
         assert claim(str(tmp_path / "lnk" / ".." / "c")).resolve() == (tmp_path / "real" / "c").resolve()
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "lnk", "real"]
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "e", "lnk", "real"]
         assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["c", "x"]
     finally:
         release()
+
+
+def test_a_damaged_kept_run_is_no_kept_run(tmp_path):
+    """The comparisons take an earlier command's runs from --out; one whose log is cut short or
+    garbled is left out (the command goes on), as a damaged run is made again."""
+    import numpy as np
+    from dynmod_drake.app.outputs import kept_run
+    folder = tmp_path / "r"
+    folder.mkdir()
+    (folder / "metrics.json").write_text(json.dumps({"config_hash": "abc"}))
+    np.savez_compressed(folder / "log.npz", t=np.arange(3.0), error=np.zeros((3, 2)))
+    kept = kept_run(folder, "abc")
+    assert kept.name == "r" and np.array_equal(kept.log["t"], np.arange(3.0))
+    assert kept_run(folder, "another") is None
+    data = (folder / "log.npz").read_bytes()
+    middle = len(data) // 2
+    for damaged in (data[:300], data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1:]):
+        (folder / "log.npz").write_bytes(damaged)
+        assert kept_run(folder, "abc") is None

@@ -118,3 +118,15 @@ def test_a_report_written_again_keeps_the_maps_section_of_a_speedup_alone(tmp_pa
     write_report(tmp_path, {})
     text = (tmp_path / "report.md").read_text()
     assert "### Sweep speed-up" in text and "speed-up **1.60x**" in text
+
+
+def test_a_run_of_dynmod_run_is_not_said_to_be_of_another_version_of_the_file():
+    """``dynmod run``'s configuration hash covers its robot (sim or ur) too: the report does not read
+    it as a run made from another version of the file."""
+    from dynmod_drake.app.report import _of_another_configuration
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, config_hash, scenario_runs
+    run = scenario_runs(EXPERIMENTS_DIR / "joint_direct.yaml")["joint_direct_kinematic"]
+    assert not _of_another_configuration(run, {"config_hash": config_hash(run), "duration": run.duration})
+    assert _of_another_configuration(run, {"config_hash": "0" * 16, "duration": run.duration})
+    assert not _of_another_configuration(run, {"config_hash": "0" * 16, "duration": run.duration,
+                                               "hardware": {"robot": "sim"}})

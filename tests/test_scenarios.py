@@ -348,24 +348,28 @@ extra_runs:
 
 
 def test_a_field_an_include_file_gives_wrong_is_refused_naming_that_file(tmp_path):
-    """Where the user must look: a field of the included changes that is unknown, not allowed or
-    does not fit the run names the include file; a field of the scenario's own does not."""
+    """Where the user must look: a field of the included changes that is unknown or not allowed names
+    the include file; another error of the run says the run takes changes from it; a field of the
+    run's own (also one that overrides the file's) does not name it."""
     text = DESIRED + "\nname: x\nextra_runs:\n  oracle:\n    include: changes.yaml\n"
     path = tmp_path / "x.yaml"
     path.write_text(text)
-    named = f"(extra_runs.oracle.include: {tmp_path / 'changes.yaml'})"
-    for changes, message in (("gains: {Lambdaa: [0.1]}", "unknown field 'extra_runs.oracle.gains.Lambdaa'"),
-                             ("gains: {Lambda: [-1.0]}", "extra_runs.oracle.gains.Lambda must be"),
-                             ("schedule: {adaptation_period: 0.003}", "(in the run x_oracle)")):
-        (tmp_path / "changes.yaml").write_text(changes + "\n")
+    file = tmp_path / "changes.yaml"
+    for changes, message, note in (
+            ("gains: {Lambdaa: [0.1]}", "unknown field 'extra_runs.oracle.gains.Lambdaa'", "from"),
+            ("gains: {Lambda: [-1.0]}", "extra_runs.oracle.gains.Lambda must be", "from"),
+            ("schedule: {adaptation_period: 0.003}", "(in the run x_oracle)", "the run takes changes from")):
+        file.write_text(changes + "\n")
         with pytest.raises(ValueError) as refused:
             load_scenario(path)
-        assert message in str(refused.value) and str(refused.value).endswith(named), str(refused.value)
-    (tmp_path / "changes.yaml").write_text("description: from the include\n")
-    path.write_text(text + "    gains: {Lambda: [-1.0]}\n")        # the scenario's own field
-    with pytest.raises(ValueError) as refused:
-        load_scenario(path)
-    assert "extra_runs.oracle.gains.Lambda must be" in str(refused.value) and "changes.yaml" not in str(refused.value)
+        assert message in str(refused.value), str(refused.value)
+        assert str(refused.value).endswith(f" ({note} extra_runs.oracle.include: {file})"), str(refused.value)
+    file.write_text("gains: {Lambda: [0.5]}\n")
+    for own in ("    gains: {Lambda: [-1.0]}\n", "    gains: 3\n"):       # the run's own, over the file's
+        path.write_text(text + own)
+        with pytest.raises(ValueError) as refused:
+            load_scenario(path)
+        assert "extra_runs.oracle.gains" in str(refused.value) and "changes.yaml" not in str(refused.value)
 
 
 def test_the_oracle_estimates_are_written_from_the_best_circle(tmp_path):

@@ -43,8 +43,8 @@ import numpy as np
 from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import (check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
-                                 names_in, override, scenario_path, scenario_runs)
+from ..harness.scenarios import (at_duration, check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
+                                 names_in, scenario_path, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, kept_run, release,
                       remove_run, replace_run_folder, run_hash, run_state, writable_file)
@@ -177,9 +177,7 @@ def _run_one(path, run_name, out, duration, expected_hash=None, live=False):
     Meshcat during the run (``--meshcat``)."""
     from .plotting import plot_run
     from ..harness.runner import run
-    scn = scenario_runs(path)[run_name]
-    if duration is not None:
-        scn = override(scn, {"duration": duration}, where="")
+    scn = at_duration(scenario_runs(path)[run_name], duration)
     digest = config_hash(scn)
     if expected_hash is not None and digest != expected_hash:
         raise RuntimeError(f"{path} or a file it reads changed since the command started (its run {run_name} "
@@ -233,8 +231,8 @@ def _run_line(result):
 
 def _run_task(path, run, run_name, out, duration, live=False):
     """The task of one run (``run``: the run's scenario; ``duration``: --duration)."""
+    run = at_duration(run, duration)
     if duration is not None:
-        run = override(run, {"duration": duration}, where="")
         try:
             check_fits_run(run, "--duration")
         except InputError as e:
@@ -313,7 +311,7 @@ def _on_disk(folder, listed):
     """Of ``listed`` (a figure's name, or a list of them), those in ``folder``; None if none is."""
     if isinstance(listed, str):
         return listed if (folder / listed).is_file() else None
-    kept = [f for f in listed or [] if isinstance(f, str) and (folder / f).is_file()]
+    kept = [f for f in listed if isinstance(f, str) and (folder / f).is_file()] if isinstance(listed, list) else []
     return kept or None
 
 
@@ -550,9 +548,7 @@ def _kept(out, name, run, duration):
     configuration this command would give it (``duration``: --duration), else None."""
     if not (out / name / RUN_METRICS).is_file():
         return None
-    if duration is not None:
-        run = override(run, {"duration": duration}, where="")
-    return kept_run(out / name, config_hash(run))
+    return kept_run(out / name, config_hash(at_duration(run, duration)))
 
 
 def _read_metrics(out):

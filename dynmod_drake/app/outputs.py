@@ -72,7 +72,7 @@ def writable_dir(path, flag="--out"):
 def writable_file(path, flag="--out"):
     """``path`` as a file that can be written (its folder is checked as for
     :func:`writable_dir`; an existing folder is refused)."""
-    path = Path(path)
+    path = _without_parent_steps(path)
     if os.path.isdir(path):         # (os.path: a name too long is none; the write check says it)
         raise InputError(f"{flag} {path}: is a folder, not a file (give a file name)")
     folder = path.parent if str(path.parent) else Path(".")
@@ -347,9 +347,9 @@ def kept_run(folder, digest):
         metrics = json.loads((folder / RUN_METRICS).read_text())
         if not isinstance(metrics, dict) or metrics.get("config_hash") != digest:
             return None
-        with np.load(folder / "log.npz") as log:
+        with open(folder / "log.npz", "rb") as file, np.load(file) as log:
             return RunResult(folder.name, metrics, {k: log[k] for k in log.files})
-    except (OSError, ValueError):
+    except Exception:       # noqa: BLE001  (a damaged file, of any kind: no kept run, the command goes on)
         return None
 
 

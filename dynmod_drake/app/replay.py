@@ -205,7 +205,10 @@ class LiveView:
         mc = meshcat()
         mc.Delete()
         mc.DeleteRecording()
-        self._diagram, self._plant, self._context, self._plant_context, _ = _viewer(scn, mc, 1.0 / rate)
+        from ..models import drake_log_collected
+        self._quiet = drake_log_collected      # what Drake says of the view: the replay's notes say it
+        with self._quiet():
+            self._diagram, self._plant, self._context, self._plant_context, _ = _viewer(scn, mc, 1.0 / rate)
         self._nq = self._plant.num_positions()
         self._interval, self._last = 1.0 / rate, -np.inf
         self.frames = 0
@@ -221,7 +224,8 @@ class LiveView:
         try:
             self._context.SetTime(t)
             self._plant.SetPositions(self._plant_context, q)
-            self._diagram.ForcedPublish(self._context)
+            with self._quiet():
+                self._diagram.ForcedPublish(self._context)
         except Exception as e:       # the view, not the run: warn once and stop showing
             self._interval = None
             warnings.warn(f"the live Meshcat view stopped at t = {t:g} s: {type(e).__name__}: {e}",

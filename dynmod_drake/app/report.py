@@ -5,7 +5,7 @@ from pathlib import Path
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
 from ..harness.recipes import ERROR_KIND
-from ..harness.scenarios import config_hash, experiment_files, load_scenario, names_in, override, variants
+from ..harness.scenarios import at_duration, config_hash, experiment_files, load_scenario, names_in, variants
 from ..validation import InputError
 from .outputs import REPORT_TITLE
 
@@ -72,11 +72,9 @@ def _kinematic_ratios(name, all_runs, runs, metrics):
 def _of_another_configuration(run, m):
     """Whether the run kept with metrics ``m`` was made from another configuration than the
     scenario ``run`` gives now (at the duration it was made with); False if it records none."""
-    if not m.get("config_hash"):
+    if not m.get("config_hash") or "hardware" in m:      # (dynmod run's hash covers its robot too)
         return False
-    if m.get("duration") is not None:
-        run = override(run, {"duration": m["duration"]}, where="")
-    return config_hash(run) != m["config_hash"]
+    return config_hash(at_duration(run, m.get("duration"))) != m["config_hash"]
 
 
 def shipped_scenarios(run_names):

@@ -28,7 +28,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, Syste
 
 from .baselines import KinematicCommand
 from .composite import Composite
-from .config import DiagnosticsConfig, Gains, LawConfig, ScheduleConfig
+from .config import BASELINE_Q_R, KINEMATICS, TASK_FEEDBACK, VENDORS, DiagnosticsConfig, Gains, LawConfig, ScheduleConfig
 from .dynamic import OUTER_GAINS, PID_GAINS, DiagnosticDynamicLoop, DynamicLoop
 from .references import AdaptiveJacobian, FilterReference, KnownKinematics, ObserverReference
 from .kinematics import Arm3Kinematics
@@ -44,13 +44,6 @@ from ..validation import (DivergedError, check_diagnostics, check_gains, check_k
 JOINT_CONTROLLERS = ("joint_direct", "joint_composite", "joint_composite_cf")
 TASK_CONTROLLERS = ("filter_regulation", "observer_regulation", "observer_tracking")
 CONTROLLERS = JOINT_CONTROLLERS + TASK_CONTROLLERS
-#: the task-space kinematics: the paper's arm (a_k = [l2, l3, lE] estimated) or the model's own
-KINEMATICS = ("arm3", "known")
-#: the observer-based schemes' feedback: the observer's x_o (eq. 21) or the measured x (Sec. VI)
-TASK_FEEDBACK = ("observer", "measured")
-#: the kinematic baseline's q_r over a PID position vendor: integrated q_r', or the q_r of eq. (45)
-BASELINE_Q_R = ("integrated", "eq45")
-VENDORS = ("pi_velocity", "pid_position")
 #: The error norm (rad, or m in task space) beyond which a controller stops a run as diverged.
 DEFAULT_ERROR_LIMIT = 1.0
 

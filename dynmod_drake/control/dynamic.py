@@ -52,8 +52,8 @@ from pydrake.systems.framework import BasicVector
 
 from . import kernel_cache
 from .composite import momentum_split
-from .config import DiagnosticsConfig, LawConfig
-from ..validation import (DivergedError, GainConditionWarning, check_diagnostics, check_law,  # noqa: F401
+from .config import VENDORS, DiagnosticsConfig, LawConfig
+from ..validation import (DivergedError, GainConditionWarning, check_diagnostics, check_law, checked_choice,  # noqa: F401
                           check_robust_diagnostics, diagonal, spd_matrix)
 from .laws import (_matvec, adaptation_rates, applied_index, cf_gain_step, composite_filter_step, index_matrix,
                    largest_eigenvalue, project_ball, robust_signal, running_average_step)
@@ -464,8 +464,7 @@ class DynamicLoop(SampledBlock):
         self.law = law = check_law("law", law or LawConfig())      # the scenario's rules (an InputError)
         self._robust = law.is_robust
         n, p = regressor.n, regressor.num_params
-        if vendor not in ("pi_velocity", "pid_position"):
-            raise ValueError(f"vendor must be 'pi_velocity' or 'pid_position', got {vendor!r}")
+        checked_choice("vendor", vendor, VENDORS)
         self.n, self.p, self.vendor = n, p, vendor
         self._Y = regressor
         self._Lambda = diagonal("Lambda", Lambda, n)

@@ -6,7 +6,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from ..validation import DivergedError, diagonal, positive_scalar
+from ..validation import DivergedError, checked_choice, diagonal, positive_scalar
+from .config import TASK_FEEDBACK
 from .gain_parameter import GainParameter
 from .laws import joint_reference, kinematic_rate, normalized_gain
 from .schedule import SampledBlock, as_schedule
@@ -400,8 +401,7 @@ class ObserverReference(_TaskReference):
         super().__init__(kinematics=kinematics, n=n)
         self._normalize_period = normalize_period
         self._gains = GainParameter(self, gamma=positive_scalar("gamma", gamma))
-        if feedback not in ("observer", "measured"):
-            raise ValueError(f"feedback must be 'observer' or 'measured', got {feedback!r}")
+        checked_choice("feedback", feedback, TASK_FEEDBACK)
         if feedback == "measured" and kinematics.num_params:
             raise ValueError("feedback 'measured' (x in place of x_o) is the known-kinematics case")
         self._threshold, self._mu_max = float(singular_threshold), float(mu_max)

@@ -215,11 +215,8 @@ def run_named(path, name, duration=None):
     """Load the scenario file ``path`` and return the RunResult of its run
     ``name`` (``duration``: simulated seconds in place of the file's; a task
     of :mod:`dynmod_drake.harness.engine`)."""
-    from .scenarios import override, scenario_runs
-    scn = scenario_runs(path)[name]
-    if duration is not None:
-        scn = override(scn, {"duration": duration}, where="")
-    return run(scn)
+    from .scenarios import at_duration, scenario_runs
+    return run(at_duration(scenario_runs(path)[name], duration))
 
 
 def run_many(jobs, *, processes=None):

@@ -36,8 +36,9 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
-from ..control.config import DiagnosticsConfig, Gains, LawConfig, RobustLawConfig, ScheduleConfig
-from ..control.controller import BASELINE_Q_R, CONTROLLERS, KINEMATICS, TASK_CONTROLLERS, TASK_FEEDBACK, VENDORS
+from ..control.config import (BASELINE_Q_R, KINEMATICS, TASK_FEEDBACK, VENDORS, DiagnosticsConfig, Gains, LawConfig,
+                              RobustLawConfig, ScheduleConfig)
+from ..control.controller import CONTROLLERS, TASK_CONTROLLERS
 from ..control.schedule import TickSchedule
 from ..control.trajectories import Sinusoid
 from ..models import data_dir
@@ -614,7 +615,10 @@ def _include(extra, where, folder, included):
     changes = _parse(text, f"{where}.include: {path}")
     if not isinstance(changes, dict) or "include" in changes:
         raise InputError(f"{where}.include: {path} must be a mapping of changes (without an include)")
-    included.append((str(path.resolve()), info.st_mtime_ns, info.st_size, where, _leaf_paths(changes)))
+    # the fields the file gives that the run's own mapping does not give again (those are the file's)
+    own = _leaf_paths({k: v for k, v in extra.items() if k != "include"})
+    given = {leaf for leaf in _leaf_paths(changes) if not any(leaf == o or leaf.startswith(o + ".") for o in own)}
+    included.append((str(path.resolve()), info.st_mtime_ns, info.st_size, where, given))
     return _merged(changes, extra)
 
 
@@ -628,15 +632,17 @@ def _leaf_paths(mapping, prefix=""):
 
 
 def _naming_the_include(error, included, run_name):
-    """``error`` (an InputError) with the include file that gave the field it names, if one did:
-    a field ``extra_runs.X.PATH`` the file of ``extra_runs.X.include`` holds, or any field of a run
-    (``in the run NAME_X``) made with one."""
+    """``error`` (an InputError) with the include file of the run it is about: "from FILE" for a
+    field ``extra_runs.X.PATH`` that the file of ``extra_runs.X.include`` gives (and the run's own
+    mapping does not), "the run takes changes from FILE" for another error of that run
+    (``in the run NAME_X``)."""
     text = str(error)
     for path, _, _, where, leaves in included:
         fields = re.findall(re.escape(where) + r"\.([\w.]+\w)", text)
-        if any(f == leaf or f.startswith(leaf + ".") or leaf.startswith(f + ".") for f in fields for leaf in leaves) \
-                or f"(in the run {run_name}_{where.split('.', 1)[1]})" in text:
-            return InputError(f"{text} ({where}.include: {path})")
+        if any(f == leaf or f.startswith(leaf + ".") or leaf.startswith(f + ".") for f in fields for leaf in leaves):
+            return InputError(f"{text} (from {where}.include: {path})")
+        if f"(in the run {run_name}_{where.split('.', 1)[1]})" in text:
+            return InputError(f"{text} (the run takes changes from {where}.include: {path})")
     return error
 
 
@@ -885,6 +891,12 @@ def override(scn, changes, *, where="override"):
     unknown or ill-typed field is a ValueError naming ``where`` and the field."""
     _check_fields(type(scn), changes, where)
     return yaml_load_typed(schema=type(scn), data=yaml.safe_dump(changes), defaults=scn)
+
+
+def at_duration(run, duration):
+    """``run`` as a command makes it with ``--duration`` (None: its own duration): the one
+    configuration of a run that the command's hash, its kept runs and the report compare."""
+    return run if duration is None else override(run, {"duration": duration}, where="")
 
 
 def default_runs(scn, runs=None):
