@@ -86,6 +86,11 @@ APPENDED = [
     ("simulator: {use_error_control: 'yes'}", "field 'simulator.use_error_control' must be true or false, got 'yes'"),
     ("simulator: {bogus: 1}", "unknown field 'simulator.bogus' (valid: accuracy, integration_scheme, max_step_size, "
                               "publish_every_time_step, start_time, target_realtime_rate, use_error_control)"),
+    ("max_step_size: 0.001", "unknown field 'max_step_size' (valid: aliases, baseline_q_r, controller, description, "
+                             "desired, diagnostics, divergence_limit, duration, extra_runs, fast_period, faults, "
+                             "figures, gains, hardware, kinematic_baseline, kinematics, law, multirate_period, name, "
+                             "q0, retuned, robot, schedule, simulator, task_feedback; a run's max_step_size is "
+                             "simulator.max_step_size)"),
     ("simulator: 5", "simulator: expected a mapping of the fields accuracy, integration_scheme, max_step_size, "
                      "publish_every_time_step, start_time, target_realtime_rate, use_error_control "
                      "(e.g. simulator: {integration_scheme: ...}), got 5"),

@@ -13,6 +13,7 @@ import pytest
 from dynmod_drake.app.cli import main
 from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, config_hash, load_scenario, variants
 from dynmod_drake.studies import sweep
+from dynmod_drake.validation import InputError
 
 
 @pytest.mark.slow
@@ -161,6 +162,11 @@ def test_an_out_with_parent_steps_is_the_folder_the_system_means_and_creates_no_
         assert claim(str(tmp_path / "lnk" / ".." / "c")).resolve() == (tmp_path / "real" / "c").resolve()
         assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "e", "lnk", "real"]
         assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["c", "x"]
+        (tmp_path / "dangling").symlink_to(tmp_path / "nowhere" / "target")
+        with pytest.raises(InputError, match="is a symbolic link to .* which does not exist"):
+            claim("real/../dangling")               # as claim("dangling") is: no target made on the way
+        assert not (tmp_path / "nowhere").exists()
+        assert claim("real/x/..") == Path("real")
     finally:
         release()
 

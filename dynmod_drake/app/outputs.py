@@ -42,7 +42,10 @@ def _without_parent_steps(path):
     path = Path(path)
     if ".." not in path.parts:
         return path
-    real = os.path.realpath(path)
+    # the folder it is in, as the system finds it; its own name as given (a symbolic link stays one,
+    # to be checked as such: a dangling one is refused, not followed to a target made on the way)
+    real = (os.path.realpath(path) if path.name == ".." else
+            os.path.join(os.path.realpath(path.parent), path.name))
     return Path(real if path.is_absolute() else os.path.relpath(real))
 
 

@@ -262,13 +262,12 @@ def field_paths(schema=RunConfig):
     paths = {}
 
     def walk(cls, prefix):
-        for f in dataclasses.fields(cls):
-            paths.setdefault(f.name, []).append(prefix + f.name)
-            ftype = typing.get_type_hints(cls)[f.name]
+        for name, ftype in _schema_types(cls).items():
+            paths.setdefault(name, []).append(prefix + name)
             if typing.get_origin(ftype) is typing.Union:
                 ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
-            if dataclasses.is_dataclass(ftype):
-                walk(ftype, f"{prefix}{f.name}.")
+            if dataclasses.is_dataclass(ftype) or hasattr(ftype, "__fields__"):     # (simulator: Drake's)
+                walk(ftype, f"{prefix}{name}.")
     walk(schema, "")
     return paths
 
