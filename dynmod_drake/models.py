@@ -619,8 +619,7 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
             actuator.set_default_rotor_inertia(value / ratio ** 2)
         rotor[name] = [value, source]
     return dict(added_actuators=added, zero_effort=zero_effort, welded_roots=[b.name() for b in roots], held=held,
-                driven=driven,
-                rotor_inertia=rotor, mimic=sorted({name for pair in mimics for name in pair}))
+                driven=driven, rotor_inertia=rotor, mimic=sorted({name for pair in mimics for name in pair}))
 
 
 def _body_indices(plant):

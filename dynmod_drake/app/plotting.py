@@ -30,9 +30,9 @@ def plot_run(log, *, title, error_kind, outdir, joint_units=None):
     written = []
 
     def save(fig, name):
-        with np.errstate(over="ignore", invalid="ignore"):      # (why: files.write_figure)
+        with np.errstate(over="ignore", invalid="ignore"):      # (the ticks of a far diverged run: write_figure)
             fig.tight_layout()
-            fig.savefig(outdir / name, dpi=110)
+        write_figure(outdir / name, fig, dpi=110)
         plt.close(fig)
         written.append(name)
 

@@ -21,8 +21,6 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import List
 
-
-
 #: the task-space kinematics: the paper's arm (a_k = [l2, l3, lE] estimated) or the model's own
 KINEMATICS = ("arm3", "known")
 #: the observer-based schemes' feedback: the observer's x_o (eq. 21) or the measured x (Sec. VI)
@@ -31,6 +29,7 @@ TASK_FEEDBACK = ("observer", "measured")
 BASELINE_Q_R = ("integrated", "eq45")
 #: the vendor loops: PI on the velocity (eq. 24), PID on the position (eq. 42)
 VENDORS = ("pi_velocity", "pid_position")
+
 
 @dataclass
 class Gains:

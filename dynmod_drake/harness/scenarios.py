@@ -266,7 +266,7 @@ def field_paths(schema=RunConfig):
             paths.setdefault(name, []).append(prefix + name)
             if typing.get_origin(ftype) is typing.Union:
                 ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
-            if dataclasses.is_dataclass(ftype) or hasattr(ftype, "__fields__"):     # (simulator: Drake's)
+            if _is_schema(ftype):
                 walk(ftype, f"{prefix}{name}.")
     walk(schema, "")
     return paths
@@ -282,6 +282,12 @@ def where_else(key):
     if key in MOVED_GAINS:
         return f"; gains.{key} of the earlier layout is {MOVED_GAINS[key]}"
     return ""
+
+
+def _is_schema(ftype):
+    """Whether a field's type is a section of fields: a dataclass or a Drake config struct
+    (``simulator``: SimulatorConfig)."""
+    return dataclasses.is_dataclass(ftype) or hasattr(ftype, "__fields__")
 
 
 def _schema_types(schema):
@@ -319,7 +325,7 @@ def _check_fields(schema, data, where, n=None):
             if value is None:
                 continue
             ftype = next(a for a in typing.get_args(ftype) if a is not type(None))
-        if dataclasses.is_dataclass(ftype) or hasattr(ftype, "__fields__"):
+        if _is_schema(ftype):
             _check_fields(ftype, value, path, n)
         elif typing.get_origin(ftype) is dict:
             if not isinstance(value, dict):
@@ -616,9 +622,14 @@ def _include(extra, where, folder, included):
         raise InputError(f"{where}.include: {path} must be a mapping of changes (without an include)")
     # the fields the file gives that the run's own mapping does not give again (those are the file's)
     own = _leaf_paths({k: v for k, v in extra.items() if k != "include"})
-    given = {leaf for leaf in _leaf_paths(changes) if not any(leaf == o or leaf.startswith(o + ".") for o in own)}
+    given = {leaf for leaf in _leaf_paths(changes) if not any(_within(leaf, o) for o in own)}
     included.append((str(path.resolve()), info.st_mtime_ns, info.st_size, where, given))
     return _merged(changes, extra)
+
+
+def _within(path, section):
+    """Whether the dotted ``path`` is ``section`` or a field inside it."""
+    return path == section or path.startswith(section + ".")
 
 
 def _leaf_paths(mapping, prefix=""):
@@ -638,7 +649,7 @@ def _naming_the_include(error, included, run_name):
     text = str(error)
     for path, _, _, where, leaves in included:
         fields = re.findall(re.escape(where) + r"\.([\w.]+\w)", text)
-        if any(f == leaf or f.startswith(leaf + ".") or leaf.startswith(f + ".") for f in fields for leaf in leaves):
+        if any(_within(f, leaf) or _within(leaf, f) for f in fields for leaf in leaves):
             return InputError(f"{text} (from {where}.include: {path})")
         if f"(in the run {run_name}_{where.split('.', 1)[1]})" in text:
             return InputError(f"{text} (the run takes changes from {where}.include: {path})")
