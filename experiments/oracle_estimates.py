@@ -38,7 +38,7 @@ def main(argv=None):
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     k, end, ratio = best_circle(args.results, args.start)
-    log = np.load(args.results / "ur10_tracking_1800s" / "log.npz")
+    log = dict(np.load(args.results / "ur10_tracking_1800s" / "log.npz"))
     i = int(np.searchsorted(log["t"], end, side="left")) - 1       # the last sample of the circle
     lines = ["# The estimates of ur10_tracking_1800s at the end of its best circle against the kinematic",
              f"# controller from {args.start:g} s on: circle {k} (t = {end:.1f} s, {ratio:.2f}x). Written by",

@@ -151,7 +151,7 @@ def test_reproduce_writes_the_contract_outputs(tmp_path, capsys):
         assert m["error_kind"] == "joint" and m["units"] == "deg"
         assert (out / name / "log.npz").is_file()
         assert (out / name / "errors.png").is_file()
-        log = np.load(out / name / "log.npz")
+        log = dict(np.load(out / name / "log.npz"))
         assert log["t"].size == log["error"].shape[0]
     for name in ("joint_direct", "joint_direct_fast"):
         assert "max_abs_qc_minus_qr" in metrics[name]

@@ -117,7 +117,7 @@ def test_cli_run_sim_writes_log_metrics_figures_and_timing(tmp_path):
     for key in ("lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms", "missed_periods", "clamped_total"):
         assert key in hw
     assert hw["stop_reason"] == "completed" and hw["robot_period"] == 0.002
-    timing = np.load(out / "timing.npz")
+    timing = dict(np.load(out / "timing.npz"))
     assert len(timing["length"]) == hw["periods"]
     # the command's round trip is a part of the period's compute time
     assert np.all(timing["sent"] > 0) and np.all(timing["sent"] <= timing["compute"])
@@ -425,7 +425,7 @@ def test_a_run_of_a_prismatic_and_a_revolute_joint_reports_m_and_deg(tmp_path, c
     out = capsys.readouterr().out
     metrics = json.loads((tmp_path / "slide" / "metrics.json").read_text())
     assert metrics["units"] == "deg, m" and metrics["joint_units"] == ["deg", "m"]
-    log = np.load(tmp_path / "slide" / "log.npz")
+    log = dict(np.load(tmp_path / "slide" / "log.npz"))
     by_hand = np.hypot(np.degrees(log["error"][:, 0]), log["error"][:, 1])
     assert metrics["final_error"] == pytest.approx(by_hand[-1], rel=1e-12)
     assert " deg, m -> " in out.splitlines()[0] and "deg, m (at t = " in out.splitlines()[1]

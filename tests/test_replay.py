@@ -57,7 +57,7 @@ def test_the_replay_holds_the_robot_recorded_frame_by_frame_and_the_two_paths(re
     drawn = {c["path"].split("/")[4] for c in cmds if c["type"] == "set_object" and "/visualizer/" in c["path"]}
     assert set(links) <= drawn
     # the frames are the logged q at the frame times: the last link's recorded position
-    log = np.load(results / run / "log.npz")
+    log = dict(np.load(results / run / "log.npz"))
     scn = variants(load_scenario(experiment_files()[run.rsplit("_", 1)[0]]))[run]
     plant = load_plant(RobotModel.from_config(scn.robot))
     context = plant.CreateDefaultContext()

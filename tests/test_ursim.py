@@ -321,7 +321,7 @@ def test_a_silent_robot_ends_the_run_without_waiting_for_it(tmp_path):
     name = load_scenario(VELOCITY).name
     metrics = json.loads((tmp_path / name / "metrics.json").read_text())
     assert metrics["hardware"]["stop_reason"].startswith("the robot is silent")
-    t = np.load(tmp_path / name / "log.npz")["t"]
+    t = dict(np.load(tmp_path / name / "log.npz"))["t"]
     assert 0.2 < t[-1] < 1.2                                   # the log up to the silence
     assert re.search(r"stalled for (2\.9|3\.[0-9])", log) and watchdog_trip(log) > 2.5
     assert stopped
