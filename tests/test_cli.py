@@ -499,8 +499,8 @@ def test_the_comparisons_show_every_run_of_the_experiment_kept_in_out_of_this_co
     """Runs made by separate commands into one --out are compared as one experiment: the main run
     made again alone keeps the comparison of all of them (it was removed with the run's folder
     and not drawn again, while metrics.json still listed it); a run of another configuration is
-    left out, and the report says which runs are of another version of the file; metrics.json
-    lists only the figures that are on disk."""
+    left out, and the report says which runs are of another version of the file; so is a run
+    made by another version of the code; metrics.json lists only the figures that are on disk."""
     import json
     from dynmod_drake.app import plotting
     from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
@@ -528,6 +528,16 @@ def test_the_comparisons_show_every_run_of_the_experiment_kept_in_out_of_this_co
     assert compared.pop() == ["mine", "mine_kinematic", "mine_robust"]
     figures, on_disk = listed_and_on_disk()
     assert figures == on_disk == ["comparison.png", "errors_same_scale.png"]
+    # a run kept from another version of dynmod's code: left out of the comparison, named in the report
+    kept = out / "mine_robust" / "metrics.json"
+    kept.write_text(json.dumps({**json.loads(kept.read_text()), "code": "0.0.9+000000000000"}))
+    assert main(["reproduce", f"{path}::mine"] + short) == 0
+    assert compared.pop() == ["mine", "mine_kinematic"]
+    assert "another version of dynmod's code than this report's" in (out / "report.md").read_text()
+    assert "`0.0.9+000000000000`: mine_robust." in (out / "report.md").read_text()
+    assert main(["reproduce", f"{path}::mine_robust"] + short) == 0         # made again: compared again
+    assert compared.pop() == ["mine", "mine_kinematic", "mine_robust"]
+    assert "another version of dynmod's code" not in (out / "report.md").read_text()
     path.write_text(path.read_text().replace("alpha_bar: 2.0", "alpha_bar: 1.5"))     # every run another configuration
     assert main(["reproduce", f"{path}::mine", "--force"] + short) == 0
     assert compared == []                   # the two others are of the earlier configuration: no comparison

@@ -136,6 +136,13 @@ def test_the_store_keeps_each_finished_task_and_a_resumed_run_takes_only_those_o
     CALLS.clear()
     again = engine.run_stored(tasks, tmp_path, resume=True, workers=1, lines=False, progress=False)
     assert CALLS == [5] and [d.value["x"] for d in again] == [1, 5]
+    # a stored task made by another version of the code is not taken either
+    import json
+    stored = json.loads((tmp_path / "a.json").read_text())
+    (tmp_path / "a.json").write_text(json.dumps({**stored, "code": "0.1.0+000000000000"}))
+    CALLS.clear()
+    engine.run_stored(tasks, tmp_path, resume=True, workers=1, lines=False, progress=False)
+    assert CALLS == [1]
     # without resume everything runs
     CALLS.clear()
     engine.run_stored(tasks, tmp_path, workers=1, lines=False, progress=False)

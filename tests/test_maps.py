@@ -9,7 +9,7 @@ from dynmod_drake.harness import engine
 from dynmod_drake.studies import maps
 from dynmod_drake.app.cli import main
 from dynmod_drake.app.report import write_maps_section, write_report
-from dynmod_drake.harness.scenarios import load_scenario, variants
+from dynmod_drake.harness.scenarios import code_version, load_scenario, variants
 from dynmod_drake.studies.sweep import apply_overrides, make_cell, read_csv, run_cell, run_sweep
 
 
@@ -118,6 +118,17 @@ def test_resume_skips_finished_cells_and_reruns_missing_ones(quick_outer, eng):
     assert stats["executed"] == 2
     after = _rows(out, "outer_rate")
     assert len(after) == len(rows) and {r["id"] for r in after} == {r["id"] for r in rows}
+    # a row made by another version of the code is made again
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["code"] for r in rows} == {code_version()}
+    rows[0]["code"] = "0.1.0+000000000000"
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=header)
+        w.writeheader()
+        w.writerows(rows)
+    _, stats = maps.run_map("outer_rate", out, quick=True, resume=True, engine=eng, progress=False)
+    assert stats["executed"] == 1
 
 
 @pytest.mark.slow

@@ -173,16 +173,28 @@ def test_an_out_with_parent_steps_is_the_folder_the_system_means_and_creates_no_
 
 def test_a_damaged_kept_run_is_no_kept_run(tmp_path):
     """The comparisons take an earlier command's runs from --out; one whose log is cut short or
-    garbled is left out (the command goes on), as a damaged run is made again."""
+    garbled is left out (the command goes on), as a damaged run is made again; so is one made by
+    another version of the code, or without what the comparisons read."""
     import numpy as np
     from dynmod_drake.app.outputs import kept_run
+    from dynmod_drake.harness.scenarios import code_version
     folder = tmp_path / "r"
     folder.mkdir()
-    (folder / "metrics.json").write_text(json.dumps({"config_hash": "abc"}))
+    metrics = {"config_hash": "abc", "code": code_version(), "error_kind": "joint", "duration": 1.0,
+               "diverged": False, "diverged_at": None, "units": "deg"}
+    (folder / "metrics.json").write_text(json.dumps(metrics))
     np.savez_compressed(folder / "log.npz", t=np.arange(3.0), error=np.zeros((3, 2)))
     kept = kept_run(folder, "abc")
     assert kept.name == "r" and np.array_equal(kept.log["t"], np.arange(3.0))
     assert kept_run(folder, "another") is None
+    for change in ({"code": "0.1.0+000000000000"}, {"code": None}, {"error_kind": None}):
+        (folder / "metrics.json").write_text(json.dumps({k: v for k, v in {**metrics, **change}.items()
+                                                         if v is not None}))
+        assert kept_run(folder, "abc") is None, change
+    (folder / "metrics.json").write_text(json.dumps(metrics))
+    np.savez_compressed(folder / "log.npz", t=np.arange(3.0))           # no error signal
+    assert kept_run(folder, "abc") is None
+    np.savez_compressed(folder / "log.npz", t=np.arange(3.0), error=np.zeros((3, 2)))
     data = (folder / "log.npz").read_bytes()
     middle = len(data) // 2
     for damaged in (data[:300], data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1:]):

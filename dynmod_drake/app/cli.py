@@ -43,8 +43,8 @@ import numpy as np
 from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import (at_duration, check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
-                                 names_in, scenario_path, scenario_runs)
+from ..harness.scenarios import (at_duration, check_fits_run, code_version, config_hash, default_runs, experiment_files,
+                                 load_scenario, names_in, scenario_path, scenario_runs)
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, kept_run, release,
                       remove_run, replace_run_folder, run_hash, run_state, writable_file)
@@ -200,6 +200,7 @@ def _run_one(path, run_name, out, duration, expected_hash=None, live=False):
         with naming(final / "replay.html"):
             result.metrics["replay"] = write_replay(scn, result.log, folder)
         result.metrics["config_hash"] = digest
+        result.metrics["code"] = code_version()
         result.metrics["scenario_file"] = str(path)
         with naming(final / RUN_METRICS):
             _write_json(folder / RUN_METRICS, result.metrics)
@@ -791,6 +792,7 @@ def cmd_run(args):
         if args.lockstep:
             result.metrics["lockstep"] = compare_with_lockstep(scn, result)
         result.metrics["config_hash"] = digest
+        result.metrics["code"] = code_version()
         result.metrics["scenario_file"] = str(path)
         with naming(final / RUN_METRICS):
             write_metrics(result.metrics, folder)

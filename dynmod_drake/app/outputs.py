@@ -341,16 +341,27 @@ def remove_run(folder):
             shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
 
 
+#: what the comparisons read of a kept run's metrics and log
+KEPT_METRICS = ("error_kind", "duration", "diverged", "diverged_at", "units")
+KEPT_LOG = ("t", "error")
+
+
 def kept_run(folder, digest):
     """The run an earlier command kept in ``folder`` (a RunResult of its
-    metrics and log) if it is of the configuration ``digest``, else None."""
+    metrics and log) if it is of the configuration ``digest`` and was made
+    by this version of the code (``code``), with what the comparisons read
+    of it, else None."""
     from ..harness.runner import RunResult
+    from ..harness.scenarios import code_version
     folder = Path(folder)
     try:
         metrics = json.loads((folder / RUN_METRICS).read_text())
-        if not isinstance(metrics, dict) or metrics.get("config_hash") != digest:
+        if (not isinstance(metrics, dict) or metrics.get("config_hash") != digest
+                or metrics.get("code") != code_version() or not all(k in metrics for k in KEPT_METRICS)):
             return None
         with open(folder / "log.npz", "rb") as file, np.load(file) as log:
+            if not all(k in log.files for k in KEPT_LOG):
+                return None
             return RunResult(folder.name, metrics, {k: log[k] for k in log.files})
     except Exception:       # noqa: BLE001  (a damaged file, of any kind: no kept run, the command goes on)
         return None

@@ -5,7 +5,8 @@ from pathlib import Path
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
 from ..harness.recipes import ERROR_KIND
-from ..harness.scenarios import at_duration, config_hash, experiment_files, load_scenario, names_in, variants
+from ..harness.scenarios import (at_duration, code_version, config_hash, experiment_files, load_scenario, names_in,
+                                 variants)
 from ..validation import InputError
 from .outputs import REPORT_TITLE
 
@@ -75,6 +76,21 @@ def _of_another_configuration(run, m):
     if not m.get("config_hash") or "hardware" in m:      # (dynmod run's hash covers its robot too)
         return False
     return config_hash(at_duration(run, m.get("duration"))) != m["config_hash"]
+
+
+def _of_another_code(runs, metrics):
+    """The report's lines on the ``runs`` made by another version of dynmod's code than the one
+    writing it (metrics ``code``; none recorded before dynmod recorded it)."""
+    other = {}
+    for run in runs:
+        other.setdefault(metrics[run].get("code") or "not recorded", []).append(run)
+    other.pop(code_version(), None)
+    if not other:
+        return []
+    return [f"Made by another version of dynmod's code than this report's (`{code_version()}`), so that this "
+            "version may compute other numbers for them (`dynmod reproduce` makes them again; the comparisons "
+            "leave them out): " + "; ".join(f"`{code}`: {', '.join(names)}" for code, names in sorted(other.items()))
+            + ".", ""]
 
 
 def shipped_scenarios(run_names):
@@ -157,6 +173,7 @@ def write_report(out, metrics, extra_scenarios=()):
             lines += [which + " made from another version of the experiment's file (or of a file it reads) than "
                       "it is now" + ("" if len(stale) == len(runs) else ", the others from the file as it is")
                       + ".", ""]
+        lines += _of_another_code(runs, metrics)
         ratios = _kinematic_ratios(name, all_runs, runs, metrics)
         if ratios:
             lines += ["RMS error after the first period of the desired trajectory, proposed / kinematic: "

@@ -272,8 +272,8 @@ class TaskStore:
     written as it finishes: a study that is interrupted or fails late keeps
     every finished task, and a rerun may take them instead of running them
     again (:func:`run_stored`). A stored task whose digest differs (another
-    configuration under the same key) is not taken. The digest does not
-    cover the code: after a change of the code, run without ``--resume``."""
+    configuration under the same key) is not taken, nor one made by another
+    version of the code (``code``: ``scenarios.code_version``)."""
 
     def __init__(self, folder):
         self.folder = Path(folder)
@@ -291,20 +291,26 @@ class TaskStore:
         """Store one Done (the engine's ``handle``)."""
         self.folder.mkdir(parents=True, exist_ok=True)
         # a file is whole or absent, also if the command is killed
-        write_json(self._path(done.task), {"digest": self.digest(done.task), "value": done.value,
-                                           "error": done.error, "wall_seconds": done.wall_seconds})
+        from .scenarios import code_version
+        write_json(self._path(done.task), {"digest": self.digest(done.task), "code": code_version(),
+                                           "value": done.value, "error": done.error,
+                                           "wall_seconds": done.wall_seconds})
 
     def remove(self, task):
         """Forget ``task``'s stored result, if any."""
         self._path(task).unlink(missing_ok=True)
 
     def load(self, task):
-        """The stored Done of ``task`` (None if absent, unreadable or of another digest)."""
+        """The stored Done of ``task`` (None if absent, unreadable, of another digest or code)."""
+        from .scenarios import code_version
         try:
             stored = json.loads(self._path(task).read_text())
         except (OSError, ValueError):
             return None
-        if stored.get("digest") != self.digest(task):
+        if not isinstance(stored, dict) or stored.get("digest") != self.digest(task) \
+                or stored.get("code") != code_version():
+            return None
+        if not all(k in stored for k in ("value", "error", "wall_seconds")):
             return None
         return Done(task, stored["value"], stored["error"], stored["wall_seconds"])
 

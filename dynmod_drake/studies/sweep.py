@@ -31,7 +31,8 @@ interrupted sweep keeps what it has; with ``resume`` the cells already in the
 CSV are skipped (except those whose worker was lost, ``status: lost``) if
 they were made with the same configuration (``config``: ``scenarios.config_hash``
 of the resolved run, the identity ``dynmod reproduce`` and the studies use
-too: another ``--duration`` runs again).
+too: another ``--duration`` runs again) and by the same version of the code
+(``code``: ``scenarios.code_version``).
 """
 import csv
 import functools
@@ -156,7 +157,8 @@ def _number(x):
 
 def base_row(cell):
     """The parameter part of a row."""
-    row = {"id": cell["id"], "map": cell["map"], "config": cell.get("config", "")}
+    from ..harness.scenarios import code_version
+    row = {"id": cell["id"], "map": cell["map"], "config": cell.get("config", ""), "code": code_version()}
     row.update(cell["params"])
     return row
 
@@ -234,7 +236,7 @@ def row_line(row):
 # CSV
 # ---------------------------------------------------------------------------
 def fieldnames(param_names):
-    return ["id", "map", "config"] + list(param_names) + list(RESULT_COLUMNS)
+    return ["id", "map", "config", "code"] + list(param_names) + list(RESULT_COLUMNS)
 
 
 def _parse(value):
@@ -300,10 +302,11 @@ def run_sweep(cells, csv_path, *, param_names, engine, resume=False, progress=Tr
     (the expensive ones, for a better finish)."""
     keep = []
     if resume:      # a row is reused only if made with the same configuration (duration, scenario, ...)
+        from ..harness.scenarios import code_version     # and by this version of the code
         wanted = {(c["id"], c.get("config", "")) for c in cells}
         keep = [r for r in read_csv(csv_path)
                 if r.get("status") in STATUSES and r["status"] != "lost"
-                and (r.get("id"), r.get("config") or "") in wanted]
+                and (r.get("id"), r.get("config") or "") in wanted and r.get("code") == code_version()]
     done = {r["id"] for r in keep}
     todo = [c for c in cells if c["id"] not in done]
     stream = CsvStream(csv_path, fieldnames(param_names), keep=(
