@@ -12,7 +12,7 @@ model), :class:`Sinusoid` (:func:`swing`: the same swing of every joint),
 and :func:`load_plant`.
 """
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402,F401
 
 from .control.controller import OuterLoop, OuterLoopController  # noqa: E402
 from .models import RobotModel, load_plant  # noqa: E402

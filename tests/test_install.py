@@ -4,6 +4,7 @@ checkout, has the models (a Drake package: package://dynmod_drake/...), the
 experiments and the command line. The fresh environment sees the test
 environment's dependencies (drake, numpy, ...) through a .pth file, not its
 editable dynmod_drake, so that nothing is downloaded."""
+import json
 import subprocess
 import sys
 import sysconfig
@@ -52,6 +53,9 @@ def test_a_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
          cwd=work)
     for run in ("joint_direct", "ur10_joint_direct"):
         assert (work / "res" / run / "metrics.json").is_file()
+    # the installed code is the checkout's: the same version of the code (its experiments' scripts aside)
+    from dynmod_drake.version import code_version
+    assert json.loads((work / "res" / "joint_direct" / "metrics.json").read_text())["code"] == code_version()
     assert "## ur10_joint_direct" in (work / "res" / "report.md").read_text()
     # the README's scenario paths are the shipped files where the working folder has none
     assert "shoulder_pan_joint" in _run([dynmod, "robots", "experiments/examples/ur10_joint_direct.yaml"], cwd=work)

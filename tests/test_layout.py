@@ -8,7 +8,7 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "dynmod_drake"
-RANK = {"validation": 0, "models": 0, "robot": 1, "control": 1, "harness": 2, "studies": 3, "hardware": 3,
+RANK = {"version": 0, "validation": 0, "models": 0, "robot": 1, "control": 1, "harness": 2, "studies": 3, "hardware": 3,
         "app": 4}
 
 

@@ -9,7 +9,8 @@ from dynmod_drake.harness import engine
 from dynmod_drake.studies import maps
 from dynmod_drake.app.cli import main
 from dynmod_drake.app.report import write_maps_section, write_report
-from dynmod_drake.harness.scenarios import code_version, load_scenario, variants
+from dynmod_drake.harness.scenarios import load_scenario, variants
+from dynmod_drake.version import code_version
 from dynmod_drake.studies.sweep import apply_overrides, make_cell, read_csv, run_cell, run_sweep
 
 

@@ -177,7 +177,7 @@ def test_a_damaged_kept_run_is_no_kept_run(tmp_path):
     another version of the code, or without what the comparisons read."""
     import numpy as np
     from dynmod_drake.app.outputs import kept_run
-    from dynmod_drake.harness.scenarios import code_version
+    from dynmod_drake.version import code_version
     folder = tmp_path / "r"
     folder.mkdir()
     metrics = {"config_hash": "abc", "code": code_version(), "error_kind": "joint", "duration": 1.0,

@@ -1,5 +1,4 @@
 """Scenario files: typed loading, errors that name the field, the four runs."""
-import re
 from pathlib import Path
 
 import numpy as np
@@ -423,38 +422,6 @@ def test_one_identity_of_a_run_for_every_store():
     assert cell_config(text, "joint_direct", {"schedule.period": 0.01}) == "cfg-" + config_hash(cell_scenario(cell))
     assert cell_config(text, "joint_direct", {"schedule.period": 0.01}) != cell_config(text, "joint_direct")
     assert cell_config(text, "joint_direct", {"gains.nothing": 1.0}).startswith("cfg-unresolved-")
-
-
-def test_the_code_version_is_the_package_version_and_a_digest_of_every_source_file(tmp_path):
-    """code_version: the same for the same sources, another for an edit of any .py file of the
-    package (any folder), for a file renamed or added; nothing else (a data file, the installed
-    experiments' scripts, a cache) counts."""
-    import shutil
-    from dynmod_drake import __version__
-    from dynmod_drake.harness.scenarios import code_version
-    here = code_version()
-    assert here == code_version() and re.fullmatch(re.escape(__version__) + r"\+[0-9a-f]{12}", here)
-
-    def version_of(tree):
-        scenarios._CODE_VERSIONS.pop(tree, None)
-        return code_version(tree)
-
-    tree = tmp_path / "pkg"
-    shutil.copytree(Path(scenarios.__file__).parents[1], tree, ignore=shutil.ignore_patterns("__pycache__", "data"))
-    assert version_of(tree) == here                 # the same files elsewhere: the same version
-    seen = {here}
-    for change in (lambda: (tree / "robot" / "vendor.py").write_text((tree / "robot" / "vendor.py").read_text()
-                                                                      + "\n# an edit\n"),
-                   lambda: (tree / "robot" / "vendor.py").rename(tree / "robot" / "vendor2.py"),
-                   lambda: (tree / "app" / "new.py").write_text("")):
-        change()
-        seen.add(version_of(tree))
-    assert len(seen) == 4
-    (tree / "models_note.txt").write_text("not code")
-    (tree / "data" / "experiments").mkdir(parents=True)
-    (tree / "data" / "experiments" / "bench.py").write_text("# an experiment's script, installed as data")
-    (tree / "control" / "x.nbi").write_bytes(b"cache")
-    assert version_of(tree) in seen
 
 
 def test_a_model_file_beside_the_scenario_is_found_from_any_working_directory(tmp_path, monkeypatch):

@@ -43,8 +43,9 @@ import numpy as np
 from ..harness import stopping
 from ..harness.engine import Task, TaskStore, default_workers, run_tasks, scenario_cost
 from ..harness.files import naming, write_json
-from ..harness.scenarios import (at_duration, check_fits_run, code_version, config_hash, default_runs, experiment_files,
-                                 load_scenario, names_in, scenario_path, scenario_runs)
+from ..harness.scenarios import (at_duration, check_fits_run, config_hash, default_runs, experiment_files, load_scenario,
+                                 names_in, scenario_path, scenario_runs)
+from ..version import code_version
 from ..validation import InputError
 from .outputs import (RUN_FAILED, RUN_METRICS, claim, clear_leftovers, collect_runs, kept_run, release,
                       remove_run, replace_run_folder, run_hash, run_state, writable_file)

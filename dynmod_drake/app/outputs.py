@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..validation import InputError
+from ..version import code_version
 
 LOCK_FILE = ".dynmod.lock"
 RUN_METRICS = "metrics.json"     # NAME/metrics.json: one run's metrics, written when it finishes
@@ -352,7 +353,6 @@ def kept_run(folder, digest):
     by this version of the code (``code``), with what the comparisons read
     of it, else None."""
     from ..harness.runner import RunResult
-    from ..harness.scenarios import code_version
     folder = Path(folder)
     try:
         metrics = json.loads((folder / RUN_METRICS).read_text())

@@ -5,8 +5,8 @@ from pathlib import Path
 from ..harness.files import write_text
 from ..harness.metrics import fmt_number, physics_flags
 from ..harness.recipes import ERROR_KIND
-from ..harness.scenarios import (at_duration, code_version, config_hash, experiment_files, load_scenario, names_in,
-                                 variants)
+from ..harness.scenarios import at_duration, config_hash, experiment_files, load_scenario, names_in, variants
+from ..version import code_version
 from ..validation import InputError
 from .outputs import REPORT_TITLE
 

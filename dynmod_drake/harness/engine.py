@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from ..version import code_version
 from . import stopping
 from .files import write_json
 
@@ -273,7 +274,7 @@ class TaskStore:
     every finished task, and a rerun may take them instead of running them
     again (:func:`run_stored`). A stored task whose digest differs (another
     configuration under the same key) is not taken, nor one made by another
-    version of the code (``code``: ``scenarios.code_version``)."""
+    version of the code (``code``: ``version.code_version``)."""
 
     def __init__(self, folder):
         self.folder = Path(folder)
@@ -291,7 +292,6 @@ class TaskStore:
         """Store one Done (the engine's ``handle``)."""
         self.folder.mkdir(parents=True, exist_ok=True)
         # a file is whole or absent, also if the command is killed
-        from .scenarios import code_version
         write_json(self._path(done.task), {"digest": self.digest(done.task), "code": code_version(),
                                            "value": done.value, "error": done.error,
                                            "wall_seconds": done.wall_seconds})
@@ -302,7 +302,6 @@ class TaskStore:
 
     def load(self, task):
         """The stored Done of ``task`` (None if absent, unreadable, of another digest or code)."""
-        from .scenarios import code_version
         try:
             stored = json.loads(self._path(task).read_text())
         except (OSError, ValueError):

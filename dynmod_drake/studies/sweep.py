@@ -32,7 +32,7 @@ CSV are skipped (except those whose worker was lost, ``status: lost``) if
 they were made with the same configuration (``config``: ``scenarios.config_hash``
 of the resolved run, the identity ``dynmod reproduce`` and the studies use
 too: another ``--duration`` runs again) and by the same version of the code
-(``code``: ``scenarios.code_version``).
+(``code``: ``version.code_version``).
 """
 import csv
 import functools
@@ -43,6 +43,7 @@ from pathlib import Path
 
 from ..harness.engine import Task, error_message
 from ..harness.scenarios import where_else, override
+from ..version import code_version
 
 #: statuses of a row; "lost" (the task, not the cell, failed: worker died,
 #: cancelled) is retried by a resumed sweep, the others are final results.
@@ -157,7 +158,6 @@ def _number(x):
 
 def base_row(cell):
     """The parameter part of a row."""
-    from ..harness.scenarios import code_version
     row = {"id": cell["id"], "map": cell["map"], "config": cell.get("config", ""), "code": code_version()}
     row.update(cell["params"])
     return row
@@ -302,8 +302,7 @@ def run_sweep(cells, csv_path, *, param_names, engine, resume=False, progress=Tr
     (the expensive ones, for a better finish)."""
     keep = []
     if resume:      # a row is reused only if made with the same configuration (duration, scenario, ...)
-        from ..harness.scenarios import code_version     # and by this version of the code
-        wanted = {(c["id"], c.get("config", "")) for c in cells}
+        wanted = {(c["id"], c.get("config", "")) for c in cells}     # and by this version of the code
         keep = [r for r in read_csv(csv_path)
                 if r.get("status") in STATUSES and r["status"] != "lost"
                 and (r.get("id"), r.get("config") or "") in wanted and r.get("code") == code_version()]
