@@ -83,13 +83,14 @@ def _of_another_code(runs, metrics):
     writing it (metrics ``code``; none recorded before dynmod recorded it)."""
     other = {}
     for run in runs:
-        other.setdefault(metrics[run].get("code") or "not recorded", []).append(run)
+        other.setdefault(metrics[run].get("code"), []).append(run)
     other.pop(code_version(), None)
     if not other:
         return []
-    return [f"Made by another version of dynmod's code than this report's (`{code_version()}`), so that this "
-            "version may compute other numbers for them (`dynmod reproduce` makes them again; the comparisons "
-            "leave them out): " + "; ".join(f"`{code}`: {', '.join(names)}" for code, names in sorted(other.items()))
+    return [f"Made by another version of dynmod's code than this report's (`{code_version()}`), which may "
+            "compute other numbers for them; the comparisons leave them out (`dynmod reproduce` makes them "
+            "again): " + "; ".join(f"{f'`{code}`' if code else 'no version recorded'}: {', '.join(names)}"
+                                   for code, names in sorted(other.items(), key=lambda item: str(item[0])))
             + ".", ""]
 
 
