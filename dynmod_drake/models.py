@@ -513,9 +513,16 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
     efforts, mimics = _urdf_facts(path)
     joints = {j.name(): j for j in _joints(plant)}
     movable = [j.name() for j in _joints(plant) if j.type_name() != "weld"]
+    twice = sorted({name for name in movable if movable.count(name) > 1})
+    if twice:        # (joint names are unique within a model instance only: a <world> of two models)
+        instances = sorted({plant.GetModelInstanceName(j.model_instance()) for j in _joints(plant)
+                            if j.name() == twice[0]})
+        raise ModelError("model", f"the joint name {twice[0]!r} is in more than one model of {model.file} "
+                                  f"({', '.join(instances)}): joints are named by their name here (robot.joints, "
+                                  "robot.hold, the logs), so give each joint a name of its own")
 
     def named(where, field, names):
-        children = {j.child_body().name() for j in joints.values()}
+        children = {j.child_body().name() for j in _joints(plant)}
         for name in names:
             if name not in joints:
                 free = plant.HasBodyNamed(name) and name not in children
@@ -564,7 +571,7 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
             _hold(plant, joints[name], position)
             held[name] = position
     joints = {j.name(): j for j in _joints(plant)}
-    children = {int(j.child_body().index()) for j in joints.values()}
+    children = {int(j.child_body().index()) for j in _joints(plant)}      # (two models' welds may share a name)
     roots = [plant.get_body(i) for i in _body_indices(plant)
              if int(i) != int(plant.world_body().index()) and int(i) not in children]
     if model.base_pose and len(model.base_pose) != 6:

@@ -1299,3 +1299,36 @@ def test_the_controllers_choices_are_refused_by_the_api_with_the_loaders_message
         OuterLoopController.from_scenario(load_scenario(EXPERIMENTS_DIR / "observer_tracking.yaml"),
                                           **{field: value})
     assert str(api.value) == str(loader.value)[len(f"{path}: "):]
+
+
+# --- the eighth round's probes (docs/reliability.md, section 10) ---------------------------------
+
+_PENDULUM = """
+ <model name="{name}">
+  <pose>{x} 0 0 0 0 0</pose>
+  <link name="base"><inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz></inertia>
+  </inertial></link>
+  <link name="l1"><pose>0 0 0.5 0 0 0</pose><inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy>
+  <izz>0.1</izz></inertia></inertial></link>
+  <joint name="fix" type="fixed"><parent>world</parent><child>base</child></joint>
+  <joint name="{joint}" type="revolute"><parent>base</parent><child>l1</child><axis><xyz>0 1 0</xyz></axis></joint>
+ </model>"""
+
+
+def test_a_world_of_two_models_each_welded_by_its_own_joint_loads(tmp_path, capsys):
+    """An SDFormat <world> of two models, each attached by a fixed joint of the same name (joint names
+    are unique within a model only): its roots are attached (dynmod welded one again, and Drake's
+    AddJoint failed: exit 1); a driven joint's name in both models is refused in one line."""
+    from dynmod_drake import RobotModel, load_plant
+    world = '<?xml version="1.0"?><sdf version="1.9"><world name="w">{}</world></sdf>'
+    two = tmp_path / "two.sdf"
+    two.write_text(world.format(_PENDULUM.format(name="a", x=0, joint="j1")
+                                + _PENDULUM.format(name="b", x=1, joint="J")))
+    plant = load_plant(RobotModel(str(two)))
+    assert plant.num_positions() == 2 and plant.num_bodies() == 5          # the world and four links, all attached
+    assert main(["robots", str(two)]) == 0
+    capsys.readouterr()
+    same = tmp_path / "same.sdf"
+    same.write_text(world.format(_PENDULUM.format(name="a", x=0, joint="j1")
+                                 + _PENDULUM.format(name="b", x=1, joint="j1")))
+    _refused(capsys, ["robots", same], "the joint name 'j1' is in more than one model", "(a, b)")
