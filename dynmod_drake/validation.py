@@ -195,6 +195,11 @@ def checked_number(name, value, *, low=None, high=None, low_open=False, high_ope
     return value
 
 
+def _is_list(value):
+    """A list, a tuple or a 1-D array (a 0-d array is one number, not a list of them)."""
+    return isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1)
+
+
 def checked_numbers(name, values, *, lengths=None, low=None, high=None, low_open=False, high_open=False):
     """A list of finite numbers in the given range whose length is one of
     ``lengths`` (None: any), else an InputError saying what is allowed."""
@@ -202,7 +207,7 @@ def checked_numbers(name, values, *, lengths=None, low=None, high=None, low_open
     what = "finite numbers" if allowed == "finite" else f"finite numbers {allowed}"
     if lengths:
         what = " or ".join(str(k) for k in sorted(set(lengths))) + " " + what
-    ok = (isinstance(values, (list, tuple, np.ndarray)) and (not lengths or len(values) in lengths)
+    ok = (_is_list(values) and (not lengths or len(values) in lengths)
           and all(not isinstance(v, bool) and isinstance(v, numbers.Real)
                   and _in_range(float(v), low, high, low_open, high_open) for v in values))
     if not ok:
@@ -327,12 +332,12 @@ def numbers_of(*lengths, joints=None, optional=False, **limits):
     joint, once the number of joints is known; ``optional``: an empty list
     allowed)."""
     def rule(path, value, n):
-        if optional and isinstance(value, (list, tuple, np.ndarray)) and not len(value):
+        if optional and _is_list(value) and not len(value):
             return
         allowed = lengths or None
         if joints and n:
             allowed = (n,) if joints == "each" else (1, n)
-        elif joints and isinstance(value, (list, tuple, np.ndarray)) and not len(value):
+        elif joints and _is_list(value) and not len(value):
             raise InputError(f"{path} must be {'one' if joints == 'each' else '1 or one'} finite number "
                              "per joint, got []")
         checked_numbers(path, value, lengths=allowed, **limits)

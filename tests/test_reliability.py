@@ -1332,3 +1332,52 @@ def test_a_world_of_two_models_each_welded_by_its_own_joint_loads(tmp_path, caps
     same.write_text(world.format(_PENDULUM.format(name="a", x=0, joint="j1")
                                  + _PENDULUM.format(name="b", x=1, joint="j1")))
     _refused(capsys, ["robots", same], "the joint name 'j1' is in more than one model", "(a, b)")
+
+
+def test_the_robots_switches_take_true_or_false_only():
+    """A text where a switch of the simulated robot goes (``limits="false"``, ``holding="no"``) was
+    read as True: the drive's limits or the holding start switched on by a word meaning off. Each is
+    refused as the loader refuses robot.limits and robot.start_holding."""
+    from dynmod_drake import ClosedArchitectureRobot, RobotModel, load_plant
+    from dynmod_drake.control.regressors import DynamicRegressor
+    from dynmod_drake.models import ARM3_SDF
+    from dynmod_drake.robot.flexible import FlexibleJointRobot
+    vendor = {"type": "pi_velocity", "period": 0.0005, "K_P": [30.0], "K_I": [15.0]}
+
+    def robot(**kw):
+        return ClosedArchitectureRobot(load_plant(RobotModel(str(ARM3_SDF))), motor_gain=[60, 30, 10],
+                                       vendor=vendor, **kw)
+
+    for name, value in (("limits", "false"), ("joint_sensors", "no"), ("limits", 0)):
+        with pytest.raises(InputError, match=f"^{name} must be true or false, got "):
+            robot(**{name: value})
+        with pytest.raises(InputError, match=f"^{name} must be true or false"):
+            FlexibleJointRobot(load_plant(RobotModel(str(ARM3_SDF))), motor_gain=[60, 30, 10], stiffness=1e4,
+                               rotor_damping=0.3, vendor=vendor, **{name: value})
+    rigid = robot()
+    with pytest.raises(InputError, match="^holding must be true or false, got 'no'"):
+        rigid.set_initial_state(rigid.CreateDefaultContext(), [0.0, 0.0, 0.0], holding="no")
+    rigid.set_initial_state(rigid.CreateDefaultContext(), [0.0, 0.0, 0.0], holding=np.True_)    # numpy's bool: one
+    for name in ("coulomb", "base"):
+        with pytest.raises(InputError, match=f"^{name} must be true or false"):
+            DynamicRegressor(load_plant(RobotModel(str(ARM3_SDF))), **{name: "yes"})
+
+
+def test_a_zero_dimensional_array_is_one_number_not_a_list():
+    """``np.array(0.01)`` (what a reduction of an array gives) where a list of numbers goes: the
+    checks called len() of it (TypeError); it is refused as a plain number is there, naming the
+    field, in the constructor, set_gains and Sinusoid alike."""
+    import dataclasses
+    from dynmod_drake import OuterLoopController, Sinusoid
+    scn = load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml")
+    for name in ("Lambda", "K_c"):
+        refused = rf"^gains\.{name} must be 1 or 3 finite numbers > 0, got array\(0\.01\)"
+        with pytest.raises(InputError, match=refused):
+            OuterLoopController.from_scenario(scn, gains=dataclasses.replace(scn.gains, **{name: np.array(0.01)}))
+    controller = OuterLoopController.from_scenario(scn)
+    with pytest.raises(InputError, match=r"^gains\.Lambda must be 1 or 3 finite numbers > 0, got array\(0\.01\)"):
+        controller.set_gains(controller.CreateDefaultContext(), dataclasses.replace(scn.gains,
+                                                                                    Lambda=np.array(0.01)))
+    with pytest.raises(InputError, match=r"^Sinusoid\.bias must be finite numbers, got array\(0\.3\)"):
+        Sinusoid(bias=np.array(0.3), amplitude=np.array(0.1), omega=1.0, phase=np.array(0.0))
+    Sinusoid(bias=np.array([0.3]), amplitude=np.array([0.1]), omega=1.0, phase=np.array([0.0]))   # 1-D: a list

@@ -81,6 +81,7 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient
 from pydrake.multibody.tree import BodyIndex, MultibodyForces_, SpatialInertia_, UnitInertia_
 
+from ..validation import checked_flag
 from . import kernel_cache
 
 _BODY_PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
@@ -560,6 +561,7 @@ class DynamicRegressor:
         if backend not in ("compiled", "drake"):
             raise ValueError(f"backend must be 'compiled' or 'drake', got {backend!r}")
         self.backend = backend
+        coulomb, base = checked_flag("coulomb", coulomb), checked_flag("base", base)
         context = plant.CreateDefaultContext()
         self.n = n = plant.num_velocities()
         self._g_W = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)

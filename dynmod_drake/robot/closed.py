@@ -21,7 +21,7 @@ from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
-from ..validation import NON_NEGATIVE, checked_numbers, finite_vector, positive_scalar
+from ..validation import NON_NEGATIVE, checked_flag, checked_numbers, finite_vector, positive_scalar
 from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 from .vendor_sizing import size_vendor, vendor_stability
 
@@ -254,6 +254,7 @@ class ClosedArchitectureRobot(Diagram):
                  coulomb_smoothing=0.01, joint_sensors=True, limits=True, check_at=None):
         super().__init__()
         check_plant(plant)
+        joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
         K = np.ones(n) if motor_gain is None else np.asarray(motor_gain, float)
         if K.shape != (n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
@@ -318,7 +319,7 @@ class ClosedArchitectureRobot(Diagram):
         voltage start at 0 and gravity is unbalanced at t = 0."""
         q0 = finite_vector("q0", q0, self.n)
         v0 = np.zeros(self.n) if v0 is None else finite_vector("v0", v0, self.n)
-        if holding and np.any(v0 != 0):
+        if checked_flag("holding", holding) and np.any(v0 != 0):
             raise ValueError("holding starts the robot at rest: v0 must be 0")
         plant_context = self.GetMutableSubsystemContext(self._plant, context)
         self._plant.SetPositions(plant_context, q0)
@@ -429,6 +430,7 @@ class IdealInnerLoopRobot(Diagram):
     def set_initial_state(self, context, q0, v0=None, *, holding=False):
         """Start at rest at q0: the reference and every delayed command at q0.
         (``holding`` changes nothing: without dynamics there is no load to hold.)"""
+        checked_flag("holding", holding)
         q0 = finite_vector("q0", q0, self.n)
         if v0 is not None and np.any(finite_vector("v0", v0, self.n) != 0):
             raise ValueError("the ideal inner loop starts at rest (its velocity is r')")

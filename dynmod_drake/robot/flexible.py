@@ -42,7 +42,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, 
 
 from ..models import ARM3_SDF, load_plant
 from .closed import check_plant, drive_limits, export_user_ports, make_vendor, velocity_limit
-from ..validation import diagonal, finite_vector
+from ..validation import checked_flag, diagonal, finite_vector
 
 __all__ = [
     "FlexibleJointRobot",
@@ -114,6 +114,7 @@ class FlexibleJointRobot(Diagram):
                  rotor_inertia=None, task_frame=None, joint_sensors=True, limits=True):
         super().__init__()
         check_plant(plant)
+        joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
         if plant.num_positions() != n:
             raise ValueError("FlexibleJointRobot needs q and q' of the same size (revolute/prismatic joints)")
@@ -221,7 +222,8 @@ class FlexibleJointRobot(Diagram):
         containing it. ``holding`` (a vendor that already holds the robot, as
         on the rigid robot) is not modelled for flexible joints: ValueError.
         """
-        if holding:
+        preload = checked_flag("preload", preload)
+        if checked_flag("holding", holding):
             raise ValueError("robot.start_holding is not supported with flexible joints")
         n = self.n
         q0 = finite_vector("q0", q0, n)
