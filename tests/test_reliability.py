@@ -20,7 +20,7 @@ import pytest
 from dynmod_drake.app.cli import _resolve, main
 from dynmod_drake.app.report import _counterpart
 from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, config_hash, default_runs, load_scenario,
-                                            loads_scenario, variants)
+                                            loads_scenario, scenario_runs, variants)
 from dynmod_drake.validation import InputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -1381,3 +1381,19 @@ def test_a_zero_dimensional_array_is_one_number_not_a_list():
     with pytest.raises(InputError, match=r"^Sinusoid\.bias must be finite numbers, got array\(0\.3\)"):
         Sinusoid(bias=np.array(0.3), amplitude=np.array(0.1), omega=1.0, phase=np.array(0.0))
     Sinusoid(bias=np.array([0.3]), amplitude=np.array([0.1]), omega=1.0, phase=np.array([0.0]))   # 1-D: a list
+
+
+def test_a_misspelt_run_of_a_file_of_300_runs_is_a_short_line(tmp_path, capsys):
+    """A user's sweep written out as 300 extra runs: FILE::RUN of a name it lacks lists the close
+    names and a few of its runs, not all 300 (a line of 3400 characters)."""
+    text = (EXPERIMENTS_DIR / "joint_direct.yaml").read_text().replace("name: joint_direct", "name: mine")
+    text = text.replace("models/arm3.sdf", str(EXPERIMENTS_DIR.parent / "models" / "arm3.sdf"))
+    extra = "".join(f"  x{i}: {{on_demand: true, gains: {{alpha_bar: {1 + i / 1000}}}}}\n" for i in range(300))
+    path = tmp_path / "mine.yaml"
+    path.write_text(text.replace("\nextra_runs:\n", "\nextra_runs:\n" + extra, 1))
+    runs = list(scenario_runs(path))
+    assert len(runs) > 300 and "mine_x299" in runs
+    line = _refused(capsys, ["reproduce", f"{path}::mine_x2999", "--out", tmp_path / "out"],
+                    "has no run 'mine_x2999'; did you mean", f"(its runs: {', '.join(runs[:12])}, "
+                    f"and {len(runs) - 12} more)")
+    assert len(line) < 600, line

@@ -99,6 +99,8 @@ def _unknown(name, valid):
 
 #: FILE::RUN on the command line: the run RUN (or alias) of the scenario file FILE alone
 RUN_OF_A_FILE = "::"
+#: the runs a message lists of a file (its six variants and a few extra runs)
+RUNS_LISTED = 12
 
 
 def _names_a_run_of_a_file(name):
@@ -118,7 +120,10 @@ def _run_of_a_file(name):
     scn = load_scenario(path)           # a missing, unreadable or bad file: its own message
     runs = {r: r for r in scenario_runs(path)} | dict(scn.aliases)
     if run not in runs:
-        raise UsageError(f"{file} has no run {run!r}{_close(run, runs)} (its runs: {', '.join(scenario_runs(path))})")
+        names = list(scenario_runs(path))
+        listed = ", ".join(names[:RUNS_LISTED]) + (f", and {len(names) - RUNS_LISTED} more" if len(names) > RUNS_LISTED
+                                                   else "")
+        raise UsageError(f"{file} has no run {run!r}{_close(run, runs)} (its runs: {listed})")
     return path, runs[run]
 
 
