@@ -488,6 +488,29 @@ class TestOneController:
         tool = PlantKinematics(load_plant(scn.robot.model), scn.robot.task_frame).position(q_full)
         assert np.allclose(packages[-1][8:11], tool, atol=1e-9)
 
+    def test_malformed_rtde_packages_close_their_connection_only(self, ur, q0):
+        """A client's malformed package (a protocol version request without its version, an output
+        setup whose frequency is cut short, random bytes): the controller logs it and closes that
+        connection (it ended with struct.error, exit 1); the real client reads the arm after them."""
+        scn, q_full = q0
+        for package in (struct.pack(">HB", 3, 86), struct.pack(">HB", 5, 79) + b"\x40\x5f"):
+            with socket.create_connection(("127.0.0.1", 30004), timeout=5.0) as sock:
+                sock.sendall(package)
+                try:
+                    assert sock.recv(64) == b""          # closed by the controller, nothing answered
+                except ConnectionResetError:
+                    pass
+        with socket.create_connection(("127.0.0.1", 30004), timeout=5.0) as sock:
+            sock.sendall(bytes(range(7, 250, 3)))       # random bytes, then the client goes away
+        ur.wait_for(r"a malformed RTDE package of type 86 \(.*\); closing the connection", 5.0)
+        ur.wait_for(r"a malformed RTDE package of type 79 \(.*\); closing the connection", 5.0)
+        assert ur.process.poll() is None
+        receive = rtde_receive.RTDEReceiveInterface("127.0.0.1", 125.0, ["timestamp", "actual_q"])
+        try:
+            assert np.allclose(receive.getActualQ(), q_full)
+        finally:
+            receive.disconnect()
+
     def test_the_dashboard_through_the_real_client(self, ur):
         import dashboard_client
         dashboard = dashboard_client.DashboardClient("127.0.0.1")

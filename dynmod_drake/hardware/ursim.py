@@ -164,7 +164,12 @@ class _RTDEClient(_Connection):
             self.close()
             return
         for kind, payload in messages:
-            self.server._rtde_message(self, kind, payload, now)
+            try:
+                self.server._rtde_message(self, kind, payload, now)
+            except (struct.error, ValueError, IndexError, UnicodeError) as e:    # a client's malformed package
+                self.server.log(f"{self.name}: a malformed RTDE package of type {kind} ({e}); closing the connection")
+                self.close()
+                return
 
 
 class _DashboardClient(_Connection):
