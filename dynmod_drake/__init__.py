@@ -12,11 +12,30 @@ model), :class:`Sinusoid` (:func:`swing`: the same swing of every joint),
 and :func:`load_plant`.
 """
 
-from .version import __version__  # noqa: E402,F401
+from .version import __version__
 
-from .control.controller import OuterLoop, OuterLoopController  # noqa: E402
-from .models import RobotModel, load_plant  # noqa: E402
-from .robot.closed import ClosedArchitectureRobot  # noqa: E402
-from .control.config import DiagnosticsConfig, Gains, LawConfig, RobustLawConfig, ScheduleConfig  # noqa: E402
-from .control.trajectories import Sinusoid, swing  # noqa: E402
-from .control.sizing import sized_controller  # noqa: E402
+#: the front door's names and the module each comes from, imported at first use (PEP 562), so
+#: that ``import dynmod_drake.x`` and the command line start without pydrake and numba
+_FRONT_DOOR = {
+    "OuterLoop": "control.controller", "OuterLoopController": "control.controller",
+    "RobotModel": "models", "load_plant": "models",
+    "ClosedArchitectureRobot": "robot.closed",
+    "DiagnosticsConfig": "control.config", "Gains": "control.config", "LawConfig": "control.config",
+    "RobustLawConfig": "control.config", "ScheduleConfig": "control.config",
+    "Sinusoid": "control.trajectories", "swing": "control.trajectories",
+    "sized_controller": "control.sizing",
+}
+__all__ = ["__version__", *_FRONT_DOOR]
+
+
+def __getattr__(name):
+    if name not in _FRONT_DOOR:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+    value = getattr(importlib.import_module(f".{_FRONT_DOOR[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_FRONT_DOOR))

@@ -1397,3 +1397,30 @@ def test_a_misspelt_run_of_a_file_of_300_runs_is_a_short_line(tmp_path, capsys):
                     "has no run 'mine_x2999'; did you mean", f"(its runs: {', '.join(runs[:12])}, "
                     f"and {len(runs) - 12} more)")
     assert len(line) < 600, line
+
+
+@pytest.mark.slow           # ten short commands
+def test_a_stop_in_the_first_seconds_is_one_line_and_its_exit_code(tmp_path):
+    """Ctrl-C or SIGTERM while the command line is still importing (pydrake, numba, Dask: a second
+    or more) or starting its workers: a traceback of the import, pydrake's critical line of an
+    interrupted initialization, an ImportError, or Dask's AssertionError at exit of a cluster whose
+    workers were starting. Now one line and 128 + the signal, at every moment (the console script's
+    entry catches the signals before it imports anything)."""
+    assert subprocess.run([sys.executable, "-c", "import sys, dynmod_drake.app.entry; "
+                           "print(sorted(m for m in ('pydrake', 'numba', 'numpy') if m in sys.modules))"],
+                          capture_output=True, text=True, check=True).stdout.strip() == "[]"
+    code = "import sys; from dynmod_drake.app.entry import main; sys.exit(main(sys.argv[1:]))"
+    seen = []
+    for i, delay in enumerate((0.2, 0.35, 0.5, 0.7, 0.9, 1.1, 1.4, 1.7, 2.0, 2.4)):
+        sig = (signal.SIGINT, signal.SIGTERM)[i % 2]
+        proc = subprocess.Popen([sys.executable, "-c", code, "reproduce", "joint_direct", "--duration", "0.2",
+                                 "--jobs", "2", "--out", str(tmp_path / f"out{i}")],
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                preexec_fn=_default_sigint)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+        seen.append((delay, sig, proc.returncode, err))
+    for delay, sig, returncode, err in seen:
+        assert returncode == 128 + sig and err.count("\n") == 1 and err.startswith("dynmod: interrupted"), \
+            (delay, sig, returncode, err[-2000:])

@@ -1026,8 +1026,15 @@ def make_parser():
 
 def main(argv=None):
     _closed_streams_to_devnull()
-    args = make_parser().parse_args(argv)
     previous = _catch_signals()
+    try:
+        args = make_parser().parse_args(argv)
+    except BaseException as e:          # (--help, a usage error: argparse's SystemExit; a stop)
+        _restore_signals(previous)
+        if not isinstance(e, KeyboardInterrupt):
+            raise
+        print("dynmod: interrupted", file=sys.stderr)
+        return 128 + (_STOPPED_BY[0] or signal.SIGINT)
     stdout, sys.stdout = sys.stdout, _ClosedPipeSafe(sys.stdout)
     shown, sys_showwarning = set(), warnings.showwarning
     if not args.debug:
@@ -1046,6 +1053,9 @@ def main(argv=None):
         return 128 + (_STOPPED_BY[0] or signal.SIGINT)
     except Exception as e:
         _traceback(args)
+        if _STOPPED_BY[0]:      # what a stop signal broke (a module whose import it interrupted, ...)
+            print("dynmod: interrupted", file=sys.stderr)
+            return 128 + _STOPPED_BY[0]
         if isinstance(e, OSError) and e.errno == errno.ENAMETOOLONG:     # a path given: bad input
             name = str(e.filename or "")
             print(f"dynmod: error: a path longer than the file system allows ({len(name)} characters; a name in "
@@ -1134,8 +1144,11 @@ _STOPPED_BY = [0]
 def _stop(signum, _frame):
     if _STOPPED_BY[0] and signum != signal.SIGINT:   # once: the cleanup that follows is not
         return                                       # interrupted again (a second Ctrl-C does)
+    first = not _STOPPED_BY[0]
     _STOPPED_BY[0] = _STOPPED_BY[0] or signum
     stopping.request(signum)        # kept, if the exception below is dropped (harness/stopping.py)
+    if first and stopping.deferring():      # raised at the end of the block that defers it
+        return
     raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
 

@@ -239,15 +239,21 @@ def start(workers=None, scheduler=None, *, in_process=None):
     dask_log = logging.getLogger("distributed")
     level = dask_log.level
     try:
-        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          scheduler_kwargs={"dashboard": False, "dashboard_address": LOOPBACK_ANY_PORT},
-                          silence_logs=40) as cluster, Client(cluster) as client:
+        with contextlib.ExitStack() as opened:
+            cluster = None
             try:
+                with stopping.deferred():       # a stop while the workers start: once they have started
+                    cluster = opened.enter_context(LocalCluster(
+                        n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        scheduler_kwargs={"dashboard": False, "dashboard_address": LOOPBACK_ANY_PORT},
+                        silence_logs=40))
+                    client = opened.enter_context(Client(cluster))
                 yield Engine(client)
             except KeyboardInterrupt:
                 # a stop: what Dask says of the tasks it drops ("Couldn't gather keys") is not news
                 dask_log.setLevel(logging.CRITICAL + 1)
-                _kill_workers(cluster)
+                if cluster is not None:
+                    _kill_workers(cluster)
                 raise
     finally:
         dask_log.setLevel(level)

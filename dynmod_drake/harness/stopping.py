@@ -11,10 +11,17 @@ and the places a command passes through often look at it
 :class:`~dynmod_drake.harness.recording.SignalLog` at each sample. Nothing
 records a stop unless a handler was installed (``dynmod``'s); a library
 user's Python keeps its own Ctrl-C.
+
+Where an exception in its midst would leave something half made (a Dask
+cluster whose workers are starting: Dask's own close at exit then fails on a
+worker still starting, with a traceback), the stop waits for the end of that
+block (:func:`deferred`).
 """
+import contextlib
 import signal
 
 _requested = [0]      # the signal's number, 0: no stop asked for
+_deferred = [0]       # the depth of deferred() blocks
 
 
 def request(signum):
@@ -44,3 +51,21 @@ def raise_if_requested():
     """Raise KeyboardInterrupt if a signal asked for a stop."""
     if _requested[0]:
         raise KeyboardInterrupt(f"signal {signal.Signals(_requested[0]).name}")
+
+
+@contextlib.contextmanager
+def deferred():
+    """A block in which a stop is recorded but not raised (the command line's
+    handler asks :func:`deferring`; a second Ctrl-C is raised at once); at
+    its end a recorded stop is raised."""
+    _deferred[0] += 1
+    try:
+        yield
+    finally:
+        _deferred[0] -= 1
+    raise_if_requested()
+
+
+def deferring():
+    """Whether a stop is to wait for the end of a :func:`deferred` block."""
+    return _deferred[0] > 0

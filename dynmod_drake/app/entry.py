@@ -1,0 +1,39 @@
+"""The ``dynmod`` console script: :func:`dynmod_drake.app.cli.main`, with the
+stop signals caught from its first instant. Importing the command line
+(pydrake, numba, Dask) takes a second or more; Ctrl-C, SIGTERM or SIGHUP
+then ends the command as it does later, in one line with exit code 128 + the
+signal's number. A signal during the import is acted on when the import is
+done (interrupted in its midst, pydrake's initialization logs a critical
+line with a trace of its own, and a module whose initialization is cut short
+is an ImportError); a second one acts at once. This module imports nothing
+else until the signals are caught."""
+import signal
+import sys
+
+#: the signals that stop a command (the command line's STOP_SIGNALS, not imported yet)
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def main(argv=None):
+    stopped, importing = [], [True]
+
+    def stop(signum, _frame):
+        stopped.append(signum)
+        if not importing[0] or len(stopped) > 1:
+            raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    # a signal this process was started ignoring stays ignored (nohup; SIGINT in a background job)
+    previous = {s: signal.signal(s, stop) for s in _STOP_SIGNALS if signal.getsignal(s) != signal.SIG_IGN}
+    try:
+        from .cli import main as command
+        importing[0] = False
+        if not stopped:
+            return command(argv)          # (it catches the signals itself, and puts these handlers back)
+    except BaseException as e:
+        if not (stopped or isinstance(e, KeyboardInterrupt)):
+            raise
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    print("dynmod: interrupted", file=sys.stderr)
+    return 128 + (stopped[0] if stopped else signal.SIGINT)
