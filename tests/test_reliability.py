@@ -1424,3 +1424,28 @@ def test_a_stop_in_the_first_seconds_is_one_line_and_its_exit_code(tmp_path):
     for delay, sig, returncode, err in seen:
         assert returncode == 128 + sig and err.count("\n") == 1 and err.startswith("dynmod: interrupted"), \
             (delay, sig, returncode, err[-2000:])
+
+
+def test_a_run_folder_that_cannot_be_removed_is_named_whole(tmp_path, capsys, monkeypatch):
+    """--force over a kept run on a read-only mount: the failure named 'replay.html' alone, with
+    shutil's source line; now the whole path. (A read-only mount is simulated: this test may run
+    as root, whom permissions do not stop; os.unlink fails as it does there.)"""
+    import errno
+    import shutil as _shutil
+    out = tmp_path / "out"
+    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), *SHORT]) == 0
+    before = sorted(p.name for p in (out / "joint_direct_kinematic").iterdir())
+    unlink = os.unlink
+
+    def read_only(path, *args, **kwargs):        # every file of the run (shutil passes a name and dir_fd)
+        if Path(path).name not in before:
+            return unlink(path, *args, **kwargs)
+        raise OSError(errno.EROFS, "Read-only file system", path)
+    monkeypatch.setattr(_shutil.os, "unlink", read_only)
+    capsys.readouterr()
+    assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), "--jobs", "1", "--duration", "0.1",
+                 "--force"]) == 1
+    monkeypatch.setattr(_shutil.os, "unlink", unlink)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Read-only file system: '" + str(out / "joint_direct_kinematic") in err, err
+    assert sorted(p.name for p in (out / "joint_direct_kinematic").iterdir()) == before      # nothing lost

@@ -331,15 +331,27 @@ def not_the_runs(folder):
 def remove_run(folder):
     """Remove what a run wrote in its ``folder``; a user's own files
     (:func:`not_the_runs`) stay there, to move into the run made next (the
-    folder goes if nothing else is in it)."""
+    folder goes if nothing else is in it). An OSError names the whole path
+    of what could not be removed."""
     folder = Path(folder)
     own = set(not_the_runs(folder))
     if not own:
-        shutil.rmtree(folder)
+        _remove_tree(folder)
         return
     for p in folder.iterdir():
         if p.name not in own:
-            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+            _remove_tree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+
+
+def _remove_tree(path):
+    """shutil.rmtree, its OSError naming the whole path (its own names an
+    entry of the folder it was in: 'replay.html')."""
+    def failed(_function, name, error):
+        error = error if isinstance(error, BaseException) else error[1]
+        if isinstance(error, OSError):
+            raise OSError(error.errno, error.strerror, str(name)) from None
+        raise error
+    shutil.rmtree(path, **({"onexc": failed} if sys.version_info >= (3, 12) else {"onerror": failed}))
 
 
 #: what the comparisons read of a kept run's metrics and log
