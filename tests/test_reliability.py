@@ -1449,3 +1449,14 @@ def test_a_run_folder_that_cannot_be_removed_is_named_whole(tmp_path, capsys, mo
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Read-only file system: '" + str(out / "joint_direct_kinematic") in err, err
     assert sorted(p.name for p in (out / "joint_direct_kinematic").iterdir()) == before      # nothing lost
+
+
+def test_run_on_a_ur_without_ur_rtde_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """An installed dynmod without ur_rtde: --robot ur said "pip install -e '.[ur]'" (a checkout's
+    advice) after claiming --out, exit 1; now refused first, in one line saying what to install."""
+    from dynmod_drake.hardware import ur
+    monkeypatch.setattr(ur, "installed", lambda: False)
+    line = _refused(capsys, ["run", "experiments/examples/ur10_joint_direct.yaml", "--robot", "ur", "--host",
+                             "127.0.0.1", "--out", tmp_path / "out"], "pip install ur-rtde", "pip package ur-rtde")
+    assert line.startswith("dynmod: error: --robot ur talks to the robot through ur_rtde")
+    assert not (tmp_path / "out").exists()

@@ -749,12 +749,15 @@ def cmd_run(args):
     from .plotting import plot_run
     from ..hardware.loop import StartRefused
     from ..hardware.session import compare_with_lockstep, prepare, run_session, write_metrics, write_outputs
+    from ..hardware import ur
     from ..hardware.ur import ConnectionFailed, outlive_the_driver
     from ..harness.metrics import fmt_number
     from ..harness.recipes import ERROR_KIND
     from ..harness.scenarios import validate
     if args.robot == "ur" and not args.host:
         raise UsageError("--robot ur needs --host ADDRESS (the robot's IP address)")
+    if args.robot == "ur" and not ur.installed():
+        raise UsageError(f"--robot ur talks to the robot through {ur.NOT_INSTALLED}")
     if args.dry_run and args.lockstep:
         raise UsageError("--lockstep compares the tracking with a simulation of it; a --dry-run moves nothing "
                          "(it checks the connection, the start check and the timing): give one of them")

@@ -36,12 +36,23 @@ class ConnectionFailed(RuntimeError):
     """The robot could not be reached (one line, with what to check)."""
 
 
+#: what to install for ``--robot ur``
+NOT_INSTALLED = ("ur_rtde (the pip package ur-rtde) is not installed: pip install ur-rtde (in a checkout of "
+                 "this project: pip install -e '.[ur]')")
+
+
+def installed():
+    """Whether ur_rtde's two modules can be imported (without importing them)."""
+    import importlib.util
+    return all(importlib.util.find_spec(m) is not None for m in ("rtde_control", "rtde_receive"))
+
+
 def _import():
     try:
         import rtde_control
         import rtde_receive
     except ImportError:
-        raise ConnectionFailed("ur_rtde is not installed: pip install -e '.[ur]' (pip package ur-rtde)") from None
+        raise ConnectionFailed(NOT_INSTALLED) from None
     return rtde_control, rtde_receive
 
 
