@@ -1460,3 +1460,25 @@ def test_run_on_a_ur_without_ur_rtde_is_refused_before_any_work(tmp_path, capsys
                              "127.0.0.1", "--out", tmp_path / "out"], "pip install ur-rtde", "pip package ur-rtde")
     assert line.startswith("dynmod: error: --robot ur talks to the robot through ur_rtde")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_robot_refuses_a_discrete_plant_and_another_robots_plant():
+    """ClosedArchitectureRobot simulates a continuous plant: a discrete one (time_step 0.001) ran
+    at its own step under the 0.5 ms vendor; one plant given to two robots ended in Drake's
+    "already been built into a different Diagram" (after the second had changed the first's
+    actuators' limits). Each is refused naming the plant, before anything is changed."""
+    from dynmod_drake import ClosedArchitectureRobot, RobotModel, load_plant
+    from dynmod_drake.models import ARM3_SDF
+    from dynmod_drake.robot.flexible import FlexibleJointRobot
+    vendor = {"type": "pi_velocity", "period": 0.0005, "K_P": [30.0], "K_I": [15.0]}
+    with pytest.raises(ValueError, match=r"^plant must be continuous .*time_step 0\.001 s"):
+        ClosedArchitectureRobot(load_plant(RobotModel(str(ARM3_SDF)), time_step=0.001), motor_gain=[60, 30, 10],
+                                vendor=vendor)
+    plant = load_plant(RobotModel(str(ARM3_SDF)))
+    ClosedArchitectureRobot(plant, motor_gain=[60, 30, 10], vendor=vendor)
+    efforts = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
+    with pytest.raises(ValueError, match="^plant is the plant of another robot already"):
+        ClosedArchitectureRobot(plant, motor_gain=[60, 30, 10], vendor=vendor, limits=False)
+    with pytest.raises(ValueError, match="^plant is the plant of another robot already"):
+        FlexibleJointRobot(plant, motor_gain=[60, 30, 10], stiffness=1e4, rotor_damping=0.3, vendor=vendor)
+    assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()] == efforts

@@ -10,6 +10,7 @@ import inspect
 import math
 import numbers
 import warnings
+import weakref
 from collections.abc import Mapping
 
 import numpy as np
@@ -59,12 +60,30 @@ class TaskSpaceSensor(LeafSystem):
 VENDORS = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
 
 
-def check_plant(plant):
+#: the plants that are a simulated robot's (a system belongs to one diagram)
+_SIMULATED = weakref.WeakSet()
+
+
+def check_plant(plant, *, simulated=False):
     """A TypeError unless ``plant`` is a finalized MultibodyPlant (what
-    ``load_plant(model)`` returns)."""
+    ``load_plant(model)`` returns); ``simulated`` (the plant a robot
+    simulates): a ValueError if it is discrete (the robot's integrator and
+    vendor step a continuous one) or another robot's already."""
     if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
         what = "an unfinalized MultibodyPlant" if isinstance(plant, MultibodyPlant) else repr(plant)[:100]
         raise TypeError(f"plant must be a finalized MultibodyPlant (load_plant(model) makes one), got {what}")
+    if simulated and plant.time_step() > 0:
+        raise ValueError(f"plant must be continuous (load_plant(model), time_step 0): this one is discrete, "
+                         f"time_step {plant.time_step():g} s (the robot's integrator steps it, and its vendor "
+                         "loop runs at its own period)")
+    if simulated and plant in _SIMULATED:
+        raise ValueError("plant is the plant of another robot already (a system belongs to one diagram): "
+                         "load_plant(model) once for each robot")
+
+
+def simulating(plant):
+    """Record that a robot's diagram holds ``plant`` (after it was built)."""
+    _SIMULATED.add(plant)
 
 
 def make_vendor(vendor, **extra):
@@ -253,7 +272,7 @@ class ClosedArchitectureRobot(Diagram):
     def __init__(self, plant, *, motor_gain=None, vendor=None, task_frame=None, coulomb=None,
                  coulomb_smoothing=0.01, joint_sensors=True, limits=True, check_at=None):
         super().__init__()
-        check_plant(plant)
+        check_plant(plant, simulated=True)
         joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
         K = np.ones(n) if motor_gain is None else np.asarray(motor_gain, float)
@@ -300,6 +319,7 @@ class ClosedArchitectureRobot(Diagram):
             builder.Connect(friction.get_output_port(), plant.get_applied_generalized_force_input_port())
         export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors, command)
         builder.BuildInto(self)
+        simulating(plant)
 
     def plant(self):
         """The simulated plant (for building regressors and for tests)."""

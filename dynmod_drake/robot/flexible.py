@@ -41,7 +41,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation
 
 from ..models import ARM3_SDF, load_plant
-from .closed import check_plant, drive_limits, export_user_ports, make_vendor, velocity_limit
+from .closed import check_plant, drive_limits, export_user_ports, make_vendor, simulating, velocity_limit
 from ..validation import checked_flag, diagonal, finite_vector
 
 __all__ = [
@@ -113,7 +113,7 @@ class FlexibleJointRobot(Diagram):
     def __init__(self, plant, *, motor_gain, stiffness, rotor_damping, vendor,
                  rotor_inertia=None, task_frame=None, joint_sensors=True, limits=True):
         super().__init__()
-        check_plant(plant)
+        check_plant(plant, simulated=True)
         joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
         if plant.num_positions() != n:
@@ -183,6 +183,7 @@ class FlexibleJointRobot(Diagram):
         command = velocity_limit(builder, self._vendor, self.limits["velocity"])
         export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors, command)
         builder.BuildInto(self)
+        simulating(plant)
 
     # -- parts -------------------------------------------------------------
     def plant(self):
