@@ -1482,3 +1482,27 @@ def test_a_robot_refuses_a_discrete_plant_and_another_robots_plant():
     with pytest.raises(ValueError, match="^plant is the plant of another robot already"):
         FlexibleJointRobot(plant, motor_gain=[60, 30, 10], stiffness=1e4, rotor_damping=0.3, vendor=vendor)
     assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()] == efforts
+
+
+def test_a_stop_while_the_process_exits_changes_nothing(monkeypatch, capsys):
+    """Ctrl-C just after the command's last line (Python's logging shutting down at exit) printed a
+    KeyboardInterrupt traceback, with exit code 0, or ended the process silently: once the console
+    script's command is done, the stop signals are caught and change nothing."""
+    from dynmod_drake.app import entry
+    previous = {s: signal.getsignal(s) for s in entry._STOP_SIGNALS}
+    monkeypatch.setattr(sys, "argv", ["dynmod", "list"])
+    try:
+        assert entry.main() == 0
+        for s in entry._STOP_SIGNALS:
+            handler = signal.getsignal(s)
+            if previous[s] == signal.SIG_IGN:          # (SIGINT in a shell's background job: left so)
+                assert handler == signal.SIG_IGN
+                continue
+            assert callable(handler) and handler not in (signal.default_int_handler, previous[s])
+            handler(s, None)                # nothing raised
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    assert "joint_direct" in capsys.readouterr().out
+    assert entry.main(["list"]) == 0         # called with its arguments (not the process's): put back
+    assert {s: signal.getsignal(s) for s in entry._STOP_SIGNALS} == previous

@@ -5,8 +5,10 @@ then ends the command as it does later, in one line with exit code 128 + the
 signal's number. A signal during the import is acted on when the import is
 done (interrupted in its midst, pydrake's initialization logs a critical
 line with a trace of its own, and a module whose initialization is cut short
-is an ImportError); a second one acts at once. This module imports nothing
-else until the signals are caught."""
+is an ImportError); a second one acts at once. Once the command is done, a
+stop while the process exits (Python's logging shuts down, Dask's threads
+end) changes nothing. This module imports nothing else until the signals
+are caught."""
 import signal
 import sys
 
@@ -28,7 +30,11 @@ def main(argv=None):
         from .cli import main as command
         importing[0] = False
         if not stopped:
-            return command(argv)          # (it catches the signals itself, and puts these handlers back)
+            code = command(argv)          # (it catches the signals itself, and puts these handlers back)
+            if argv is None:              # the process's own command: it exits now, and a stop
+                exiting = lambda signum, _frame: None     # noqa: E731  (then) cuts nothing short
+                previous = {s: exiting for s in previous}
+            return code
     except BaseException as e:
         if not (stopped or isinstance(e, KeyboardInterrupt)):
             raise
