@@ -1506,3 +1506,27 @@ def test_a_stop_while_the_process_exits_changes_nothing(monkeypatch, capsys):
     assert "joint_direct" in capsys.readouterr().out
     assert entry.main(["list"]) == 0         # called with its arguments (not the process's): put back
     assert {s: signal.getsignal(s) for s in entry._STOP_SIGNALS} == previous
+
+
+def test_the_robots_numbers_are_numbers_and_check_at_is_configurations():
+    """motor_gain=['60', '30', '10'] (numpy read the texts), [True] * 3 (a gain of 1) and
+    coulomb=['1', '1', '1'] were taken as numbers; check_at of another width or with NaN ended the
+    interpreter in Drake's SetPositions. Each is refused naming the argument."""
+    from dynmod_drake import ClosedArchitectureRobot, RobotModel, load_plant
+    from dynmod_drake.models import ARM3_SDF
+    vendor = {"type": "pi_velocity", "period": 0.0005, "K_P": [30.0], "K_I": [15.0]}
+
+    def robot(**kw):
+        return ClosedArchitectureRobot(load_plant(RobotModel(str(ARM3_SDF))), vendor=vendor,
+                                       **{"motor_gain": [60, 30, 10], **kw})
+
+    for motor_gain in (["60", "30", "10"], [True] * 3, [60.0, 30.0]):
+        with pytest.raises(InputError, match=r"^motor_gain must be 3 finite numbers > 0, got "):
+            robot(motor_gain=motor_gain)
+    with pytest.raises(InputError, match=r"^coulomb must be 3 finite numbers >= 0, got \['1', '1', '1'\]"):
+        robot(coulomb=["1", "1", "1"])
+    for check_at in (np.zeros((2, 5)), [[0.0, np.nan, 0.0]], "q0", []):
+        with pytest.raises(ValueError, match=r"^check_at must be a configuration of the 3 joints"):
+            robot(check_at=check_at)
+    robot(check_at=[0.1, 0.2, 0.3])                        # one configuration
+    robot(check_at=[[0.1, 0.2, 0.3], [0.0, 0.5, -0.5]])    # rows of them

@@ -22,7 +22,7 @@ from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
-from ..validation import NON_NEGATIVE, checked_flag, checked_numbers, finite_vector, positive_scalar
+from ..validation import NON_NEGATIVE, checked_flag, checked_numbers, finite_vector, positive_scalar, shown
 from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 from .vendor_sizing import size_vendor, vendor_stability
 
@@ -128,6 +128,25 @@ def velocity_limit(builder, vendor, velocity):
     return saturation.get_input_port()
 
 
+def motor_gains(motor_gain, n):
+    """The motor gains K of n joints: n finite numbers > 0 (an InputError naming motor_gain)."""
+    return np.asarray(checked_numbers("motor_gain", motor_gain, lengths=(n,), low=0.0, low_open=True), float)
+
+
+def _configurations(plant, configurations):
+    """``check_at`` as rows of q of the plant (one q, or rows of them), finite; else a ValueError
+    (Drake's SetPositions of a q of another size ends the interpreter)."""
+    n = plant.num_positions()
+    try:
+        q = np.array(configurations, dtype=float)
+    except (TypeError, ValueError):
+        q = None
+    if q is None or q.ndim not in (1, 2) or q.size == 0 or q.shape[-1] != n or not np.all(np.isfinite(q)):
+        raise ValueError(f"check_at must be a configuration of the {n} joints, or rows of them, of finite numbers; "
+                         f"got {shown(configurations)}")
+    return np.atleast_2d(q)
+
+
 def sized_vendor(plant, vendor, motor_gain, configurations=None):
     """The vendor's keyword arguments with its gains: sized from the plant
     for ``vendor["bandwidth"]`` (Hz; :func:`~dynmod_drake.robot.vendor_sizing.size_vendor`,
@@ -159,6 +178,8 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         args.update(gains)
         return args, report
     args.pop("bandwidth", None)
+    if configurations is not None:
+        configurations = _configurations(plant, configurations)
     check = vendor_stability(plant, args, motor_gain, configurations=configurations)
     if check["radius"] >= 1.0:
         names, first = joint_names(plant), "K_P" if kind == "pi_velocity" else "K_D"
@@ -275,9 +296,7 @@ class ClosedArchitectureRobot(Diagram):
         check_plant(plant, simulated=True)
         joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
-        K = np.ones(n) if motor_gain is None else np.asarray(motor_gain, float)
-        if K.shape != (n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
-            raise ValueError(f"motor_gain must be {n} positive numbers, got {motor_gain!r}")
+        K = np.ones(n) if motor_gain is None else motor_gains(motor_gain, n)
         B_u = plant.MakeActuationMatrix()
         if B_u.shape != (n, n):
             raise ValueError("ClosedArchitectureRobot needs one actuator per joint")
@@ -306,9 +325,8 @@ class ClosedArchitectureRobot(Diagram):
         builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
         self._coulomb = None
         if coulomb is not None:
-            D = np.asarray(coulomb, float)
-            if D.shape != (n,) or np.any(D < 0) or not (coulomb_smoothing > 0):
-                raise ValueError(f"coulomb must be {n} non-negative levels and the smoothing positive")
+            D = np.asarray(checked_numbers("coulomb", coulomb, lengths=(n,), **NON_NEGATIVE), float)
+            positive_scalar("coulomb_smoothing", coulomb_smoothing)
             self._coulomb = D
             x = [Variable(f"x{i}") for i in range(2 * n)]
             unused = Variable("unused")    # SymbolicVectorSystem needs a state; it stays 0

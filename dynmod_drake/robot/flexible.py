@@ -41,7 +41,8 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation
 
 from ..models import ARM3_SDF, load_plant
-from .closed import check_plant, drive_limits, export_user_ports, make_vendor, simulating, velocity_limit
+from .closed import (check_plant, drive_limits, export_user_ports, make_vendor, motor_gains, simulating,
+                     velocity_limit)
 from ..validation import checked_flag, diagonal, finite_vector
 
 __all__ = [
@@ -118,9 +119,7 @@ class FlexibleJointRobot(Diagram):
         n = plant.num_velocities()
         if plant.num_positions() != n:
             raise ValueError("FlexibleJointRobot needs q and q' of the same size (revolute/prismatic joints)")
-        K = np.asarray(motor_gain, float)
-        if K.shape != (n,) or np.any(K <= 0) or not np.all(np.isfinite(K)):
-            raise ValueError(f"motor_gain must be {n} positive numbers, got {motor_gain!r}")
+        K = motor_gains(motor_gain, n)
         B_u = plant.MakeActuationMatrix()
         if B_u.shape != (n, n):
             raise ValueError("FlexibleJointRobot needs one actuator per joint")
