@@ -68,6 +68,22 @@ def test_a_clone_carries_its_log_and_clear_forgets_it():
         clone.Initialize()
 
 
+def test_a_context_without_samples_has_an_empty_log():
+    """A fresh context, or one cleared: its log has 0 rows of each signal's width (it raised
+    numpy's "cannot reshape array of size 0"), and latest says there is no sample yet."""
+    diagram, x, log = _diagram(limit=100.0)
+    context = diagram.CreateDefaultContext()
+    empty = log.log(context)
+    assert empty["t"].shape == (0,) and empty["error"].shape == (0, 1) and empty["count"].shape == (0, 1)
+    with pytest.raises(ValueError, match="holds no sample yet"):
+        log.latest(context)
+    sim = _simulator(diagram, x, 0.0)
+    sim.AdvanceTo(0.25)
+    assert log.latest(sim.get_context())["error"][0] == pytest.approx(0.25)
+    log.clear(sim.get_mutable_context())
+    assert log.log(sim.get_context())["error"].shape == (0, 1)
+
+
 @pytest.mark.parametrize("limit, x0, stop, reason", [
     (1.0, 0.0, 1.125, "|error| = 1.12 > limit 1"),           # the first sample past the limit
     (1.0, np.nan, 0.0, "non-finite tracking error"),        # already at the first sample

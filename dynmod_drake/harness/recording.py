@@ -132,18 +132,21 @@ class SignalLog(LeafSystem):
         return self._record(root_context).stop
 
     def latest(self, root_context):
-        """{name: a copy of the last sample} of ``root_context``."""
+        """{name: a copy of the last sample} of ``root_context`` (a
+        ValueError if it holds none yet)."""
         record = self._record(root_context)
+        if not record.times:
+            raise ValueError("this context holds no sample yet (simulate it, or ForcedPublish a loop's inputs)")
         return {name: rows[-1].copy() for name, rows in zip(self._names, record.rows)}
 
     def log(self, root_context):
         """The signals recorded in ``root_context`` as arrays (one row per
-        sample) and "t"."""
+        sample; none: 0 rows) and "t"."""
         record = self._record(root_context)
         k = len(record.times)
         out = {}
-        for name, rows in zip(self._names, record.rows):
-            X = np.array(rows[:k]).reshape(k, -1)
+        for name, rows, port in zip(self._names, record.rows, self._inputs):
+            X = np.array(rows[:k], dtype=float).reshape(k, port.size())
             if name in self._splitters:
                 out.update(self._splitters[name](X))
             else:
