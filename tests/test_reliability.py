@@ -1530,3 +1530,12 @@ def test_the_robots_numbers_are_numbers_and_check_at_is_configurations():
             robot(check_at=check_at)
     robot(check_at=[0.1, 0.2, 0.3])                        # one configuration
     robot(check_at=[[0.1, 0.2, 0.3], [0.0, 0.5, -0.5]])    # rows of them
+
+
+def test_a_map_duration_a_cell_cannot_run_for_is_refused_before_any_cell(tmp_path, capsys):
+    """dynmod map two_rate --duration 0.1: its 0.2 s cells failed one by one as rows of the map
+    (exit 0), where dynmod reproduce refuses that duration before any run. Refused the same way."""
+    line = _refused(capsys, ["map", "two_rate", "--quick", "--duration", "0.1", "--workers", "1", "--out",
+                             tmp_path / "out"], "map two_rate with --duration 0.1: ",
+                    "schedule.period (0.2 s) must be below the run's duration (0.1 s)")
+    assert "|period=0.2" in line and not (tmp_path / "out").exists()

@@ -686,6 +686,8 @@ def cmd_map(args):
     start_time = time.perf_counter()
     if args.name not in MAP_CHOICES:
         raise UsageError(f"unknown map {args.name!r}; valid: {', '.join(MAP_CHOICES)}")
+    names = list(maps.MAP_NAMES) if args.name == "all" else [args.name]
+    maps.check_duration(names, quick=args.quick, duration=args.duration)
     out = claim(args.out, files=("report.md",), folders=("maps",))
     if args.name == "speedup":
         r = maps.measure_speedup(out, quick=args.quick, duration=args.duration,
@@ -695,7 +697,6 @@ def cmd_map(args):
               f"wrote {maps.maps_dir(out) / 'speedup.json'}")
         write_maps_section(out)
         return 0
-    names = list(maps.MAP_NAMES) if args.name == "all" else [args.name]
     try:
         results = maps.run_maps(names, out, quick=args.quick, resume=args.resume, workers=args.workers,
                                 scheduler=args.scheduler, duration=args.duration,

@@ -62,7 +62,7 @@ import numpy as np
 from ..harness import engine as _engine
 from ..harness.files import write_figure, write_json
 from ..harness.scenarios import EXPERIMENTS_DIR, files_digest, input_files, load_scenario
-from .sweep import make_cell, read_csv, row_failed, run_sweep
+from .sweep import cell_scenario, make_cell, read_csv, row_failed, run_sweep
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
 BOUND = 2.0                    # T Lambda tau^2 < 2 (docs/sampled_data.md)
@@ -673,6 +673,23 @@ MAPS = {
         "random vendor gains and motor constants, adaptive against kinematic"),
 }
 MAP_NAMES = tuple(MAPS)
+
+
+def check_duration(names, *, quick=False, duration=None):
+    """Refuse (InputError) a ``--duration`` that a cell of the maps ``names``
+    cannot run for (its outer period or its vendor's command delay as long),
+    before any cell runs (each such cell failed as a row of the map)."""
+    from ..validation import InputError
+    if duration is None:
+        return
+    for name in names:
+        cells = speedup_cells(quick, duration) if name == "speedup" else MAPS[name].cells(quick=quick,
+                                                                                         duration=duration)
+        for cell in cells:
+            try:
+                cell_scenario(cell)          # (checked as the loader checks a run: scenarios.check_fits_run)
+            except InputError as e:
+                raise InputError(f"map {name} with --duration {duration:g}: {e}") from None
 
 
 def maps_dir(out):
