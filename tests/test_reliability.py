@@ -1539,3 +1539,10 @@ def test_a_map_duration_a_cell_cannot_run_for_is_refused_before_any_cell(tmp_pat
                              tmp_path / "out"], "map two_rate with --duration 0.1: ",
                     "schedule.period (0.2 s) must be below the run's duration (0.1 s)")
     assert "|period=0.2" in line and not (tmp_path / "out").exists()
+
+
+def test_a_path_with_a_line_break_is_still_one_line(tmp_path, capsys):
+    """A file or --out named with a newline split the one-line message in two."""
+    _refused(capsys, ["reproduce", str(tmp_path / "no\nsuch.yaml"), "--out", tmp_path / "out"], "no\\nsuch.yaml")
+    (tmp_path / "f\nile").write_text("")
+    _refused(capsys, ["reproduce", "joint_direct", "--out", tmp_path / "f\nile"], "f\\nile")

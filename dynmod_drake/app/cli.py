@@ -785,7 +785,7 @@ def cmd_run(args):
     try:
         result, _ = run_session(scn, robot=args.robot, host=args.host, dry_run=args.dry_run)
     except (StartRefused, ConnectionFailed) as e:
-        print(f"dynmod: {e}", file=sys.stderr)
+        print(f"dynmod: {_one_line(e)}", file=sys.stderr)
         return 1
     if result.silent and args.robot == "ur":
         outlive_the_driver()       # the outputs written where the wheel's threads cannot crash the writing
@@ -845,7 +845,7 @@ def cmd_ursim(args):
         return run_ursim(scn, version=args.version, protective_stop_at=args.protective_stop_at,
                          joint_speed_limit=args.joint_speed_limit)
     except PortTaken as e:
-        print(f"dynmod: error: {e}", file=sys.stderr)
+        print(f"dynmod: error: {_one_line(e)}", file=sys.stderr)
         return 1
 
 
@@ -1049,7 +1049,7 @@ def main(argv=None):
     # --debug adds the traceback before the line; the exit code is the same
     except (UsageError, InputError) as e:         # bad input: refused before any work
         _traceback(args)
-        print(f"dynmod: error: {e}", file=sys.stderr)
+        print(f"dynmod: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         _traceback(args)
@@ -1067,7 +1067,8 @@ def main(argv=None):
                   + ("..." if len(name) > 60 else ""), file=sys.stderr)
             return 2
         from ..harness.engine import error_message
-        print(f"dynmod: error: {error_message(e)}" + ("" if args.debug else " (--debug shows the traceback)"),
+        print(f"dynmod: error: {_one_line(error_message(e))}"
+              + ("" if args.debug else " (--debug shows the traceback)"),
               file=sys.stderr)
         return 1
     finally:
@@ -1076,6 +1077,11 @@ def main(argv=None):
         _restore_signals(previous)
         sys.stdout.flush()          # what is still buffered, while a closed pipe is still caught
         sys.stdout = stdout
+
+
+def _one_line(message):
+    """A message on one line: a line break in it (a path with a newline in its name) shown as \\n."""
+    return str(message).replace("\r", "\\r").replace("\n", "\\n")
 
 
 def _traceback(args):
