@@ -304,3 +304,16 @@ def test_faults_load_from_yaml_and_bad_values_are_refused():
         build(_scenario("joint_direct", dict(task_noise=0.01)))
     with pytest.raises(ValueError, match="drop_probability"):
         build(_scenario("joint_direct", dict(drop_probability=1.5)))
+
+
+def test_a_payload_due_after_the_run_is_a_warning_of_the_run():
+    """faults.payload_time past the run's end (a file's 10 s, run with --duration 0.3): the run
+    reported ok and nothing said the payload never came; its warnings say so (the run is the
+    clean one), and a payload within the run says nothing."""
+    late = run(_scenario("joint_direct", dict(payload_mass=2.0, payload_time=10.0), duration=0.3))
+    assert any("faults.payload_time (10 s) is not before the run's end (0.3 s): the payload of 2 kg never comes"
+               in w for w in late.metrics["warnings"]), late.metrics["warnings"]
+    clean = run(_scenario("joint_direct", {}, duration=0.3))
+    assert _same(late.log, clean.log)
+    within = run(_scenario("joint_direct", dict(payload_mass=2.0, payload_time=0.1), duration=0.3))
+    assert not any("payload" in w for w in within.metrics["warnings"])

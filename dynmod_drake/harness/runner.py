@@ -167,6 +167,9 @@ def simulate(sim, built, duration, scn=None):
     if f is not None and f.payload_mass and f.payload_time < duration:
         sim.AdvanceTo(max(f.payload_time, sim.get_context().get_time()))
         apply_payload(scn, built, sim.get_mutable_context())
+    elif f is not None and f.payload_mass:
+        warnings.warn(f"faults.payload_time ({f.payload_time:g} s) is not before the run's end ({duration:g} s): "
+                      f"the payload of {f.payload_mass:g} kg never comes")
     sim.AdvanceTo(duration)
 
 
