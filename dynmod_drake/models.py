@@ -332,6 +332,21 @@ def _urdf_facts(path):
     return efforts, mimics
 
 
+def _mjcf_free_bodies(path, text=None):
+    """The bodies of an MJCF file (``text``: its content) on a free joint (``<freejoint/>``,
+    ``<joint type="free">``), which Drake leaves free (no joint, and the body's pos is not kept)."""
+    if path.suffix.lower() != ".xml":
+        return set()
+    import xml.etree.ElementTree as ET
+    try:
+        root = ET.fromstring(text) if text is not None else ET.parse(path).getroot()
+    except ET.ParseError:
+        return set()
+    return {body.get("name") for body in root.iter("body")
+            if body.find("freejoint") is not None
+            or any(j.get("type") == "free" for j in body.findall("joint"))}
+
+
 def _bad_urdf_limit(path):
     """The first URDF joint whose <limit> Drake refuses (lower above upper, a
     negative velocity), as text naming it; None if none is found."""
@@ -511,6 +526,7 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
             warnings.warn(f"{model.file}: Drake found an inertia physically invalid and uses its own in its "
                           f"place (check the file's <inertial>): {text[:400]}", ModelWarning, stacklevel=2)
     efforts, mimics = _urdf_facts(path)
+    floating |= _mjcf_free_bodies(path, text)
     joints = {j.name(): j for j in _joints(plant)}
     movable = [j.name() for j in _joints(plant) if j.type_name() != "weld"]
     twice = sorted({name for name in movable if movable.count(name) > 1})
@@ -589,7 +605,8 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
                       f"{', '.join(repr(b.name()) for b in roots)} not attached to the world: welded to it at "
                       f"robot.base_pose {list(model.base_pose) or 'origin'}"
                       + (f" (the file's floating joint of {', '.join(map(repr, on_floating))} is no joint in Drake, "
-                         "and its <origin> is not kept: robot.base_pose places the robot)" if on_floating else ""),
+                         f"and its {'pos' if path.suffix.lower() == '.xml' else '<origin>'} is not kept: "
+                         "robot.base_pose places the robot)" if on_floating else ""),
                       ModelWarning, stacklevel=2)
     actuated = {plant.get_joint_actuator(i).joint().name(): plant.get_joint_actuator(i)
                 for i in plant.GetJointActuatorIndices()}

@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -1546,3 +1547,24 @@ def test_a_path_with_a_line_break_is_still_one_line(tmp_path, capsys):
     _refused(capsys, ["reproduce", str(tmp_path / "no\nsuch.yaml"), "--out", tmp_path / "out"], "no\\nsuch.yaml")
     (tmp_path / "f\nile").write_text("")
     _refused(capsys, ["reproduce", "joint_direct", "--out", tmp_path / "f\nile"], "f\\nile")
+
+
+def test_an_mjcf_free_joint_is_named_where_its_body_is_welded(tmp_path):
+    """An MJCF base on <freejoint/> at pos 0 0 0.5: Drake leaves it free, dynmod welds it at
+    robot.base_pose; the warning said so without the free joint or that its pos was not kept (as it
+    says for a URDF floating joint). <joint type="free"> too."""
+    from dynmod_drake import RobotModel, load_plant
+    from dynmod_drake.models import ModelWarning
+    body = ('<mujoco model="m"><worldbody><body name="base" pos="0 0 0.5">{}'
+            '<inertial pos="0 0 0" mass="1" diaginertia="0.1 0.1 0.1"/><body name="l1" pos="0 0 0.3">'
+            '<joint name="j1" type="hinge" axis="0 1 0"/><inertial pos="0 0 0" mass="1" diaginertia="0.1 0.1 0.1"/>'
+            '</body></body></worldbody></mujoco>')
+    for free in ("<freejoint/>", '<joint name="f" type="free"/>'):
+        path = tmp_path / "free.xml"
+        path.write_text(body.format(free))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            load_plant(RobotModel(str(path)))
+        said = [str(w.message) for w in caught if issubclass(w.category, ModelWarning)]
+        assert any(re.search(r"the root body 'base' not attached to the world: welded .* \(the file's floating "
+                             r"joint of 'base' is no joint in Drake, and its pos is not kept", m) for m in said), said
