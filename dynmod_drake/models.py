@@ -333,16 +333,16 @@ def _urdf_facts(path):
 
 
 def _mjcf_free_bodies(path, text=None):
-    """The bodies of an MJCF file (``text``: its content) on a free joint (``<freejoint/>``,
-    ``<joint type="free">``), which Drake leaves free (no joint, and the body's pos is not kept)."""
+    """{body: its pos} of the bodies of an MJCF file (``text``: its content) on a free joint
+    (``<freejoint/>``, ``<joint type="free">``), which Drake leaves free (no joint, the pos not kept)."""
     if path.suffix.lower() != ".xml":
-        return set()
+        return {}
     import xml.etree.ElementTree as ET
     try:
         root = ET.fromstring(text) if text is not None else ET.parse(path).getroot()
     except ET.ParseError:
-        return set()
-    return {body.get("name") for body in root.iter("body")
+        return {}
+    return {body.get("name"): body.get("pos", "0 0 0") for body in root.iter("body")
             if body.find("freejoint") is not None
             or any(j.get("type") == "free" for j in body.findall("joint"))}
 
@@ -526,7 +526,8 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
             warnings.warn(f"{model.file}: Drake found an inertia physically invalid and uses its own in its "
                           f"place (check the file's <inertial>): {text[:400]}", ModelWarning, stacklevel=2)
     efforts, mimics = _urdf_facts(path)
-    floating |= _mjcf_free_bodies(path, text)
+    free_pos = _mjcf_free_bodies(path, text)
+    floating |= set(free_pos)
     joints = {j.name(): j for j in _joints(plant)}
     movable = [j.name() for j in _joints(plant) if j.type_name() != "weld"]
     twice = sorted({name for name in movable if movable.count(name) > 1})
@@ -601,12 +602,13 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WB)
     if roots:
         on_floating = [b.name() for b in roots if b.name() in floating]
+        pose = (f"pos {', '.join(free_pos[b] for b in on_floating if b in free_pos)}" if free_pos
+                else "<origin>")         # (MJCF: the body's pos; URDF: the floating joint's origin)
         warnings.warn(f"{model.file}: the root {'bodies' if len(roots) > 1 else 'body'} "
                       f"{', '.join(repr(b.name()) for b in roots)} not attached to the world: welded to it at "
                       f"robot.base_pose {list(model.base_pose) or 'origin'}"
                       + (f" (the file's floating joint of {', '.join(map(repr, on_floating))} is no joint in Drake, "
-                         f"and its {'pos' if path.suffix.lower() == '.xml' else '<origin>'} is not kept: "
-                         "robot.base_pose places the robot)" if on_floating else ""),
+                         f"and its {pose} is not kept: robot.base_pose places the robot)" if on_floating else ""),
                       ModelWarning, stacklevel=2)
     actuated = {plant.get_joint_actuator(i).joint().name(): plant.get_joint_actuator(i)
                 for i in plant.GetJointActuatorIndices()}

@@ -1429,8 +1429,9 @@ def test_a_stop_in_the_first_seconds_is_one_line_and_its_exit_code(tmp_path):
 
 def test_a_run_folder_that_cannot_be_removed_is_named_whole(tmp_path, capsys, monkeypatch):
     """--force over a kept run on a read-only mount: the failure named 'replay.html' alone, with
-    shutil's source line; now the whole path. (A read-only mount is simulated: this test may run
-    as root, whom permissions do not stop; os.unlink fails as it does there.)"""
+    shutil's source line (exit 1, as a bug); now one line naming --out and the whole path, exit 2 as
+    an --out that cannot be written. (A read-only mount is simulated: this test may run as root,
+    whom permissions do not stop; os.unlink fails as it does there.)"""
     import errno
     import shutil as _shutil
     out = tmp_path / "out"
@@ -1445,10 +1446,12 @@ def test_a_run_folder_that_cannot_be_removed_is_named_whole(tmp_path, capsys, mo
     monkeypatch.setattr(_shutil.os, "unlink", read_only)
     capsys.readouterr()
     assert main(["reproduce", "joint_direct_kinematic", "--out", str(out), "--jobs", "1", "--duration", "0.1",
-                 "--force"]) == 1
+                 "--force"]) == 2
     monkeypatch.setattr(_shutil.os, "unlink", unlink)
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "Read-only file system: '" + str(out / "joint_direct_kinematic") in err, err
+    assert err.count("\n") == 1 and err.startswith(f"dynmod: error: --out {out}: cannot remove the run "
+                                                  "joint_direct_kinematic of another configuration"), err
+    assert "(Read-only file system: " + str(out / "joint_direct_kinematic") in err, err
     assert sorted(p.name for p in (out / "joint_direct_kinematic").iterdir()) == before      # nothing lost
 
 
@@ -1567,4 +1570,4 @@ def test_an_mjcf_free_joint_is_named_where_its_body_is_welded(tmp_path):
             load_plant(RobotModel(str(path)))
         said = [str(w.message) for w in caught if issubclass(w.category, ModelWarning)]
         assert any(re.search(r"the root body 'base' not attached to the world: welded .* \(the file's floating "
-                             r"joint of 'base' is no joint in Drake, and its pos is not kept", m) for m in said), said
+                             r"joint of 'base' is no joint in Drake, and its pos 0 0 0.5 is not kept", m) for m in said), said

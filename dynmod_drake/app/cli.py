@@ -267,7 +267,11 @@ def check_reuse(out, tasks, force):
             f"({', '.join(clash[:3])}{', ...' if len(clash) > 3 else ''}): give another --out, "
             "or --force to replace them")
     for name in clash:          # before any run starts (an interrupted command mixes no configurations)
-        remove_run(out / name)
+        try:
+            remove_run(out / name)
+        except OSError as e:        # (a read-only mount, a file of another user's)
+            raise InputError(f"--out {out}: cannot remove the run {name} of another configuration that --force "
+                             f"replaces ({e.strerror}: {e.filename}): give a folder you can write") from None
     clear_leftovers(out, [t.key for t in tasks])
 
 
