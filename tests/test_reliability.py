@@ -1461,8 +1461,8 @@ def test_run_on_a_ur_without_ur_rtde_is_refused_before_any_work(tmp_path, capsys
     from dynmod_drake.hardware import ur
     monkeypatch.setattr(ur, "installed", lambda: False)
     line = _refused(capsys, ["run", "experiments/examples/ur10_joint_direct.yaml", "--robot", "ur", "--host",
-                             "127.0.0.1", "--out", tmp_path / "out"], "pip install ur-rtde", "pip package ur-rtde")
-    assert line.startswith("dynmod: error: --robot ur talks to the robot through ur_rtde")
+                             "127.0.0.1", "--out", tmp_path / "out"], "pip install ur-rtde (in a checkout")
+    assert line.startswith("dynmod: error: --robot ur needs ur_rtde, the pip package ur-rtde, which is not installed")
     assert not (tmp_path / "out").exists()
 
 

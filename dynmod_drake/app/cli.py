@@ -762,7 +762,7 @@ def cmd_run(args):
     if args.robot == "ur" and not args.host:
         raise UsageError("--robot ur needs --host ADDRESS (the robot's IP address)")
     if args.robot == "ur" and not ur.installed():
-        raise UsageError(f"--robot ur talks to the robot through {ur.NOT_INSTALLED}")
+        raise UsageError(f"--robot ur needs ur_rtde, the pip package ur-rtde, which is not installed: {ur.INSTALL}")
     if args.dry_run and args.lockstep:
         raise UsageError("--lockstep compares the tracking with a simulation of it; a --dry-run moves nothing "
                          "(it checks the connection, the start check and the timing): give one of them")

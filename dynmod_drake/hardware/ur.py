@@ -36,9 +36,9 @@ class ConnectionFailed(RuntimeError):
     """The robot could not be reached (one line, with what to check)."""
 
 
-#: what to install for ``--robot ur``
-NOT_INSTALLED = ("ur_rtde (the pip package ur-rtde) is not installed: pip install ur-rtde (in a checkout of "
-                 "this project: pip install -e '.[ur]')")
+#: how to install ur_rtde for ``--robot ur``
+INSTALL = "pip install ur-rtde (in a checkout of this project: pip install -e '.[ur]')"
+NOT_INSTALLED = f"ur_rtde (the pip package ur-rtde) is not installed: {INSTALL}"
 
 
 def installed():
