@@ -28,14 +28,20 @@ _FRONT_DOOR = {
 __all__ = ["__version__", *_FRONT_DOOR]
 
 
+#: the package's modules and subpackages, also attributes at first use (``dynmod_drake.models``)
+_PARTS = ("app", "control", "hardware", "harness", "models", "robot", "studies", "validation")
+
+
 def __getattr__(name):
+    import importlib
+    if name in _PARTS:
+        return importlib.import_module(f".{name}", __name__)      # (which makes it an attribute)
     if name not in _FRONT_DOOR:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
     value = getattr(importlib.import_module(f".{_FRONT_DOOR[name]}", __name__), name)
     globals()[name] = value
     return value
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_FRONT_DOOR))
+    return sorted(set(globals()) | set(_FRONT_DOOR) | set(_PARTS))

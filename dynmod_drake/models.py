@@ -520,17 +520,18 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         raise ModelError("model", f"Drake cannot load {model.file}: {failure[:400]}{hint}") from None
     floating = set()       # bodies on a URDF <joint type="floating">, which Drake leaves free (no joint, no pose)
     for record in noted:
-        text = re.sub(r"Failure at \S+ in ", "", " ".join(record.getMessage().split()).split("warning: ", 1)[-1])
-        floating.update(re.findall(r"type floating .*Leaving '([^']+)' as a free body", text))
-        if "inertia" in text.lower():
+        note = re.sub(r"Failure at \S+ in ", "", " ".join(record.getMessage().split()).split("warning: ", 1)[-1])
+        floating.update(re.findall(r"type floating .*Leaving '([^']+)' as a free body", note))
+        if "inertia" in note.lower():
             warnings.warn(f"{model.file}: Drake found an inertia physically invalid and uses its own in its "
-                          f"place (check the file's <inertial>): {text[:400]}", ModelWarning, stacklevel=2)
+                          f"place (check the file's <inertial>): {note[:400]}", ModelWarning, stacklevel=2)
     efforts, mimics = _urdf_facts(path)
     free_pos = _mjcf_free_bodies(path, text)
     floating |= set(free_pos)
     joints = {j.name(): j for j in _joints(plant)}
     movable = [j.name() for j in _joints(plant) if j.type_name() != "weld"]
-    twice = sorted({name for name in movable if movable.count(name) > 1})
+    every = [j.name() for j in _joints(plant)]
+    twice = sorted({name for name in movable if every.count(name) > 1})
     if twice:        # (joint names are unique within a model instance only: a <world> of two models)
         instances = sorted({plant.GetModelInstanceName(j.model_instance()) for j in _joints(plant)
                             if j.name() == twice[0]})

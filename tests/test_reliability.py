@@ -1333,6 +1333,10 @@ def test_a_world_of_two_models_each_welded_by_its_own_joint_loads(tmp_path, caps
     same.write_text(world.format(_PENDULUM.format(name="a", x=0, joint="j1")
                                  + _PENDULUM.format(name="b", x=1, joint="j1")))
     _refused(capsys, ["robots", same], "the joint name 'j1' is in more than one model", "(a, b)")
+    weld = tmp_path / "weld.sdf"          # a driven joint's name that is another model's weld
+    weld.write_text(world.format(_PENDULUM.format(name="a", x=0, joint="j1")
+                                 + _PENDULUM.format(name="b", x=1, joint="J").replace('name="fix"', 'name="j1"')))
+    _refused(capsys, ["robots", weld], "the joint name 'j1' is in more than one model", "(a, b)")
 
 
 def test_the_robots_switches_take_true_or_false_only():
@@ -1470,7 +1474,8 @@ def test_a_robot_refuses_a_discrete_plant_and_another_robots_plant():
     """ClosedArchitectureRobot simulates a continuous plant: a discrete one (time_step 0.001) ran
     at its own step under the 0.5 ms vendor; one plant given to two robots ended in Drake's
     "already been built into a different Diagram" (after the second had changed the first's
-    actuators' limits). Each is refused naming the plant, before anything is changed."""
+    actuators' limits). Each is refused naming the plant, before anything is changed (so is a bad
+    coulomb with limits=False). FlexibleJointRobot simulates a copy of the plant: it may share."""
     from dynmod_drake import ClosedArchitectureRobot, RobotModel, load_plant
     from dynmod_drake.models import ARM3_SDF
     from dynmod_drake.robot.flexible import FlexibleJointRobot
@@ -1483,33 +1488,39 @@ def test_a_robot_refuses_a_discrete_plant_and_another_robots_plant():
     efforts = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
     with pytest.raises(ValueError, match="^plant is the plant of another robot already"):
         ClosedArchitectureRobot(plant, motor_gain=[60, 30, 10], vendor=vendor, limits=False)
-    with pytest.raises(ValueError, match="^plant is the plant of another robot already"):
-        FlexibleJointRobot(plant, motor_gain=[60, 30, 10], stiffness=1e4, rotor_damping=0.3, vendor=vendor)
+    with pytest.raises(InputError, match="^coulomb must be 3 finite numbers >= 0"):    # checked before the change
+        ClosedArchitectureRobot(load_plant(RobotModel(str(ARM3_SDF))), motor_gain=[60, 30, 10], vendor=vendor,
+                                limits=False, coulomb=[-1.0, 0.0, 0.0])
     assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()] == efforts
+    FlexibleJointRobot(plant, motor_gain=[60, 30, 10], stiffness=1e4, rotor_damping=0.3, vendor=vendor)  # a copy
 
 
-def test_a_stop_while_the_process_exits_changes_nothing(monkeypatch, capsys):
+@pytest.mark.slow           # eight short commands
+def test_a_stop_while_the_process_exits_changes_nothing():
     """Ctrl-C just after the command's last line (Python's logging shutting down at exit) printed a
-    KeyboardInterrupt traceback, with exit code 0, or ended the process silently: once the console
-    script's command is done, the stop signals are caught and change nothing."""
-    from dynmod_drake.app import entry
-    previous = {s: signal.getsignal(s) for s in entry._STOP_SIGNALS}
-    monkeypatch.setattr(sys, "argv", ["dynmod", "list"])
-    try:
-        assert entry.main() == 0
-        for s in entry._STOP_SIGNALS:
-            handler = signal.getsignal(s)
-            if previous[s] == signal.SIG_IGN:          # (SIGINT in a shell's background job: left so)
-                assert handler == signal.SIG_IGN
-                continue
-            assert callable(handler) and handler not in (signal.default_int_handler, previous[s])
-            handler(s, None)                # nothing raised
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    assert "joint_direct" in capsys.readouterr().out
-    assert entry.main(["list"]) == 0         # called with its arguments (not the process's): put back
-    assert {s: signal.getsignal(s) for s in entry._STOP_SIGNALS} == previous
+    KeyboardInterrupt traceback with exit code 0, or ended the process by SIGINT without a word
+    (Python puts its handlers back to the default while it finalizes). Sent 0-20 ms after the last
+    byte of `dynmod list`: exit 0 and nothing on stderr, or (the command still returning) the one
+    line and 130."""
+    code = "import sys; from dynmod_drake.app.entry import main; sys.exit(main())"
+    command = [sys.executable, "-c", code, "list"]
+    whole = subprocess.run(command, capture_output=True, check=True, cwd=ROOT).stdout
+    outcomes = []
+    for delay in (0.0, 0.001, 0.002, 0.004, 0.007, 0.01, 0.015, 0.02):
+        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+                                preexec_fn=_default_sigint)
+        got = b""
+        while len(got) < len(whole):
+            chunk = os.read(proc.stdout.fileno(), 65536)
+            if not chunk:
+                break
+            got += chunk
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        outcomes.append((delay, proc.returncode, err.decode()))
+    for delay, returncode, err in outcomes:
+        assert (returncode, err) in ((0, ""), (130, "dynmod: interrupted\n")), (delay, returncode, err)
 
 
 def test_the_robots_numbers_are_numbers_and_check_at_is_configurations():
@@ -1564,7 +1575,8 @@ def test_an_mjcf_free_joint_is_named_where_its_body_is_welded(tmp_path):
             '</body></body></worldbody></mujoco>')
     for free in ("<freejoint/>", '<joint name="f" type="free"/>'):
         path = tmp_path / "free.xml"
-        path.write_text(body.format(free))
+        # (and a note of Drake's on an attribute it ignores: its text did not take the file's place)
+        path.write_text(body.format(free).replace('type="hinge"', 'type="hinge" frictionloss="0.1"'))
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             load_plant(RobotModel(str(path)))

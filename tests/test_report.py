@@ -4,6 +4,7 @@ import pytest
 
 from dynmod_drake.harness.metrics import compute_metrics
 from dynmod_drake.app.report import _kinematic_ratios
+from dynmod_drake.version import code_version
 from dynmod_drake.harness.scenarios import loads_scenario, variants
 from dynmod_drake.control.trajectories import Sinusoid
 
@@ -88,7 +89,7 @@ extra_runs:
     rms = {"x": 1.0, "x_kinematic": 2.0, "x_known": 0.5, "x_known_kinematic": 4.0, "x_other_kinematic": 0.5,
            "x_paper_gains": None, "x_fast": 0.1, "x_ideal_kinematic": 0.7, "x_kinematic_fast": 0.4,
            "x_long": None, "x_kinematic_long": 2.0, "x_kinematic_alone": 1.0}
-    metrics = {k: {"rms_error_after_first_period": v} for k, v in rms.items()}
+    metrics = {k: {"rms_error_after_first_period": v, "code": code_version()} for k, v in rms.items()}
     # a diverged proposed run: compared period by period before it diverged
     metrics["x_long"].update(diverged=True, diverged_at=42.0, rms_error_per_period=[1.0, 0.5, 3.0, None])
     metrics["x_kinematic_long"]["rms_error_per_period"] = [2.0, 2.0, 2.0, 2.0, 2.0]
@@ -104,6 +105,11 @@ extra_runs:
         del metrics[r]
     assert _kinematic_ratios("x", runs, shown, metrics) == [
         "`x` / `x_kinematic` = 0.5", "`x` / `x_other_kinematic` = 2"]
+    # a run of another version of the code is compared with nothing, as the comparisons leave it out
+    metrics["x_other_kinematic"]["code"] = "0.0.9+000000000000"
+    assert _kinematic_ratios("x", runs, shown, metrics) == ["`x` / `x_kinematic` = 0.5"]
+    del metrics["x"]["code"]
+    assert _kinematic_ratios("x", runs, shown, metrics) == []
 
 
 def test_a_report_written_again_keeps_the_maps_section_of_a_speedup_alone(tmp_path):

@@ -392,7 +392,7 @@ def cmd_convert(args):
     converted, moves = convert_earlier_layout(text, source=str(path))
     if converted is None:           # a scenario of the current layout, or not a scenario: the loader says
         loads_scenario(text, source=str(path), name=path.stem, folder=path.parent)
-        print(f"dynmod: {path} is in the current layout: nothing to convert", file=sys.stderr)
+        print(_one_line(f"dynmod: {path} is in the current layout: nothing to convert"), file=sys.stderr)
         return 0
     converted = (f"# {path.name} in the sectioned layout (dynmod convert; its comments are not kept)\n"
                  + converted)
@@ -496,8 +496,8 @@ def cmd_reproduce(args):
         write_report(out, metrics, [scn for _, scn in experiments])
         kept = sum(run_hash(out / t.key) == t.args[4] and (out / t.key / RUN_METRICS).is_file()
                    for t in tasks)
-        print(f"dynmod: interrupted; {kept} of {len(tasks)} runs finished and kept in {out} "
-              f"({out / 'metrics.json'}, {out / 'report.md'})", file=sys.stderr)
+        print(_one_line(f"dynmod: interrupted; {kept} of {len(tasks)} runs finished and kept in {out} "
+                        f"({out / 'metrics.json'}, {out / 'report.md'})"), file=sys.stderr)
         return 130
     return _finish(sum(bool(d.error) for d in done), start_time, in_plant_units=True, unit_at_start=unit_at_start)
 
@@ -621,10 +621,10 @@ def _interrupted(stop, table, runs):
     """Ctrl-C in a study: one line (how many runs were kept, where), exit code 130."""
     from ..harness.engine import Interrupted
     if not isinstance(stop, Interrupted):     # before the runs started, or while writing the table
-        print(f"dynmod: interrupted (the finished runs are in {runs})", file=sys.stderr)
+        print(_one_line(f"dynmod: interrupted (the finished runs are in {runs})"), file=sys.stderr)
         return 130
-    print(f"dynmod: interrupted; {len(stop.done)} of {stop.total} runs finished and kept in {runs} "
-          f"({table} written from them; run again with --resume to go on)", file=sys.stderr)
+    print(_one_line(f"dynmod: interrupted; {len(stop.done)} of {stop.total} runs finished and kept in {runs} "
+                    f"({table} written from them; run again with --resume to go on)"), file=sys.stderr)
     return 130
 
 
@@ -706,8 +706,8 @@ def cmd_map(args):
                                 scheduler=args.scheduler, duration=args.duration,
                                 progress=not args.no_progress)
     except KeyboardInterrupt:
-        print(f"dynmod: interrupted; the finished cells are in {maps.maps_dir(out)}/*.csv "
-              "(run again with --resume to go on)", file=sys.stderr)
+        print(_one_line(f"dynmod: interrupted; the finished cells are in {maps.maps_dir(out)}/*.csv "
+                        "(run again with --resume to go on)"), file=sys.stderr)
         return 130
     for name in names:
         _, stats = results[name]
@@ -825,7 +825,7 @@ def cmd_run(args):
               f"s); RMS {f(c['rms_error']['run'])} vs {f(c['rms_error']['lockstep'])}, max last 5 s "
               f"{f(c['max_error_last_5s']['run'])} vs {f(c['max_error_last_5s']['lockstep'])}")
     if result.reason.startswith("interrupted"):
-        print(f"dynmod: interrupted; the run until then is kept in {final}", file=sys.stderr)
+        print(_one_line(f"dynmod: interrupted; the run until then is kept in {final}"), file=sys.stderr)
         code = 130
     else:
         code = 0 if result.reason == "completed" else 1
@@ -1034,20 +1034,13 @@ def make_parser():
 
 def main(argv=None):
     _closed_streams_to_devnull()
-    previous = _catch_signals()
+    stdout, sys_showwarning, args = sys.stdout, warnings.showwarning, None
+    previous = _catch_signals()         # (a stop from here on: one line, and all of this put back)
     try:
-        args = make_parser().parse_args(argv)
-    except BaseException as e:          # (--help, a usage error: argparse's SystemExit; a stop)
-        _restore_signals(previous)
-        if not isinstance(e, KeyboardInterrupt):
-            raise
-        print("dynmod: interrupted", file=sys.stderr)
-        return 128 + (_STOPPED_BY[0] or signal.SIGINT)
-    stdout, sys.stdout = sys.stdout, _ClosedPipeSafe(sys.stdout)
-    shown, sys_showwarning = set(), warnings.showwarning
-    if not args.debug:
-        warnings.showwarning = functools.partial(_show_warning, shown)
-    try:
+        sys.stdout = _ClosedPipeSafe(stdout)
+        args = make_parser().parse_args(argv)       # (--help, a usage error: argparse's SystemExit)
+        if not args.debug:
+            warnings.showwarning = functools.partial(_show_warning, set())
         code = args.func(args)
         return 128 + _STOPPED_BY[0] if code == 130 and _STOPPED_BY[0] else code
     # --debug adds the traceback before the line; the exit code is the same
@@ -1072,7 +1065,7 @@ def main(argv=None):
             return 2
         from ..harness.engine import error_message
         print(f"dynmod: error: {_one_line(error_message(e))}"
-              + ("" if args.debug else " (--debug shows the traceback)"),
+              + ("" if _debug(args) else " (--debug shows the traceback)"),
               file=sys.stderr)
         return 1
     finally:
@@ -1088,8 +1081,13 @@ def _one_line(message):
     return str(message).replace("\r", "\\r").replace("\n", "\\n")
 
 
+def _debug(args):
+    """Whether --debug was given (no arguments parsed yet: not)."""
+    return bool(getattr(args, "debug", False))
+
+
 def _traceback(args):
-    if args.debug:
+    if _debug(args):
         traceback.print_exc(file=sys.stderr)
 
 
@@ -1173,7 +1171,8 @@ def _catch_signals():
     stopping.clear()
     if threading.current_thread() is not threading.main_thread():
         return {}
-    previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS if signal.getsignal(sig) != signal.SIG_IGN}
+    previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS      # (None: a handler set outside Python)
+                if signal.getsignal(sig) not in (signal.SIG_IGN, None)}
     report = previous["unraisablehook"] = sys.unraisablehook
 
     def quiet(unraisable):

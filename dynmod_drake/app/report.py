@@ -48,14 +48,15 @@ def _kinematic_ratios(name, all_runs, runs, metrics):
     every kinematic-baseline run of an experiment on the simulated robot (not
     on an ideal inner loop), against its counterpart (:func:`_counterpart`).
     A diverged proposed run is compared period by period before it diverged
-    (rms_error_per_period)."""
+    (rms_error_per_period). Runs of another version of the code (their
+    ``code``) are left out, as the comparisons leave them out."""
     key = "rms_error_after_first_period"
     out = []
     for run in runs:
         if not all_runs[run].kinematic_baseline or all_runs[run].robot.ideal_inner_loop:
             continue
         proposed = _counterpart(name, run, all_runs)
-        if proposed is None:
+        if proposed is None or not all(metrics.get(r, {}).get("code") == code_version() for r in (run, proposed)):
             continue
         pm, km = metrics.get(proposed, {}), metrics[run]
         p, k = pm.get(key), km.get(key)

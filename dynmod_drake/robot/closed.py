@@ -22,7 +22,8 @@ from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
-from ..validation import NON_NEGATIVE, checked_flag, checked_numbers, finite_vector, positive_scalar, shown
+from ..validation import (NON_NEGATIVE, InputError, checked_flag, checked_numbers, finite_vector,
+                          positive_scalar, shown)
 from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 from .vendor_sizing import size_vendor, vendor_stability
 
@@ -64,11 +65,12 @@ VENDORS = {"pi_velocity": PIVelocityVendor, "pid_position": PIDPositionVendor}
 _SIMULATED = weakref.WeakSet()
 
 
-def check_plant(plant, *, simulated=False):
+def check_plant(plant, *, simulated=False, owned=False):
     """A TypeError unless ``plant`` is a finalized MultibodyPlant (what
     ``load_plant(model)`` returns); ``simulated`` (the plant a robot
     simulates): a ValueError if it is discrete (the robot's integrator and
-    vendor step a continuous one) or another robot's already."""
+    vendor step a continuous one); ``owned`` (the robot's diagram holds this
+    very plant, not a copy): a ValueError if it is another robot's already."""
     if not isinstance(plant, MultibodyPlant) or not plant.is_finalized():
         what = "an unfinalized MultibodyPlant" if isinstance(plant, MultibodyPlant) else repr(plant)[:100]
         raise TypeError(f"plant must be a finalized MultibodyPlant (load_plant(model) makes one), got {what}")
@@ -76,7 +78,7 @@ def check_plant(plant, *, simulated=False):
         raise ValueError(f"plant must be continuous (load_plant(model), time_step 0): this one is discrete, "
                          f"time_step {plant.time_step():g} s (the robot's integrator steps it, and its vendor "
                          "loop runs at its own period)")
-    if simulated and plant in _SIMULATED:
+    if owned and plant in _SIMULATED:
         raise ValueError("plant is the plant of another robot already (a system belongs to one diagram): "
                          "load_plant(model) once for each robot")
 
@@ -142,9 +144,21 @@ def _configurations(plant, configurations):
     except (TypeError, ValueError):
         q = None
     if q is None or q.ndim not in (1, 2) or q.size == 0 or q.shape[-1] != n or not np.all(np.isfinite(q)):
-        raise ValueError(f"check_at must be a configuration of the {n} joints, or rows of them, of finite numbers; "
+        raise InputError(f"check_at must be a configuration of the {n} joints, or rows of them, of finite numbers; "
                          f"got {shown(configurations)}")
     return np.atleast_2d(q)
+
+
+def per_joint_gains(vendor, n):
+    """The vendor's settings with its gains K_P, K_I, K_D (those given) as n
+    non-negative numbers each (one value: every joint's), checked."""
+    args = dict(vendor)
+    for name in ("K_P", "K_I", "K_D"):
+        value = args.get(name)
+        if value is not None and len(np.atleast_1d(value)):
+            checked_numbers(f"vendor {name}", list(np.atleast_1d(value)), lengths=(1, n), **NON_NEGATIVE)
+            args[name] = np.resize(np.asarray(value, float), n)        # one value: every joint's
+    return args
 
 
 def sized_vendor(plant, vendor, motor_gain, configurations=None):
@@ -163,12 +177,10 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(VENDORS)}")
     _check_vendor_settings(kind, args)
     positive_scalar("vendor period", period)
+    if configurations is not None:          # (checked also where a bandwidth sizes the gains: not used there)
+        configurations = _configurations(plant, configurations)
     n = plant.num_velocities()
-    for name in ("K_P", "K_I", "K_D"):
-        value = args.get(name)
-        if value is not None and len(np.atleast_1d(value)):
-            checked_numbers(f"vendor {name}", list(np.atleast_1d(value)), lengths=(1, n), **NON_NEGATIVE)
-            args[name] = np.resize(np.asarray(value, float), n)        # one value: every joint's
+    args = per_joint_gains(args, n)
     if args.get("bandwidth"):
         given = [k for k in ("K_P", "K_I", "K_D") if args.get(k) is not None and len(np.atleast_1d(args[k]))]
         if given:
@@ -178,8 +190,6 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         args.update(gains)
         return args, report
     args.pop("bandwidth", None)
-    if configurations is not None:
-        configurations = _configurations(plant, configurations)
     check = vendor_stability(plant, args, motor_gain, configurations=configurations)
     if check["radius"] >= 1.0:
         names, first = joint_names(plant), "K_P" if kind == "pi_velocity" else "K_D"
@@ -293,7 +303,7 @@ class ClosedArchitectureRobot(Diagram):
     def __init__(self, plant, *, motor_gain=None, vendor=None, task_frame=None, coulomb=None,
                  coulomb_smoothing=0.01, joint_sensors=True, limits=True, check_at=None):
         super().__init__()
-        check_plant(plant, simulated=True)
+        check_plant(plant, simulated=True, owned=True)
         joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
         K = np.ones(n) if motor_gain is None else motor_gains(motor_gain, n)
@@ -305,6 +315,10 @@ class ClosedArchitectureRobot(Diagram):
         # Motor: torque = K u, mapped from joints to actuators (B_u^-1), applied by the vendor
         # system to its voltage (its ``torque`` output; one system fewer at every integrator step).
         kind, vendor_system, self._vendor_args = make_vendor(vendor, output_gain=np.linalg.solve(B_u, np.diag(K)))
+        coulomb_levels = None           # (checked before the plant is changed: limits=False below)
+        if coulomb is not None:
+            coulomb_levels = np.asarray(checked_numbers("coulomb", coulomb, lengths=(n,), **NON_NEGATIVE), float)
+            positive_scalar("coulomb_smoothing", coulomb_smoothing)
         self.vendor_type = kind
         self.n = n
         self._K = K
@@ -323,11 +337,8 @@ class ClosedArchitectureRobot(Diagram):
         builder.Connect(self._vendor.GetOutputPort("torque"), plant.get_actuation_input_port())
         command = velocity_limit(builder, self._vendor, self.limits["velocity"])
         builder.Connect(plant.get_state_output_port(), self._vendor.GetInputPort("measured_state"))
-        self._coulomb = None
-        if coulomb is not None:
-            D = np.asarray(checked_numbers("coulomb", coulomb, lengths=(n,), **NON_NEGATIVE), float)
-            positive_scalar("coulomb_smoothing", coulomb_smoothing)
-            self._coulomb = D
+        self._coulomb = D = coulomb_levels
+        if D is not None:
             x = [Variable(f"x{i}") for i in range(2 * n)]
             unused = Variable("unused")    # SymbolicVectorSystem needs a state; it stays 0
             friction = builder.AddNamedSystem("coulomb_friction", SymbolicVectorSystem(

@@ -41,7 +41,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation
 
 from ..models import ARM3_SDF, load_plant
-from .closed import (check_plant, drive_limits, export_user_ports, make_vendor, motor_gains, simulating,
+from .closed import (check_plant, drive_limits, export_user_ports, make_vendor, motor_gains, per_joint_gains,
                      velocity_limit)
 from ..validation import checked_flag, diagonal, finite_vector
 
@@ -114,7 +114,7 @@ class FlexibleJointRobot(Diagram):
     def __init__(self, plant, *, motor_gain, stiffness, rotor_damping, vendor,
                  rotor_inertia=None, task_frame=None, joint_sensors=True, limits=True):
         super().__init__()
-        check_plant(plant, simulated=True)
+        check_plant(plant, simulated=True)             # (its diagram holds a copy of it: below)
         joint_sensors, limits = checked_flag("joint_sensors", joint_sensors), checked_flag("limits", limits)
         n = plant.num_velocities()
         if plant.num_positions() != n:
@@ -133,7 +133,9 @@ class FlexibleJointRobot(Diagram):
         B_r = diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
         # the drive's limits, in joint order: the motor's torque K u (each actuator's effort limit) and,
         # over a PI velocity vendor, the velocity command (each joint's velocity limit)
-        kind, vendor_system, vendor = make_vendor(vendor)
+        if not isinstance(vendor, dict) or "type" not in vendor:
+            raise TypeError(f"vendor must be a dict with 'type' and the vendor's settings, got {vendor!r}")
+        kind, vendor_system, vendor = make_vendor(per_joint_gains(vendor, n))     # (one gain: every joint's)
         self.limits = drive_limits(plant, limits, kind)
         joint_effort = self.limits["effort"][np.argmax(np.abs(B_u), axis=1)]     # B_u: each joint's one actuator
         # the link plant: a copy without rotor inertia (the rotors are states of their own) and
@@ -182,7 +184,6 @@ class FlexibleJointRobot(Diagram):
         command = velocity_limit(builder, self._vendor, self.limits["velocity"])
         export_user_ports(builder, plant, self._vendor, task_frame, joint_sensors, command)
         builder.BuildInto(self)
-        simulating(plant)
 
     # -- parts -------------------------------------------------------------
     def plant(self):
