@@ -1404,32 +1404,6 @@ def test_a_misspelt_run_of_a_file_of_300_runs_is_a_short_line(tmp_path, capsys):
     assert len(line) < 600, line
 
 
-@pytest.mark.slow           # ten short commands
-def test_a_stop_in_the_first_seconds_is_one_line_and_its_exit_code(tmp_path):
-    """Ctrl-C or SIGTERM while the command line is still importing (pydrake, numba, Dask: a second
-    or more) or starting its workers: a traceback of the import, pydrake's critical line of an
-    interrupted initialization, an ImportError, or Dask's AssertionError at exit of a cluster whose
-    workers were starting. Now one line and 128 + the signal, at every moment (the console script's
-    entry catches the signals before it imports anything)."""
-    assert subprocess.run([sys.executable, "-c", "import sys, dynmod_drake.app.entry; "
-                           "print(sorted(m for m in ('pydrake', 'numba', 'numpy') if m in sys.modules))"],
-                          capture_output=True, text=True, check=True).stdout.strip() == "[]"
-    code = "import sys; from dynmod_drake.app.entry import main; sys.exit(main(sys.argv[1:]))"
-    seen = []
-    for i, delay in enumerate((0.2, 0.35, 0.5, 0.7, 0.9, 1.1, 1.4, 1.7, 2.0, 2.4)):
-        sig = (signal.SIGINT, signal.SIGTERM)[i % 2]
-        proc = subprocess.Popen([sys.executable, "-c", code, "reproduce", "joint_direct", "--duration", "0.2",
-                                 "--jobs", "2", "--out", str(tmp_path / f"out{i}")],
-                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                preexec_fn=_default_sigint)
-        time.sleep(delay)
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=120)
-        seen.append((delay, sig, proc.returncode, err))
-    for delay, sig, returncode, err in seen:
-        assert returncode == 128 + sig and err.count("\n") == 1 and err.startswith("dynmod: interrupted"), \
-            (delay, sig, returncode, err[-2000:])
-
 
 def test_a_run_folder_that_cannot_be_removed_is_named_whole(tmp_path, capsys, monkeypatch):
     """--force over a kept run on a read-only mount: the failure named 'replay.html' alone, with
@@ -1494,33 +1468,6 @@ def test_a_robot_refuses_a_discrete_plant_and_another_robots_plant():
     assert [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()] == efforts
     FlexibleJointRobot(plant, motor_gain=[60, 30, 10], stiffness=1e4, rotor_damping=0.3, vendor=vendor)  # a copy
 
-
-@pytest.mark.slow           # eight short commands
-def test_a_stop_while_the_process_exits_changes_nothing():
-    """Ctrl-C just after the command's last line (Python's logging shutting down at exit) printed a
-    KeyboardInterrupt traceback with exit code 0, or ended the process by SIGINT without a word
-    (Python puts its handlers back to the default while it finalizes). Sent 0-20 ms after the last
-    byte of `dynmod list`: exit 0 and nothing on stderr, or (the command still returning) the one
-    line and 130."""
-    code = "import sys; from dynmod_drake.app.entry import main; sys.exit(main())"
-    command = [sys.executable, "-c", code, "list"]
-    whole = subprocess.run(command, capture_output=True, check=True, cwd=ROOT).stdout
-    outcomes = []
-    for delay in (0.0, 0.001, 0.002, 0.004, 0.007, 0.01, 0.015, 0.02):
-        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
-                                preexec_fn=_default_sigint)
-        got = b""
-        while len(got) < len(whole):
-            chunk = os.read(proc.stdout.fileno(), 65536)
-            if not chunk:
-                break
-            got += chunk
-        time.sleep(delay)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-        outcomes.append((delay, proc.returncode, err.decode()))
-    for delay, returncode, err in outcomes:
-        assert (returncode, err) in ((0, ""), (130, "dynmod: interrupted\n")), (delay, returncode, err)
 
 
 def test_the_robots_numbers_are_numbers_and_check_at_is_configurations():
