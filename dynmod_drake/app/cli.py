@@ -392,7 +392,7 @@ def cmd_convert(args):
     converted, moves = convert_earlier_layout(text, source=str(path))
     if converted is None:           # a scenario of the current layout, or not a scenario: the loader says
         loads_scenario(text, source=str(path), name=path.stem, folder=path.parent)
-        print(_one_line(f"dynmod: {path} is in the current layout: nothing to convert"), file=sys.stderr)
+        _tell(f"dynmod: {path} is in the current layout: nothing to convert")
         return 0
     converted = (f"# {path.name} in the sectioned layout (dynmod convert; its comments are not kept)\n"
                  + converted)
@@ -496,8 +496,8 @@ def cmd_reproduce(args):
         write_report(out, metrics, [scn for _, scn in experiments])
         kept = sum(run_hash(out / t.key) == t.args[4] and (out / t.key / RUN_METRICS).is_file()
                    for t in tasks)
-        print(_one_line(f"dynmod: interrupted; {kept} of {len(tasks)} runs finished and kept in {out} "
-                        f"({out / 'metrics.json'}, {out / 'report.md'})"), file=sys.stderr)
+        _tell(f"dynmod: interrupted; {kept} of {len(tasks)} runs finished and kept in {out} "
+              f"({out / 'metrics.json'}, {out / 'report.md'})")
         return 130
     return _finish(sum(bool(d.error) for d in done), start_time, in_plant_units=True, unit_at_start=unit_at_start)
 
@@ -557,7 +557,7 @@ def _summarize(args, out, experiments, tasks, pairs, done):
 def _kept(out, name, run, duration):
     """The run ``name`` of scenario ``run`` as an earlier command kept it in ``out``, if of the
     configuration this command would give it (``duration``: --duration), else None."""
-    if not (out / name / RUN_METRICS).is_file():
+    if not (out / name / RUN_METRICS).is_file():        # (no run there: its hash is not computed)
         return None
     return kept_run(out / name, config_hash(at_duration(run, duration)))
 
@@ -621,10 +621,10 @@ def _interrupted(stop, table, runs):
     """Ctrl-C in a study: one line (how many runs were kept, where), exit code 130."""
     from ..harness.engine import Interrupted
     if not isinstance(stop, Interrupted):     # before the runs started, or while writing the table
-        print(_one_line(f"dynmod: interrupted (the finished runs are in {runs})"), file=sys.stderr)
+        _tell(f"dynmod: interrupted (the finished runs are in {runs})")
         return 130
-    print(_one_line(f"dynmod: interrupted; {len(stop.done)} of {stop.total} runs finished and kept in {runs} "
-                    f"({table} written from them; run again with --resume to go on)"), file=sys.stderr)
+    _tell(f"dynmod: interrupted; {len(stop.done)} of {stop.total} runs finished and kept in {runs} "
+          f"({table} written from them; run again with --resume to go on)")
     return 130
 
 
@@ -706,8 +706,8 @@ def cmd_map(args):
                                 scheduler=args.scheduler, duration=args.duration,
                                 progress=not args.no_progress)
     except KeyboardInterrupt:
-        print(_one_line(f"dynmod: interrupted; the finished cells are in {maps.maps_dir(out)}/*.csv "
-                        "(run again with --resume to go on)"), file=sys.stderr)
+        _tell(f"dynmod: interrupted; the finished cells are in {maps.maps_dir(out)}/*.csv "
+              "(run again with --resume to go on)")
         return 130
     for name in names:
         _, stats = results[name]
@@ -789,7 +789,7 @@ def cmd_run(args):
     try:
         result, _ = run_session(scn, robot=args.robot, host=args.host, dry_run=args.dry_run)
     except (StartRefused, ConnectionFailed) as e:
-        print(f"dynmod: {_one_line(e)}", file=sys.stderr)
+        _tell(f"dynmod: {e}")
         return 1
     if result.silent and args.robot == "ur":
         outlive_the_driver()       # the outputs written where the wheel's threads cannot crash the writing
@@ -825,7 +825,7 @@ def cmd_run(args):
               f"s); RMS {f(c['rms_error']['run'])} vs {f(c['rms_error']['lockstep'])}, max last 5 s "
               f"{f(c['max_error_last_5s']['run'])} vs {f(c['max_error_last_5s']['lockstep'])}")
     if result.reason.startswith("interrupted"):
-        print(_one_line(f"dynmod: interrupted; the run until then is kept in {final}"), file=sys.stderr)
+        _tell(f"dynmod: interrupted; the run until then is kept in {final}")
         code = 130
     else:
         code = 0 if result.reason == "completed" else 1
@@ -849,7 +849,7 @@ def cmd_ursim(args):
         return run_ursim(scn, version=args.version, protective_stop_at=args.protective_stop_at,
                          joint_speed_limit=args.joint_speed_limit)
     except PortTaken as e:
-        print(f"dynmod: error: {_one_line(e)}", file=sys.stderr)
+        _tell(f"dynmod: error: {e}")
         return 1
 
 
@@ -1046,7 +1046,7 @@ def main(argv=None):
     # --debug adds the traceback before the line; the exit code is the same
     except (UsageError, InputError) as e:         # bad input: refused before any work
         _traceback(args)
-        print(f"dynmod: error: {_one_line(e)}", file=sys.stderr)
+        _tell(f"dynmod: error: {e}")
         return 2
     except KeyboardInterrupt:
         _traceback(args)
@@ -1064,9 +1064,7 @@ def main(argv=None):
                   + ("..." if len(name) > 60 else ""), file=sys.stderr)
             return 2
         from ..harness.engine import error_message
-        print(f"dynmod: error: {_one_line(error_message(e))}"
-              + ("" if _debug(args) else " (--debug shows the traceback)"),
-              file=sys.stderr)
+        _tell(f"dynmod: error: {error_message(e)}" + ("" if _debug(args) else " (--debug shows the traceback)"))
         return 1
     finally:
         warnings.showwarning = sys_showwarning
@@ -1076,9 +1074,10 @@ def main(argv=None):
         sys.stdout = stdout
 
 
-def _one_line(message):
-    """A message on one line: a line break in it (a path with a newline in its name) shown as \\n."""
-    return str(message).replace("\r", "\\r").replace("\n", "\\n")
+def _tell(message):
+    """Print a line of dynmod's on stderr: one line, a line break in it (a path with a newline in
+    its name) shown as \\n."""
+    print(str(message).replace("\r", "\\r").replace("\n", "\\n"), file=sys.stderr)
 
 
 def _debug(args):

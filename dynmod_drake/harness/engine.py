@@ -312,10 +312,8 @@ class TaskStore:
             stored = json.loads(self._path(task).read_text())
         except (OSError, ValueError):
             return None
-        if not isinstance(stored, dict) or stored.get("digest") != self.digest(task) \
-                or stored.get("code") != code_version():
-            return None
-        if not all(k in stored for k in ("value", "error", "wall_seconds")):
+        if (not isinstance(stored, dict) or stored.get("digest") != self.digest(task)
+                or stored.get("code") != code_version() or not {"value", "error", "wall_seconds"} <= set(stored)):
             return None
         return Done(task, stored["value"], stored["error"], stored["wall_seconds"])
 

@@ -93,7 +93,7 @@ def make_vendor(vendor, **extra):
     ``type`` and the vendor's keyword arguments (``extra``: more keyword
     arguments of the system, left out of the returned ones)."""
     args = dict(vendor)
-    kind = args.pop("type")
+    kind = args.pop("type", None)
     if kind not in VENDORS:
         raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(VENDORS)}")
     return kind, VENDORS[kind](**args, **extra), args
@@ -149,6 +149,14 @@ def _configurations(plant, configurations):
     return np.atleast_2d(q)
 
 
+def vendor_settings(vendor):
+    """A vendor's settings as a dict of its own (a TypeError unless ``vendor`` is a mapping)."""
+    if not isinstance(vendor, Mapping):
+        raise TypeError(f"vendor must be a dict with 'type' ({' or '.join(map(repr, sorted(VENDORS)))}) and the "
+                        f"vendor's settings, got {vendor!r}")
+    return dict(vendor)
+
+
 def per_joint_gains(vendor, n):
     """The vendor's settings with its gains K_P, K_I, K_D (those given) as n
     non-negative numbers each (one value: every joint's), checked."""
@@ -168,10 +176,7 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
     ``configurations`` (default: spread over the workspace; a ValueError
     naming the joints whose gains make the discrete loop unstable there,
     with the largest stable value). Returns (arguments, sizing report or None)."""
-    if not isinstance(vendor, Mapping):
-        raise TypeError(f"vendor must be a dict with 'type' ({' or '.join(map(repr, sorted(VENDORS)))}) and the "
-                        f"vendor's settings, got {vendor!r}")
-    args = dict(vendor)
+    args = vendor_settings(vendor)
     kind, period = args.get("type"), args.get("period", 5e-4)
     if kind not in VENDORS:
         raise ValueError(f"unknown vendor type {kind!r}; valid: {sorted(VENDORS)}")

@@ -42,7 +42,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem, MatrixGain, 
 
 from ..models import ARM3_SDF, load_plant
 from .closed import (check_plant, drive_limits, export_user_ports, make_vendor, motor_gains, per_joint_gains,
-                     velocity_limit)
+                     velocity_limit, vendor_settings)
 from ..validation import checked_flag, diagonal, finite_vector
 
 __all__ = [
@@ -133,9 +133,7 @@ class FlexibleJointRobot(Diagram):
         B_r = diagonal("rotor_damping", rotor_damping, n, allow_zero=True)
         # the drive's limits, in joint order: the motor's torque K u (each actuator's effort limit) and,
         # over a PI velocity vendor, the velocity command (each joint's velocity limit)
-        if not isinstance(vendor, dict) or "type" not in vendor:
-            raise TypeError(f"vendor must be a dict with 'type' and the vendor's settings, got {vendor!r}")
-        kind, vendor_system, vendor = make_vendor(per_joint_gains(vendor, n))     # (one gain: every joint's)
+        kind, vendor_system, vendor = make_vendor(per_joint_gains(vendor_settings(vendor), n))  # (one gain: all's)
         self.limits = drive_limits(plant, limits, kind)
         joint_effort = self.limits["effort"][np.argmax(np.abs(B_u), axis=1)]     # B_u: each joint's one actuator
         # the link plant: a copy without rotor inertia (the rotors are states of their own) and

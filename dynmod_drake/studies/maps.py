@@ -62,7 +62,7 @@ import numpy as np
 from ..harness import engine as _engine
 from ..harness.files import write_figure, write_json
 from ..harness.scenarios import EXPERIMENTS_DIR, files_digest, input_files, load_scenario
-from .sweep import cell_scenario, make_cell, read_csv, row_failed, run_sweep
+from .sweep import UNRESOLVED, cell_scenario, make_cell, read_csv, row_failed, run_sweep
 
 SCENARIO_FILE = EXPERIMENTS_DIR / "joint_direct.yaml"
 BOUND = 2.0                    # T Lambda tau^2 < 2 (docs/sampled_data.md)
@@ -685,7 +685,8 @@ def check_duration(names, *, quick=False, duration=None):
     for name in names:
         cells = speedup_cells(quick, duration) if name == "speedup" else MAPS[name].cells(quick=quick,
                                                                                          duration=duration)
-        for cell in cells:
+        # a cell its making could not resolve (make_cell: cell_config) is resolved again for the reason
+        for cell in (c for c in cells if c["config"].startswith(UNRESOLVED)):
             try:
                 cell_scenario(cell)          # (checked as the loader checks a run: scenarios.check_fits_run)
             except InputError as e:

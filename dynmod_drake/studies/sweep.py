@@ -76,6 +76,10 @@ def cell_scenario(cell, *, source=None):
     return validate(scn, source or cell["id"], resolved=True)
 
 
+#: the start of the config of a cell that cannot be resolved (it fails when run, saying why)
+UNRESOLVED = "cfg-unresolved-"
+
+
 def cell_config(scenario_yaml, variant, set=None, scale=None):
     """The identity of what a cell runs: ``scenarios.config_hash`` of its
     resolved scenario (a resumed sweep reuses a row only if it was made with
@@ -89,7 +93,7 @@ def cell_config(scenario_yaml, variant, set=None, scale=None):
         return "cfg-" + config_hash(cell_scenario(cell))
     except Exception:       # the run will fail with the reason; the row keeps what was asked
         text = json.dumps([scenario_yaml, variant, set or {}, scale or {}], sort_keys=True)
-        return "cfg-unresolved-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+        return UNRESOLVED + hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def make_cell(map_name, params, *, scenario_yaml, variant, set=None, scale=None):
