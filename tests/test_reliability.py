@@ -1501,6 +1501,14 @@ def test_a_map_duration_a_cell_cannot_run_for_is_refused_before_any_cell(tmp_pat
                              tmp_path / "out"], "map two_rate with --duration 0.1: ",
                     "schedule.period (0.2 s) must be below the run's duration (0.1 s)")
     assert "|period=0.2" in line and not (tmp_path / "out").exists()
+    # and it says which duration works: the longest outer period of its cells (the map's own file)
+    assert line.rstrip().endswith("its cells need a --duration above 0.2 s")
+    from dynmod_drake.studies import maps
+    from dynmod_drake.validation import InputError
+    assert max(cell["set"]["schedule.period"] for cell in maps.MAPS["two_rate"].cells(quick=True)) == 0.2
+    with pytest.raises(InputError, match="above 0.2 s"):
+        maps.check_duration(["two_rate"], quick=True, duration=0.2)
+    maps.check_duration(["two_rate"], quick=True, duration=0.21)
 
 
 def test_a_path_with_a_line_break_is_still_one_line(tmp_path, capsys):

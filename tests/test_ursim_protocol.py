@@ -24,8 +24,51 @@ def test_framer_cuts_messages_split_anywhere():
         got += framer.feed(stream[i:i + 1])
     assert got == [(118, b""), (85, b"\x01" + struct.pack(">d", 1.5))]
     assert struct.unpack(">HB", b[:3]) == (3 + 9, 85)
-    with pytest.raises(ValueError):
+    with pytest.raises(rtde.Malformed):
         rtde.Framer().feed(b"\x00\x02U")
+
+
+def test_only_a_clients_unreadable_package_is_malformed():
+    """What a client sent that cannot be read is Malformed (the controller closes that
+    connection); an error of the controller's own is not, so it is not logged as the
+    client's fault."""
+    with pytest.raises(rtde.Malformed, match="7 bytes where 8 are read"):
+        rtde.parse_output_setup(b"\x40\x5f\x40\x00\x00\x00\x00")
+    with pytest.raises(rtde.Malformed, match="1 bytes where 2 are read"):
+        rtde.unpack_from(">H", b"\x00")
+    from dynmod_drake.hardware.ursim import _RTDEClient
+
+    class Server:
+        lines = []
+
+        def log(self, line):
+            self.lines.append(line)
+
+        def _closed(self, client):
+            pass
+
+        def _rtde_message(self, client, kind, payload, now):
+            if kind == rtde.REQUEST_PROTOCOL_VERSION:
+                rtde.unpack_from(">H", payload)
+            raise ValueError("a bug of the controller's")
+
+    class Socket:
+        def setblocking(self, flag):
+            pass
+
+        def setsockopt(self, *option):
+            pass
+
+        def close(self):
+            pass
+
+    server = Server()
+    client = _RTDEClient(server, Socket(), ("127.0.0.1", 1))
+    client.receive(rtde.message(rtde.REQUEST_PROTOCOL_VERSION, b"\x00"), 0.0)
+    assert not client.open and "a malformed RTDE package of type 86" in server.lines[-1]
+    client = _RTDEClient(server, Socket(), ("127.0.0.1", 2))
+    with pytest.raises(ValueError, match="a bug of the controller's"):
+        client.receive(rtde.message(rtde.GET_URCONTROL_VERSION), 0.0)
 
 
 def test_a_trailing_comma_ends_the_list_it_is_not_a_name():

@@ -93,6 +93,18 @@ def output_type(name, version):
     return kind
 
 
+class Malformed(ValueError):
+    """A client's message that cannot be read as its type says."""
+
+
+def unpack_from(fmt, payload):
+    """``struct.unpack_from``; a payload too short for ``fmt`` is :class:`Malformed`."""
+    try:
+        return struct.unpack_from(fmt, payload)
+    except struct.error as e:
+        raise Malformed(f"{len(payload)} bytes where {struct.calcsize(fmt)} are read ({e})") from None
+
+
 def message(kind, payload=b""):
     """One framed message."""
     return HEADER.pack(HEADER.size + len(payload), kind) + payload
@@ -110,7 +122,7 @@ class Framer:
         while len(self._buffer) >= HEADER.size:
             size, kind = HEADER.unpack_from(self._buffer)
             if size < HEADER.size:
-                raise ValueError(f"an RTDE message of size {size} (less than its header)")
+                raise Malformed(f"an RTDE message of size {size} (less than its header)")
             if len(self._buffer) < size:
                 break
             out.append((kind, bytes(self._buffer[HEADER.size: size])))
@@ -160,5 +172,5 @@ class Recipe:
 
 def parse_output_setup(payload):
     """(frequency, names) of an output setup request."""
-    (frequency,) = struct.unpack_from(">d", payload)
+    (frequency,) = unpack_from(">d", payload)
     return frequency, split_names(payload[8:].decode("utf-8", "replace"))

@@ -159,14 +159,14 @@ class _RTDEClient(_Connection):
     def receive(self, data, now):
         try:
             messages = self.framer.feed(data)
-        except ValueError as e:
+        except rtde.Malformed as e:
             self.server.log(f"{self.name}: {e}; closing the connection")
             self.close()
             return
         for kind, payload in messages:
             try:
                 self.server._rtde_message(self, kind, payload, now)
-            except (struct.error, ValueError, IndexError, UnicodeError) as e:    # a client's malformed package
+            except rtde.Malformed as e:       # a client's package (a server's error is no client's fault)
                 self.server.log(f"{self.name}: a malformed RTDE package of type {kind} ({e}); closing the connection")
                 self.close()
                 return
@@ -507,7 +507,7 @@ class URSim:
                 self.arm.kick(now)            # any package with the command register kicks the watchdog
             return
         if kind == rtde.REQUEST_PROTOCOL_VERSION:
-            (version,) = struct.unpack_from(">H", payload)
+            (version,) = rtde.unpack_from(">H", payload)
             ok = version == rtde.PROTOCOL_VERSION
             if not ok:
                 self.log(f"{client.name} asks for RTDE protocol version {version}: only 2 is served")

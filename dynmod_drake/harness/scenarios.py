@@ -1388,16 +1388,22 @@ def _vendor_check(model, vendor, motor_gain, configurations):
     return sized_vendor(_model_plant(model), dict(vendor), np.asarray(motor_gain), np.array(configurations))
 
 
+def shortest_wait(run):
+    """(outer period, vendor command delay) of ``run``, s: its duration must exceed both."""
+    vendor = run.robot.vendor
+    return run.schedule.period, vendor.command_delay_steps * vendor.period
+
+
 def check_fits_run(run, duration_field="duration"):
     """Refuse (InputError) an outer period or a vendor command delay as long
     as the run or longer: the controller would tick only at t = 0, or no
     command would reach the joints (and the delay line, one sample per vendor
     tick, would cost its length at every tick)."""
-    if run.schedule.period >= run.duration:
-        raise InputError(f"schedule.period ({run.schedule.period:g} s) must be below the run's {duration_field} "
+    period, delay = shortest_wait(run)
+    if period >= run.duration:
+        raise InputError(f"schedule.period ({period:g} s) must be below the run's {duration_field} "
                          f"({run.duration:g} s): the outer loop would tick only at t = 0")
     vendor = run.robot.vendor
-    delay = vendor.command_delay_steps * vendor.period
     if delay >= run.duration:
         raise InputError(f"robot.vendor.command_delay_steps ({vendor.command_delay_steps} vendor ticks = {delay:g} s) "
                          f"must be below the run's {duration_field} ({run.duration:g} s): no command would reach "

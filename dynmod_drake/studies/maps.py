@@ -679,18 +679,26 @@ def check_duration(names, *, quick=False, duration=None):
     """Refuse (InputError) a ``--duration`` that a cell of the maps ``names``
     cannot run for (its outer period or its vendor's command delay as long),
     before any cell runs (each such cell failed as a row of the map)."""
+    from ..harness.scenarios import shortest_wait
     from ..validation import InputError
     if duration is None:
         return
+
+    def cells_of(name, duration):
+        return speedup_cells(quick, duration) if name == "speedup" else MAPS[name].cells(quick=quick,
+                                                                                        duration=duration)
     for name in names:
-        cells = speedup_cells(quick, duration) if name == "speedup" else MAPS[name].cells(quick=quick,
-                                                                                         duration=duration)
         # a cell its making could not resolve (make_cell: cell_config) is resolved again for the reason
-        for cell in (c for c in cells if c["config"].startswith(UNRESOLVED)):
+        for cell in (c for c in cells_of(name, duration) if c["config"].startswith(UNRESOLVED)):
             try:
                 cell_scenario(cell)          # (checked as the loader checks a run: scenarios.check_fits_run)
             except InputError as e:
-                raise InputError(f"map {name} with --duration {duration:g}: {e}") from None
+                # the longest wait of the cells at the map's own duration, if that is what stops this one
+                waits = [max(shortest_wait(cell_scenario(c))) for c in cells_of(name, None)
+                         if not c["config"].startswith(UNRESOLVED)]
+                hint = (f"; its cells need a --duration above {max(waits):g} s"
+                        if waits and max(waits) >= duration else "")
+                raise InputError(f"map {name} with --duration {duration:g}: {e}{hint}") from None
 
 
 def maps_dir(out):
