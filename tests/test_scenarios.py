@@ -463,3 +463,22 @@ def test_an_own_model_without_q0_starts_at_zero_and_without_a_motor_gain_is_told
     with pytest.raises(scenarios.InputError, match=r"robot.motor_gain is not given and its default, the paper "
                                                    r"arm's \[60.0, 30.0, 10.0\], does not fit the 2 joints"):
         scenarios.load_scenario(path)
+
+
+def test_a_scenario_pickles_with_its_simulator_config(tmp_path):
+    """A Scenario goes to another process (multiprocessing, Dask) whole: Drake's SimulatorConfig
+    in it did not pickle. Round trip here and into a fresh interpreter."""
+    import pickle
+    import subprocess
+    import sys
+    from dynmod_drake.harness.scenarios import config_hash
+    scn = load_scenario(EXPERIMENTS_DIR / "flexible_stiff.yaml")
+    assert scn.simulator.max_step_size != 0.0005            # not the default: the file's own
+    back = pickle.loads(pickle.dumps(scn))
+    assert config_hash(back) == config_hash(scn)
+    assert back.simulator.max_step_size == scn.simulator.max_step_size
+    assert back.simulator.integration_scheme == scn.simulator.integration_scheme
+    out = subprocess.run([sys.executable, "-c", "import pickle, sys; s = pickle.load(sys.stdin.buffer); "
+                          "print(s.simulator.integration_scheme, repr(s.simulator.max_step_size))"],
+                         input=pickle.dumps(scn), capture_output=True, check=True).stdout.decode().split()
+    assert out == [scn.simulator.integration_scheme, repr(scn.simulator.max_step_size)]

@@ -21,6 +21,7 @@ One scenario file defines one experiment; ``variants`` derives its six runs
   docs/two_rate.md), the command at the paper's period.
 """
 import copy
+import copyreg
 import functools
 import dataclasses
 import os
@@ -159,6 +160,16 @@ def _default_simulator():
     return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=0.0005,
                            use_error_control=False, target_realtime_rate=0.0,
                            publish_every_time_step=False)
+
+
+def _simulator_config(fields):
+    return SimulatorConfig(**fields)
+
+
+# Drake's SimulatorConfig does not pickle; a Scenario holds one, and a Scenario goes to other
+# processes (multiprocessing, Dask) as its fields do
+copyreg.pickle(SimulatorConfig, lambda c: (_simulator_config, ({f.name: getattr(c, f.name)
+                                                                 for f in SimulatorConfig.__fields__},)))
 
 
 @dataclass
