@@ -387,9 +387,13 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
     assert "exists already" in capsys.readouterr().err and new.read_text() == before
     assert main(["convert", str(old), "--out", str(tmp_path / "no_folder" / "x.yaml")]) == 2
     assert "no folder" in capsys.readouterr().err
-    assert main(["convert", str(new)]) == 0
+    assert main(["convert", str(new)]) == 0      # a file of the current layout: as it is, on stdout
     captured = capsys.readouterr()
-    assert "is in the current layout: nothing to convert" in captured.err and captured.out == ""
+    assert "is in the current layout: nothing to convert; printed unchanged" in captured.err
+    assert captured.out == new.read_text()
+    again = tmp_path / "again.yaml"                # or into --out (a script converts every file alike)
+    assert main(["convert", str(new), "--out", str(again)]) == 0
+    assert f"written to {again} unchanged" in capsys.readouterr().err and again.read_bytes() == new.read_bytes()
     for text in ("", "duration: [\n"):         # not a scenario at all: refused as reproduce refuses it
         bad = tmp_path / "bad.yaml"
         bad.write_text(text)

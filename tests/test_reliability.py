@@ -1538,3 +1538,64 @@ def test_an_mjcf_free_joint_is_named_where_its_body_is_welded(tmp_path):
         said = [str(w.message) for w in caught if issubclass(w.category, ModelWarning)]
         assert any(re.search(r"the root body 'base' not attached to the world: welded .* \(the file's floating "
                              r"joint of 'base' is no joint in Drake, and its pos 0 0 0.5 is not kept", m) for m in said), said
+
+
+def test_two_run_results_compare_by_their_values():
+    """result == pickle.loads(pickle.dumps(result)) raised numpy's "truth value of an array is
+    ambiguous" (the dataclass's own == over a dict of arrays). Equal: every name, metric and
+    logged value, NaN equal to NaN; unequal: one logged value or one metric changed."""
+    import copy
+    import pickle
+    from dynmod_drake.harness.runner import RunResult, run
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR, at_duration, load_scenario, variants
+    scn = at_duration(variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"], 0.1)
+    result = run(scn)
+    assert result == pickle.loads(pickle.dumps(result))
+    again = run(scn)                 # the same simulation; its metrics' wall times are its own
+    assert result != again and result.log.keys() == again.log.keys()
+    again.metrics = dict(again.metrics, **{k: v for k, v in result.metrics.items() if "seconds" in k})
+    assert result == again, [k for k in result.metrics if result.metrics[k] != again.metrics[k]]
+    other = copy.deepcopy(result)
+    other.log["state"][-1, 0] += 1e-15
+    assert result != other
+    other = copy.deepcopy(result)
+    other.metrics["final_error"] = float(np.float64(result.metrics["final_error"]))   # a float of the same value
+    assert result == other
+    other.metrics["final_error"] *= 1 + 1e-15
+    assert result != other
+    nan = RunResult("d", {"final_error": float("nan"), "rms": [1.0, float("nan")]}, {"t": np.array([0.0, np.nan])})
+    assert nan == pickle.loads(pickle.dumps(nan)) and nan != RunResult("d", {"final_error": 1.0}, nan.log)
+    assert result != "joint_direct" and RunResult("a", {}, {}) != RunResult("b", {}, {})
+
+
+def test_a_run_too_long_to_compute_and_a_period_too_short_to_tell_are_refused(tmp_path, capsys):
+    """duration: 1e300 (or robot.vendor.period: 1e-13) loaded and ran without a word until a
+    Ctrl-C; robot.vendor.period: 1e-15 was refused as an unstable K_P whose "largest stable"
+    value is 0. More than scenarios.MOST_STEPS steps is refused, naming the steps; a period whose
+    loop's growth rounds to 1 is refused as the period's."""
+    from dynmod_drake import ClosedArchitectureRobot, load_plant
+    from dynmod_drake.harness.scenarios import (EXPERIMENTS_DIR, MOST_STEPS, at_duration, check_fits_run,
+                                                load_scenario, variants)
+    from dynmod_drake.models import ARM3_SDF
+    from dynmod_drake.robot.closed import PeriodTooShort
+    for name, text, words in (
+            ("long", "duration: 1.0e+300\n", "the run's duration (1e+300 s) is 2e+303 steps of 0.0005 s"),
+            ("fine", "robot:\n  vendor: {period: 1.0e-13}\n", "the run's duration (20 s) is 2e+14 steps of 1e-13 s"),
+            ("round", "robot:\n  vendor: {period: 1.0e-15}\n", "robot.vendor.period: vendor period 1e-15 s: the "
+                                                                "vendor loop's growth per tick rounds to 1")):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(f"name: {name}\n" + text)
+        _refused(capsys, ["reproduce", path, "--jobs", "1", "--out", tmp_path / "out"], words)
+    _refused(capsys, ["reproduce", "joint_direct", "--duration", "1e9", "--out", tmp_path / "out"],
+             "the run's --duration (1e+09 s) is 2e+12 steps")
+    assert not (tmp_path / "out").exists()
+    run = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"]
+    h = min(run.simulator.max_step_size, run.robot.vendor.period)
+    check_fits_run(at_duration(run, MOST_STEPS * h))                  # the limit itself runs
+    with pytest.raises(InputError, match="more than 1e\\+10: days of computing"):
+        check_fits_run(at_duration(run, MOST_STEPS * h * (1 + 1e-9)))
+    with pytest.raises(PeriodTooShort, match="rounds to 1"):          # the API says it as the file does
+        ClosedArchitectureRobot(load_plant(ARM3_SDF), vendor=dict(type="pi_velocity", period=1e-15, K_P=[30.0],
+                                                                  K_I=[15.0]))
+    ClosedArchitectureRobot(load_plant(ARM3_SDF), vendor=dict(type="pi_velocity", period=1e-12, K_P=[30.0],
+                                                              K_I=[15.0]))

@@ -393,16 +393,20 @@ def test_a_connection_dropped_at_start_is_one_line(behaviour, capfd):
     assert "Traceback" not in err and took < 5.0
 
 
-def test_a_rate_the_controller_refuses_is_one_line_in_seconds():
+def test_a_rate_the_controller_refuses_is_one_line_in_seconds(capfd):
     """A CB3 (125 Hz) asked for RTDE data at 500 Hz (the e-Series' default
     period) refuses the output setup: the connection fails at once, saying
     which period to give; before, ur_rtde's control interface retried the
-    refused setup for ever and ignored Ctrl-C."""
+    refused setup for ever and ignored Ctrl-C. What ur_rtde's C++ code wrote
+    to stderr meanwhile is in that one line (it came raw before it)."""
     with URSimProcess(VELOCITY, "--version", "3.15") as ur:
         start = time.monotonic()
-        with pytest.raises(ConnectionFailed, match=r"refused RTDE data at 500 Hz .* \(give --period 0.008\)"):
+        capfd.readouterr()
+        with pytest.raises(ConnectionFailed, match=r"refused RTDE data at 500 Hz .* \(give --period 0.008\)") as e:
             connect("127.0.0.1", period=PERIOD["5.11"])
         assert time.monotonic() - start < 10.0
+        assert "(ur_rtde said: Unable to start synchronization" in str(e.value)
+        assert "Unable to start synchronization" not in capfd.readouterr().err
         ur.wait_for(r"output setup refused: frequency 500 Hz", 5.0)
         control, receive = connect("127.0.0.1", period=PERIOD["3.15"])      # the CB3's own rate connects
         assert receive.isConnected()

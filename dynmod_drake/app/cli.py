@@ -390,19 +390,22 @@ def cmd_convert(args):
     if out is not None and not out.parent.is_dir():
         raise InputError(f"--out {out}: no folder {out.parent} to write it in")
     converted, moves = convert_earlier_layout(text, source=str(path))
-    if converted is None:           # a scenario of the current layout, or not a scenario: the loader says
-        loads_scenario(text, source=str(path), name=path.stem, folder=path.parent)
-        _tell(f"dynmod: {path} is in the current layout: nothing to convert")
-        return 0
-    converted = (f"# {path.name} in the sectioned layout (dynmod convert; its comments are not kept)\n"
-                 + converted)
-    if out is None:
-        sys.stdout.write(converted)
-    else:
+
+    def put(text):
+        if out is None:
+            sys.stdout.write(text)
+            return
         try:
-            write_text(out, converted)
+            write_text(out, text)
         except OSError as e:
             raise InputError(f"--out {out}: cannot write it ({e.strerror or e})") from None
+    if converted is None:           # a scenario of the current layout, or not a scenario: the loader says
+        loads_scenario(text, source=str(path), name=path.stem, folder=path.parent)
+        put(text)                   # (as it is: a script converts any file the same way)
+        _tell(f"dynmod: {path} is in the current layout: nothing to convert; "
+              f"{'written to ' + str(out) if out else 'printed'} unchanged")
+        return 0
+    put(f"# {path.name} in the sectioned layout (dynmod convert; its comments are not kept)\n" + converted)
     print(f"dynmod: moved {len(moves)} field{'s' if len(moves) > 1 else ''}: "
           + ", ".join(f"{old} to {new}" for old, new in moves), file=sys.stderr)
     where = out or "the converted file"

@@ -91,7 +91,9 @@ def no_delay(port=30004):
 def connect(host, *, period, dry_run=False):
     """(control or None, receive) interfaces of the UR at ``host``, at the
     robot's control frequency 1 / period (500 Hz e-Series, 125 Hz CB3); their
-    RTDE sockets with TCP_NODELAY (:func:`no_delay`)."""
+    RTDE sockets with TCP_NODELAY (:func:`no_delay`). What ur_rtde's C++
+    code writes to stderr meanwhile is in the one line of a connection that
+    fails (:class:`ConnectionFailed`), and passed on to stderr otherwise."""
     rtde_control, rtde_receive = _import()
     frequency = 1.0 / period
     said = []
@@ -103,27 +105,31 @@ def connect(host, *, period, dry_run=False):
     if not receive.isConnected():
         # the controller refused the output setup (a CB3 at 500 Hz): ur_rtde's receive interface
         # returns unconnected, and its control interface would retry the same setup for ever
-        receive.disconnect()
+        with _driver_lines(said):
+            receive.disconnect()
         raise ConnectionFailed(
             f"the UR at {host} refused RTDE data at {frequency:g} Hz (the robot period {period:g} s): "
-            "a CB3 controller runs at 125 Hz (give --period 0.008), an e-Series at up to 500 Hz")
-    said = []
+            "a CB3 controller runs at 125 Hz (give --period 0.008), an e-Series at up to 500 Hz"
+            + _driver_said(said))
     try:
         with _driver_lines(said):
             control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
     except Exception as e:                         # noqa: BLE001
-        receive.disconnect()
+        with _driver_lines(said):
+            receive.disconnect()
         raise _cannot_connect(host, e, said) from None
+    if said:
+        print("\n".join(said), file=sys.stderr, flush=True)
     no_delay()
     return control, receive
 
 
 @contextlib.contextmanager
 def _driver_lines(said):
-    """While an interface connects, the lines ur_rtde's C++ code writes to
-    the process's stderr (``connect: Connection refused`` before its
-    exception) go to a file: the connect lines (``connect: ...``) into
-    ``said``, for the one-line error; every other line back to stderr."""
+    """While an interface connects (or disconnects), the lines ur_rtde's C++
+    code writes to the process's stderr (``connect: Connection refused``
+    before its exception, ``Unable to start synchronization``) go to a file,
+    and then into the list ``said``."""
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as file:
@@ -134,18 +140,21 @@ def _driver_lines(said):
             os.dup2(saved, 2)
             os.close(saved)
             file.seek(0)
-            lines = file.read().decode(errors="replace").splitlines()
-            said += [line.strip() for line in lines if line.startswith("connect:")]
-            others = [line for line in lines if not line.startswith("connect:")]
-            if others:
-                print("\n".join(others), file=sys.stderr, flush=True)
+            said += [line.strip() for line in file.read().decode(errors="replace").splitlines() if line.strip()]
+
+
+def _driver_said(said):
+    """The end of a one-line error: what ur_rtde wrote, each line once, or ''."""
+    return f" (ur_rtde said: {'; '.join(dict.fromkeys(said))})" if said else ""
 
 
 def _cannot_connect(host, error, said=()):
     first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    first = "; ".join([first, *dict.fromkeys(said)])
+    connect_lines = [line for line in said if line.startswith("connect:")]
+    first = "; ".join([first, *dict.fromkeys(connect_lines)])
     return ConnectionFailed(f"cannot connect to the UR at {host} ({first}): check the address, the network "
-                            "(ping it), that the robot is on, in Remote Control and not protective-stopped")
+                            "(ping it), that the robot is on, in Remote Control and not protective-stopped"
+                            + _driver_said([line for line in said if not line.startswith("connect:")]))
 
 
 _ABANDONED = []

@@ -43,11 +43,41 @@ def state_is_finite(context):
                for i in range(context.num_discrete_state_groups()))
 
 
-@dataclass
+@dataclass(eq=False)
 class RunResult:
+    """One run's ``name``, ``metrics`` and ``log``. Two results are equal
+    (``==``) when every name, metric and logged value is, NaN equal to NaN
+    (a diverged run's metrics hold NaN), arrays by shape and value."""
     name: str
     metrics: dict
     log: dict = field(default_factory=dict)    # name -> array (rows = samples), plus "t"
+
+    def __eq__(self, other):
+        if not isinstance(other, RunResult):
+            return NotImplemented
+        return self.name == other.name and _same(self.metrics, other.metrics) and _same(self.log, other.log)
+
+
+def _same(a, b):
+    """Whether ``a`` and ``b`` (dicts, lists, arrays, numbers, texts) hold equal values, NaN equal to NaN."""
+    if isinstance(a, dict) or isinstance(b, dict):
+        return isinstance(a, dict) and isinstance(b, dict) and a.keys() == b.keys() and all(
+            _same(a[k], b[k]) for k in a)
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.shape != b.shape or a.dtype.kind != b.dtype.kind:
+            return False
+        return bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        return (isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b)
+                and all(_same(x, y) for x, y in zip(a, b)))
+    flags = (bool, np.bool_)
+    if isinstance(a, flags) or isinstance(b, flags):
+        return isinstance(a, flags) and isinstance(b, flags) and bool(a) == bool(b)
+    numbers = (int, float, np.integer, np.floating)
+    if isinstance(a, numbers) and isinstance(b, numbers):
+        return bool(a == b) or (a != a and b != b)
+    return type(a) is type(b) and a == b
 
 
 def set_initial_state(scn, built, context):

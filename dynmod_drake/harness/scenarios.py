@@ -909,7 +909,9 @@ def override(scn, changes, *, where="override"):
     fields (values as in the YAML; unset fields unchanged, lists replaced),
     merged by ``yaml_load_typed(schema=..., data=..., defaults=scn)`` (the
     one override mechanism of the runs, the extra runs and the sweeps). An
-    unknown or ill-typed field is a ValueError naming ``where`` and the field."""
+    unknown or ill-typed field is a ValueError naming ``where`` and the field;
+    the values are checked by :func:`validate` (``recipes.build`` and
+    ``runner.run`` call it), not here."""
     _check_fields(type(scn), changes, where)
     return yaml_load_typed(schema=type(scn), data=yaml.safe_dump(changes), defaults=scn)
 
@@ -1389,7 +1391,9 @@ def _check_vendor(scn, n):
                       tuple(per_joint("robot.motor_gain", robot.motor_gain, n)),
                       tuple(map(tuple, run_configurations(scn))))
     except ValueError as e:
-        field = "bandwidth" if vendor.bandwidth else ("K_P" if vendor.type == "pi_velocity" else "K_D")
+        from ..robot.closed import PeriodTooShort
+        field = "period" if isinstance(e, PeriodTooShort) else "bandwidth" if vendor.bandwidth else (
+            "K_P" if vendor.type == "pi_velocity" else "K_D")
         raise InputError(f"robot.vendor.{field}: {e}") from None
 
 
@@ -1397,6 +1401,11 @@ def _check_vendor(scn, n):
 def _vendor_check(model, vendor, motor_gain, configurations):
     from ..robot.closed import sized_vendor
     return sized_vendor(_model_plant(model), dict(vendor), np.asarray(motor_gain), np.array(configurations))
+
+
+#: the most integrator steps or vendor ticks a run may take: more would be days of computing (each
+#: costs microseconds), and a run as long as that is a slip of the exponent (docs/scenarios.md)
+MOST_STEPS = 1e10
 
 
 def shortest_wait(run):
@@ -1409,8 +1418,14 @@ def check_fits_run(run, duration_field="duration"):
     """Refuse (InputError) an outer period or a vendor command delay as long
     as the run or longer: the controller would tick only at t = 0, or no
     command would reach the joints (and the delay line, one sample per vendor
-    tick, would cost its length at every tick)."""
+    tick, would cost its length at every tick), and a run of more than
+    :data:`MOST_STEPS` steps."""
     period, delay = shortest_wait(run)
+    step = min(run.simulator.max_step_size, run.robot.vendor.period)
+    if run.duration / step > MOST_STEPS:
+        raise InputError(f"the run's {duration_field} ({run.duration:g} s) is {run.duration / step:.3g} steps of "
+                         f"{step:g} s (the shorter of simulator.max_step_size and robot.vendor.period), more than "
+                         f"{MOST_STEPS:.0e}: days of computing at the microseconds a step costs")
     if period >= run.duration:
         raise InputError(f"schedule.period ({period:g} s) must be below the run's {duration_field} "
                          f"({run.duration:g} s): the outer loop would tick only at t = 0")

@@ -169,6 +169,10 @@ def per_joint_gains(vendor, n):
     return args
 
 
+class PeriodTooShort(ValueError):
+    """A vendor period too short for its loop's growth per tick to be told from 1."""
+
+
 def sized_vendor(plant, vendor, motor_gain, configurations=None):
     """The vendor's keyword arguments with its gains: sized from the plant
     for ``vendor["bandwidth"]`` (Hz; :func:`~dynmod_drake.robot.vendor_sizing.size_vendor`,
@@ -196,6 +200,10 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         return args, report
     args.pop("bandwidth", None)
     check = vendor_stability(plant, args, motor_gain, configurations=configurations)
+    if 1.0 <= check["radius"] < 1.0 + 1e-12:      # (K_I > 0: a loop of growth 1 is the rounding's)
+        raise PeriodTooShort(f"vendor period {period:g} s: the vendor loop's growth per tick rounds to 1 at so short "
+                         "a period (its decay per tick is below the floating-point resolution); give the period "
+                         "of a real servo loop (most run at 0.1-1 ms)")
     if check["radius"] >= 1.0:
         names, first = joint_names(plant), "K_P" if kind == "pi_velocity" else "K_D"
         given = np.resize(np.asarray(args[first], float), len(names))
