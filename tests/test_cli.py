@@ -394,6 +394,10 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
     again = tmp_path / "again.yaml"                # or into --out (a script converts every file alike)
     assert main(["convert", str(new), "--out", str(again)]) == 0
     assert f"written to {again} unchanged" in capsys.readouterr().err and again.read_bytes() == new.read_bytes()
+    crlf = tmp_path / "crlf.yaml"                  # byte for byte: its line ends too
+    crlf.write_bytes(b"name: crlf\r\nduration: 1.0\r\n")
+    assert main(["convert", str(crlf), "--out", str(tmp_path / "crlf2.yaml")]) == 0
+    assert (tmp_path / "crlf2.yaml").read_bytes() == crlf.read_bytes() and "unchanged" in capsys.readouterr().err
     for text in ("", "duration: [\n"):         # not a scenario at all: refused as reproduce refuses it
         bad = tmp_path / "bad.yaml"
         bad.write_text(text)

@@ -68,3 +68,49 @@ def test_cli_run_ur_on_loopback_fails_with_one_line(capfd, loopback_ur_ports):
     err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dynmod: cannot connect to the UR at 127.0.0.1"), err
     assert "Connection refused" in err[0]
+
+
+def test_what_the_driver_writes_while_it_connects_is_kept_in_every_ending(monkeypatch, capfd):
+    """ur_rtde's C++ code writes to the process's stderr while it connects. Those lines are in
+    the one line of a connection that fails, passed on to stderr once it connects (its
+    connect lines left out), and passed on when a Ctrl-C stops the connecting (they had been
+    dropped then). Fake interfaces that write as the wheel does stand in for it."""
+    import os
+    from dynmod_drake.hardware import ur
+
+    def interfaces(receive_says, control_says, control_raises=None):
+        class Receive:
+            def __init__(self, host, frequency):
+                os.write(2, receive_says)
+
+            def isConnected(self):
+                return True
+
+            def disconnect(self):
+                pass
+
+        class Control:
+            def __init__(self, host, frequency):
+                os.write(2, control_says)
+                if control_raises is not None:
+                    raise control_raises
+
+        return type("control", (), {"RTDEControlInterface": Control}), type(
+            "receive", (), {"RTDEReceiveInterface": Receive})
+    monkeypatch.setattr(ur, "no_delay", lambda: 0)
+    monkeypatch.setattr(ur, "_import", lambda: interfaces(b"connect: Connection refused\nReconnected\n",
+                                                          b"Control script sent\n"))
+    capfd.readouterr()
+    ur.connect("127.0.0.1", period=0.002)
+    assert capfd.readouterr().err.splitlines() == ["Reconnected", "Control script sent"]
+    monkeypatch.setattr(ur, "_import", lambda: interfaces(b"Reconnected\n", b"Unable to start synchronization\n",
+                                                          RuntimeError("RTDE control script failed")))
+    with pytest.raises(ConnectionFailed) as e:
+        ur.connect("127.0.0.1", period=0.002)
+    assert "(RTDE control script failed)" in str(e.value)
+    assert str(e.value).endswith("(ur_rtde said: Unable to start synchronization)")
+    assert capfd.readouterr().err.splitlines() == ["Reconnected"]      # the receive interface's, once it connected
+    monkeypatch.setattr(ur, "_import", lambda: interfaces(b"", b"Reconnecting...\n", KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        ur.connect("127.0.0.1", period=0.002)
+    assert capfd.readouterr().err.splitlines() == ["Reconnecting..."]

@@ -795,6 +795,7 @@ def test_dynmod_run_options_are_checked(capsys, argv, message):
     assert message in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_a_model_warning_of_dynmod_run_is_one_line_in_dynmods_words(tmp_path):
     """Not Python's 'models.py:NNN: ModelWarning' with its source line, once more from the simulated robot's process."""
     model = tmp_path / "bare.urdf"
@@ -986,7 +987,7 @@ def test_the_python_api_of_the_robot_and_its_model_names_what_is_wrong():
             RobotModel(str(TWO_LINK), base_pose=[0.0] * 5 + [value])
     with pytest.raises(ValueError, match="time_step must be a finite number of seconds >= 0"):
         load_plant(str(TWO_LINK), time_step=-1.0)
-    for vendor, text in (({"K_P": ["30"], "K_I": [15.0]}, "vendor K_P must be 1 or 2 finite numbers >= 0"),
+    for vendor, text in (({"K_P": ["30"], "K_I": [15.0]}, "vendor K_P must be 1 or 2 finite numbers > 0"),
                          ({"K_P": [30.0] * 5, "K_I": [15.0]}, "vendor K_P must be 1 or 2 finite numbers"),
                          ({"K_P": [30.0], "K_I": [15.0], "period": 0.0}, "vendor period must be a positive finite")):
         with pytest.raises(ValueError, match=re.escape(text)):
@@ -1130,6 +1131,7 @@ def test_a_lock_file_that_is_a_folder_and_a_dangling_link_are_one_line(tmp_path,
              f"is a symbolic link to {tmp_path / 'missing'}, which does not exist")
 
 
+@pytest.mark.slow
 def test_a_scenario_file_named_in_the_working_directory_is_a_file_whatever_its_suffix(tmp_path, monkeypatch):
     from dynmod_drake.app.cli import _resolve
     monkeypatch.chdir(tmp_path)
@@ -1156,6 +1158,7 @@ def test_convert_of_an_earlier_period_that_is_not_a_number_is_one_line(tmp_path,
                                         "number > 0, got 'abc'")
 
 
+@pytest.mark.slow
 def test_a_command_started_with_its_output_closed_runs_and_writes_its_files(tmp_path):
     """stdout (or stderr) closed when the command starts (``>&-``, some job
     runners): Python has no stream there; the command runs, writes its
@@ -1589,13 +1592,41 @@ def test_a_run_too_long_to_compute_and_a_period_too_short_to_tell_are_refused(tm
     _refused(capsys, ["reproduce", "joint_direct", "--duration", "1e9", "--out", tmp_path / "out"],
              "the run's --duration (1e+09 s) is 2e+12 steps")
     assert not (tmp_path / "out").exists()
-    run = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"]
-    h = min(run.simulator.max_step_size, run.robot.vendor.period)
-    check_fits_run(at_duration(run, MOST_STEPS * h))                  # the limit itself runs
+    _refused(capsys, ["robustness", "--robust-duration", "1e9", "--out", tmp_path / "out"],
+             "the run's --robust-duration (1e+09 s) is 2e+12 steps")        # before the pairs run
+    assert not (tmp_path / "out").exists()
+    run = variants(load_scenario(EXPERIMENTS_DIR / "joint_direct.yaml"))["joint_direct"]   # 0.5 ms steps
+    assert MOST_STEPS == 1e10
+    check_fits_run(at_duration(run, 5e6))                             # 1e10 steps of 0.5 ms: the limit runs
     with pytest.raises(InputError, match="more than 1e\\+10: days of computing"):
-        check_fits_run(at_duration(run, MOST_STEPS * h * (1 + 1e-9)))
+        check_fits_run(at_duration(run, 5.00001e6))
     with pytest.raises(PeriodTooShort, match="rounds to 1"):          # the API says it as the file does
         ClosedArchitectureRobot(load_plant(ARM3_SDF), vendor=dict(type="pi_velocity", period=1e-15, K_P=[30.0],
                                                                   K_I=[15.0]))
     ClosedArchitectureRobot(load_plant(ARM3_SDF), vendor=dict(type="pi_velocity", period=1e-12, K_P=[30.0],
                                                               K_I=[15.0]))
+
+
+def test_a_loop_that_rounds_to_one_names_what_makes_it(tmp_path, capsys):
+    """A growth per tick of 1 to rounding is the period's only if the same gains at a real servo
+    loop's period are told from 1: K_I: [1e-20] at 0.5 ms was blamed on the period (review of
+    the ninth round's mend); gains of 0 are refused as > 0, by the file and the API alike (the
+    API took K_I = 0 as far as the loop's check)."""
+    from dynmod_drake import ClosedArchitectureRobot, load_plant
+    from dynmod_drake.models import ARM3_SDF
+    from dynmod_drake.robot.closed import GainsTooSmall
+    path = tmp_path / "tiny.yaml"
+    path.write_text("name: tiny\nrobot:\n  vendor: {K_I: [1.0e-20]}\n")
+    line = _refused(capsys, ["reproduce", path, "--out", tmp_path / "out"], "tiny.yaml: robot.vendor: the vendor's "
+                    "0.5 ms loop does not decay within the floating-point resolution", "K_I [1e-20, 1e-20, 1e-20]")
+    assert "period" not in line.split("robot.vendor")[1].split(":")[0]
+    path.write_text("name: kd0\nrobot:\n  vendor: {type: pid_position, K_P: [15.0], K_I: [10.0], K_D: [0.0]}\n")
+    _refused(capsys, ["reproduce", path, "--out", tmp_path / "out"], "robot.vendor.K_D must be 1 or 3 finite "
+             "numbers > 0, got [0.0]")
+    plant = load_plant(ARM3_SDF)
+    for vendor in (dict(type="pi_velocity", K_P=[30.0], K_I=[0.0]),
+                   dict(type="pid_position", K_P=[15.0], K_I=[10.0], K_D=[0.0])):
+        with pytest.raises(InputError, match=r"must be 1 or 3 finite numbers > 0, got \[0.0\]"):
+            ClosedArchitectureRobot(plant, vendor=vendor)
+    with pytest.raises(GainsTooSmall, match="a gain too small to act in a tick"):
+        ClosedArchitectureRobot(load_plant(ARM3_SDF), vendor=dict(type="pi_velocity", K_P=[30.0], K_I=[1e-20]))

@@ -393,6 +393,17 @@ def test_a_connection_dropped_at_start_is_one_line(behaviour, capfd):
     assert "Traceback" not in err and took < 5.0
 
 
+def _serves_on(ur, q_full):
+    """The controller still runs, and the real client reads the arm at q_full."""
+    assert ur.process.poll() is None
+    receive = rtde_receive.RTDEReceiveInterface("127.0.0.1", 125.0, ["timestamp", "actual_q"])
+    try:
+        assert np.allclose(receive.getActualQ(), q_full)
+    finally:
+        receive.disconnect()
+
+
+@pytest.mark.slow                     # seconds of real time
 def test_a_rate_the_controller_refuses_is_one_line_in_seconds(capfd):
     """A CB3 (125 Hz) asked for RTDE data at 500 Hz (the e-Series' default
     period) refuses the output setup: the connection fails at once, saying
@@ -508,12 +519,28 @@ class TestOneController:
             sock.sendall(bytes(range(7, 250, 3)))       # random bytes, then the client goes away
         ur.wait_for(r"a malformed RTDE package of type 86 \(.*\); closing the connection", 5.0)
         ur.wait_for(r"a malformed RTDE package of type 79 \(.*\); closing the connection", 5.0)
-        assert ur.process.poll() is None
-        receive = rtde_receive.RTDEReceiveInterface("127.0.0.1", 125.0, ["timestamp", "actual_q"])
-        try:
-            assert np.allclose(receive.getActualQ(), q_full)
-        finally:
-            receive.disconnect()
+        _serves_on(ur, q_full)
+
+    def test_what_a_client_asks_beyond_the_limits_is_refused_and_the_controller_serves_on(self, ur, q0):
+        """A client's 256th output (and input) setup on one connection: its recipe id did not fit its
+        byte, and struct.pack's error ended the controller (it had been taken for a malformed
+        package); an output frequency of 5e-324 Hz (in (0, 500]) overflowed its cycle count. Each
+        is refused (recipe id 0) with a log line; the connection and the controller go on."""
+        scn, q_full = q0
+        with socket.create_connection(("127.0.0.1", 30004), timeout=5.0) as sock:
+            def request(kind, payload):
+                sock.sendall(struct.pack(">HB", 3 + len(payload), kind) + payload)
+                size, kind = struct.unpack(">HB", _read(sock, 3))
+                return _read(sock, size - 3)
+            ids = [request(79, struct.pack(">d", 125.0) + b"timestamp")[0] for _ in range(256)]
+            assert ids == list(range(1, 256)) + [0]
+            ids = [request(73, f"input_double_register_{k % 48}".encode())[0] for k in range(256)]
+            assert ids == list(range(1, 256)) + [0]
+            assert request(79, struct.pack(">d", 5e-324) + b"timestamp")[0] == 0
+        ur.wait_for("output setup refused: 255 output recipes already", 5.0)
+        ur.wait_for("input setup refused: 255 input recipes already", 5.0)
+        ur.wait_for(r"output setup refused: frequency 4.94066e-324 Hz is not in \[", 5.0)
+        _serves_on(ur, q_full)
 
     def test_the_dashboard_through_the_real_client(self, ur):
         import dashboard_client

@@ -377,7 +377,7 @@ def cmd_convert(args):
     current one (docs/scenarios.md, "The earlier layout"), on stdout or into
     a new file; the moves on stderr; then the result is loaded as
     ``dynmod reproduce`` would load it."""
-    from ..harness.files import write_text
+    from ..harness.files import write_bytes, write_text
     from ..harness.scenarios import convert_earlier_layout, loads_scenario, variants
     path = scenario_path(args.scenario)
     try:
@@ -391,17 +391,30 @@ def cmd_convert(args):
         raise InputError(f"--out {out}: no folder {out.parent} to write it in")
     converted, moves = convert_earlier_layout(text, source=str(path))
 
-    def put(text):
+    def put(data):
+        """Text, or the file's own bytes, on stdout or into --out."""
         if out is None:
-            sys.stdout.write(text)
+            buffer = getattr(sys.stdout, "buffer", None)
+            if isinstance(data, bytes) and buffer is not None:
+                sys.stdout.flush()
+                try:
+                    buffer.write(data)
+                    buffer.flush()
+                except BrokenPipeError:     # the reader stopped reading: as for a text line
+                    sys.stdout.write("")
+            else:
+                sys.stdout.write(data.decode("utf-8", "replace") if isinstance(data, bytes) else data)
             return
         try:
-            write_text(out, text)
+            (write_bytes if isinstance(data, bytes) else write_text)(out, data)
         except OSError as e:
             raise InputError(f"--out {out}: cannot write it ({e.strerror or e})") from None
     if converted is None:           # a scenario of the current layout, or not a scenario: the loader says
         loads_scenario(text, source=str(path), name=path.stem, folder=path.parent)
-        put(text)                   # (as it is: a script converts any file the same way)
+        try:                        # (byte for byte: a script converts any file the same way)
+            put(path.read_bytes())
+        except OSError as e:
+            raise InputError(f"{path}: cannot read the scenario file ({e.strerror or e})") from None
         _tell(f"dynmod: {path} is in the current layout: nothing to convert; "
               f"{'written to ' + str(out) if out else 'printed'} unchanged")
         return 0
@@ -583,7 +596,7 @@ PLANT_UNITS_FROM = 30.0
 #: integrator steps and ticks; the default set about 600, one experiment's six runs 17-65; a
 #: minute or more of wall) measures the unit before its runs too: the machine's speed moves
 #: within a long command, and the unit measured at its end alone can be off by a fifth
-#: (README, the main command)
+#: (docs/performance.md, "The main command")
 UNIT_AT_START_FROM = 50.0
 
 

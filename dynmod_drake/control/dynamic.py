@@ -41,7 +41,7 @@ inside :func:`_update`) are inlined into their caller by numba
 (``inline="always"``), the laws of ``laws.py`` are not: numba optimizes and
 generates the machine code of each compiled function with everything it
 calls linked in, so a chain of compiled calls went through the laws once per
-level (README, "First run").
+level (docs/performance.md, "First run in a fresh checkout").
 """
 import math
 import warnings

@@ -8,7 +8,7 @@ the old laws. So the cache folder of the compiled functions of this package
 (``control/__pycache__``, or their folder under ``NUMBA_CACHE_DIR``) holds a
 stamp, the SHA-256 of every ``control/*.py`` file; when the sources are not
 those of the stamp, the package's cached kernels are deleted (the next call
-compiles them again, seconds: README, "First run") and the stamp is written
+compiles them again, seconds: docs/performance.md) and the stamp is written
 anew. :func:`check` runs once per process, when the first module with
 compiled functions is imported, before anything is loaded from the cache.
 
@@ -22,7 +22,7 @@ numba compiles one function at a time in a process (its compiler lock), so
 a first run with a cold cache compiled the regressor kernel, then the laws,
 then the tick, on one core. :func:`in_a_helper` starts a process that
 compiles the regressor kernel into the cache while this one compiles the
-laws; this one then loads the kernel (the timings: README, "First run").
+laws; this one then loads the kernel (the timings: docs/performance.md).
 """
 import contextlib
 import hashlib

@@ -111,6 +111,7 @@ def connect(host, *, period, dry_run=False):
             f"the UR at {host} refused RTDE data at {frequency:g} Hz (the robot period {period:g} s): "
             "a CB3 controller runs at 125 Hz (give --period 0.008), an e-Series at up to 500 Hz"
             + _driver_said(said))
+    said = _pass_on(said)             # (connected: its tries' connect lines are no news)
     try:
         with _driver_lines(said):
             control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
@@ -118,10 +119,18 @@ def connect(host, *, period, dry_run=False):
         with _driver_lines(said):
             receive.disconnect()
         raise _cannot_connect(host, e, said) from None
-    if said:
-        print("\n".join(said), file=sys.stderr, flush=True)
+    _pass_on(said)
     no_delay()
     return control, receive
+
+
+def _pass_on(said):
+    """What ur_rtde wrote while an interface connected, to stderr (its
+    ``connect:`` lines left out: the interface connected); returns []."""
+    others = [line for line in said if not line.startswith("connect:")]
+    if others:
+        print("\n".join(others), file=sys.stderr, flush=True)
+    return []
 
 
 @contextlib.contextmanager
@@ -129,18 +138,28 @@ def _driver_lines(said):
     """While an interface connects (or disconnects), the lines ur_rtde's C++
     code writes to the process's stderr (``connect: Connection refused``
     before its exception, ``Unable to start synchronization``) go to a file,
-    and then into the list ``said``."""
+    and then into the list ``said`` (for the caller's one line or
+    :func:`_pass_on`); a stop (Ctrl-C, SIGTERM) meanwhile passes them on
+    to stderr itself."""
     sys.stderr.flush()
     saved = os.dup(2)
+    stopped = False
     with tempfile.TemporaryFile() as file:
         os.dup2(file.fileno(), 2)
         try:
             yield
+        except Exception:
+            raise
+        except BaseException:
+            stopped = True
+            raise
         finally:
             os.dup2(saved, 2)
             os.close(saved)
             file.seek(0)
             said += [line.strip() for line in file.read().decode(errors="replace").splitlines() if line.strip()]
+            if stopped and said:
+                print("\n".join(said), file=sys.stderr, flush=True)
 
 
 def _driver_said(said):

@@ -98,6 +98,12 @@ class _Kinematics:
                     momentum=float(np.linalg.norm(momentum)))
 
 
+#: the recipes one RTDE connection may set up of each kind (a recipe id is one byte, 0 refuses)
+MOST_RECIPES = 255
+#: the most controller cycles between two data packages of an output recipe (its frequency's floor)
+MOST_CYCLES = 2 ** 31
+
+
 class _Connection:
     """A client socket: non-blocking, what could not be sent yet kept in order."""
 
@@ -521,9 +527,12 @@ class URSim:
             recipe_id = 0
             if missing:
                 self.log(f"{client.name}: output setup refused: NOT_FOUND {', '.join(repr(n) for n in missing)}")
-            elif not 0 < frequency <= self.rate:
-                self.log(f"{client.name}: output setup refused: frequency {frequency:g} Hz is not in (0, "
-                         f"{self.rate:g}]")
+            elif not 0 < frequency <= self.rate or self.rate / frequency > MOST_CYCLES:
+                self.log(f"{client.name}: output setup refused: frequency {frequency:g} Hz is not in "
+                         f"[{self.rate / MOST_CYCLES:.3g}, {self.rate:g}]")
+            elif len(client.outputs) >= MOST_RECIPES:
+                self.log(f"{client.name}: output setup refused: {MOST_RECIPES} output recipes already (a recipe "
+                         "id is one byte)")
             else:
                 recipe_id = len(client.outputs) + 1
                 client.outputs.append((rtde.Recipe(recipe_id, names, types), max(1, round(self.rate / frequency))))
@@ -541,6 +550,9 @@ class URSim:
                 self.log(f"{client.name}: input setup refused: {', '.join(bad)}"
                          + (" (set up by another RTDE client: one client at a time drives the robot)"
                             if rtde.IN_USE in types else ""))
+            elif len(client.inputs) >= MOST_RECIPES:
+                self.log(f"{client.name}: input setup refused: {MOST_RECIPES} input recipes already (a recipe id "
+                         "is one byte)")
             else:
                 recipe_id = len(client.inputs) + 1
                 client.inputs[recipe_id] = rtde.Recipe(recipe_id, names, types)

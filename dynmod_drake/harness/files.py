@@ -29,6 +29,11 @@ def write_text(path, text):
     _write_whole(path, lambda tmp: tmp.write_text(text))
 
 
+def write_bytes(path, data):
+    """Write ``data`` to ``path`` whole, as :func:`write_text` does."""
+    _write_whole(path, lambda tmp: tmp.write_bytes(data))
+
+
 def write_figure(path, fig, **options):
     """Save the matplotlib figure ``fig`` to ``path`` whole (``options``: of
     ``savefig``; the format from the suffix of ``path``)."""

@@ -65,9 +65,9 @@ def _same(a, b):
             _same(a[k], b[k]) for k in a)
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
-        if a.shape != b.shape or a.dtype.kind != b.dtype.kind:
+        if a.shape != b.shape:
             return False
-        return bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+        return bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "biufc" and b.dtype.kind in "biufc"))
     if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
         return (isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b)
                 and all(_same(x, y) for x, y in zip(a, b)))
@@ -77,6 +77,8 @@ def _same(a, b):
     numbers = (int, float, np.integer, np.floating)
     if isinstance(a, numbers) and isinstance(b, numbers):
         return bool(a == b) or (a != a and b != b)
+    if isinstance(a, str) and isinstance(b, str):
+        return a == b
     return type(a) is type(b) and a == b
 
 

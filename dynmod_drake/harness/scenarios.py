@@ -1175,7 +1175,7 @@ VENDOR_RULES = Rules("VendorConfig", {
     "type": choice(*VENDORS), "period": number(**POSITIVE),
     "K_P": numbers_of(joints="per_joint", optional=True, **POSITIVE),
     "K_I": numbers_of(joints="per_joint", optional=True, **POSITIVE), "bandwidth": number(**NON_NEGATIVE),
-    "K_D": numbers_of(joints="per_joint", optional=True, **NON_NEGATIVE),
+    "K_D": numbers_of(joints="per_joint", optional=True, **POSITIVE),
     "velocity_reference": choice("interpolate", "difference", "zero"), "command_period": number(**NON_NEGATIVE),
     "command_delay_steps": number(integer=True, **NON_NEGATIVE),
     "voltage_limit": numbers_of(joints="per_joint", optional=True, **POSITIVE),
@@ -1391,10 +1391,10 @@ def _check_vendor(scn, n):
                       tuple(per_joint("robot.motor_gain", robot.motor_gain, n)),
                       tuple(map(tuple, run_configurations(scn))))
     except ValueError as e:
-        from ..robot.closed import PeriodTooShort
-        field = "period" if isinstance(e, PeriodTooShort) else "bandwidth" if vendor.bandwidth else (
-            "K_P" if vendor.type == "pi_velocity" else "K_D")
-        raise InputError(f"robot.vendor.{field}: {e}") from None
+        from ..robot.closed import GainsTooSmall, PeriodTooShort
+        field = ".period" if isinstance(e, PeriodTooShort) else "" if isinstance(e, GainsTooSmall) else (
+            ".bandwidth" if vendor.bandwidth else ".K_P" if vendor.type == "pi_velocity" else ".K_D")
+        raise InputError(f"robot.vendor{field}: {e}") from None
 
 
 @functools.lru_cache(maxsize=64)
@@ -1404,7 +1404,7 @@ def _vendor_check(model, vendor, motor_gain, configurations):
 
 
 #: the most integrator steps or vendor ticks a run may take: more would be days of computing (each
-#: costs microseconds), and a run as long as that is a slip of the exponent (docs/scenarios.md)
+#: costs microseconds), and a run as long as that is a slip of the exponent (docs/reliability.md, section 4)
 MOST_STEPS = 1e10
 
 

@@ -22,7 +22,7 @@ from pydrake.systems.primitives import (Demultiplexer, LinearSystem, MatrixGain,
                                         SymbolicVectorSystem)
 
 from ..models import PlantKinematics, joint_names
-from ..validation import (NON_NEGATIVE, InputError, checked_flag, checked_numbers, finite_vector,
+from ..validation import (NON_NEGATIVE, POSITIVE, InputError, checked_flag, checked_numbers, finite_vector,
                           positive_scalar, shown)
 from .vendor import PIDPositionVendor, PIVelocityVendor, _delay_block, fill_delays
 from .vendor_sizing import size_vendor, vendor_stability
@@ -159,18 +159,26 @@ def vendor_settings(vendor):
 
 def per_joint_gains(vendor, n):
     """The vendor's settings with its gains K_P, K_I, K_D (those given) as n
-    non-negative numbers each (one value: every joint's), checked."""
+    positive numbers each (one value: every joint's), checked."""
     args = dict(vendor)
     for name in ("K_P", "K_I", "K_D"):
         value = args.get(name)
         if value is not None and len(np.atleast_1d(value)):
-            checked_numbers(f"vendor {name}", list(np.atleast_1d(value)), lengths=(1, n), **NON_NEGATIVE)
+            checked_numbers(f"vendor {name}", np.atleast_1d(value).tolist(), lengths=(1, n), **POSITIVE)
             args[name] = np.resize(np.asarray(value, float), n)        # one value: every joint's
     return args
 
 
 class PeriodTooShort(ValueError):
     """A vendor period too short for its loop's growth per tick to be told from 1."""
+
+
+class GainsTooSmall(ValueError):
+    """Vendor gains too small for its loop's growth per tick to be told from 1."""
+
+
+#: a real servo loop's period (s): the one a too short period is compared with (PeriodTooShort)
+REAL_PERIOD = 5e-4
 
 
 def sized_vendor(plant, vendor, motor_gain, configurations=None):
@@ -200,10 +208,18 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         return args, report
     args.pop("bandwidth", None)
     check = vendor_stability(plant, args, motor_gain, configurations=configurations)
-    if 1.0 <= check["radius"] < 1.0 + 1e-12:      # (K_I > 0: a loop of growth 1 is the rounding's)
+    # growth 1 to rounding (every gain > 0: the loop decays, by less than the resolution per tick): the
+    # period's if the same gains at a real servo loop's period are told from 1, else the gains'
+    if 1.0 <= check["radius"] < 1.0 + 1e-12 and period < REAL_PERIOD and vendor_stability(
+            plant, dict(args, period=REAL_PERIOD), motor_gain, configurations=configurations)["radius"] < 1.0 - 1e-12:
         raise PeriodTooShort(f"vendor period {period:g} s: the vendor loop's growth per tick rounds to 1 at so short "
-                         "a period (its decay per tick is below the floating-point resolution); give the period "
-                         "of a real servo loop (most run at 0.1-1 ms)")
+                             "a period (its decay per tick is below the floating-point resolution); give the period "
+                             f"of a real servo loop (most run at 0.1-1 ms; at {REAL_PERIOD:g} s these gains are told "
+                             "from 1)")
+    if 1.0 <= check["radius"] < 1.0 + 1e-12:
+        gains = ", ".join(f"{k} {np.asarray(args[k]).tolist()}" for k in ("K_P", "K_I", "K_D") if k in args)
+        raise GainsTooSmall(f"the vendor's {period * 1e3:g} ms loop does not decay within the floating-point "
+                            f"resolution (growth per tick 1 to rounding): a gain too small to act in a tick ({gains})")
     if check["radius"] >= 1.0:
         names, first = joint_names(plant), "K_P" if kind == "pi_velocity" else "K_D"
         given = np.resize(np.asarray(args[first], float), len(names))

@@ -72,7 +72,7 @@ Every system of a Diagram costs time at each integrator step whether or
 not it has an event due (the leaf costs above); the rest of the outer
 overhead is the work at the ticks, most of it the dynamic loop's update (the
 regressor alone is ``yd_eval_us_arm3``). What these came to on this
-project's machine: README, "Speed", and docs/drake_notes.md.
+project's machine: docs/performance.md and docs/drake_notes.md.
 
 Also measured: the mean cost of one base-regressor evaluation
 ``DynamicRegressor(plant)(q, v, zeta, zeta_dot)`` on arm3 and on the UR10

@@ -23,7 +23,7 @@ import numpy as np
 from ..harness.engine import Interrupted, Task, run_stored, scenario_cost
 from ..harness.files import csv_text, write_text
 from ..harness.metrics import fmt_number
-from ..harness.scenarios import EXPERIMENTS_DIR, config_hash, override, scenario_runs
+from ..harness.scenarios import EXPERIMENTS_DIR, check_fits_run, config_hash, override, scenario_runs
 
 SCENARIO = EXPERIMENTS_DIR / "ur10_tracking.yaml"
 JITTERS = (0.0, 0.1, 0.2)
@@ -107,6 +107,8 @@ def tasks(*, count=5, jitters=JITTERS, robust_duration=None):
             for role, name, duration, _ in _roles(robust_duration):
                 args = (name, gains, jitter, index, duration)
                 scn = _scenario_of(*args)
+                if duration is not None:     # (refused here, before the pairs run: the run would fail)
+                    check_fits_run(scn, "--robust-duration")
                 out.append(Task(_key(index, jitter, role), _role, args, cost=scenario_cost(scn), line=line,
                                 config=config_hash(scn)))
     return out
