@@ -398,6 +398,8 @@ def test_convert_writes_a_new_file_that_loads_and_refuses_to_overwrite(tmp_path,
     crlf.write_bytes(b"name: crlf\r\nduration: 1.0\r\n")
     assert main(["convert", str(crlf), "--out", str(tmp_path / "crlf2.yaml")]) == 0
     assert (tmp_path / "crlf2.yaml").read_bytes() == crlf.read_bytes() and "unchanged" in capsys.readouterr().err
+    assert main(["convert", str(crlf)]) == 0
+    assert capsys.readouterr().out == "name: crlf\r\nduration: 1.0\r\n"
     for text in ("", "duration: [\n"):         # not a scenario at all: refused as reproduce refuses it
         bad = tmp_path / "bad.yaml"
         bad.write_text(text)

@@ -393,17 +393,8 @@ def cmd_convert(args):
 
     def put(data):
         """Text, or the file's own bytes, on stdout or into --out."""
-        if out is None:
-            buffer = getattr(sys.stdout, "buffer", None)
-            if isinstance(data, bytes) and buffer is not None:
-                sys.stdout.flush()
-                try:
-                    buffer.write(data)
-                    buffer.flush()
-                except BrokenPipeError:     # the reader stopped reading: as for a text line
-                    sys.stdout.write("")
-            else:
-                sys.stdout.write(data.decode("utf-8", "replace") if isinstance(data, bytes) else data)
+        if out is None:             # (the bytes decoded: their line ends as they are, "\r\n" too)
+            sys.stdout.write(data.decode("utf-8", "surrogateescape") if isinstance(data, bytes) else data)
             return
         try:
             (write_bytes if isinstance(data, bytes) else write_text)(out, data)
