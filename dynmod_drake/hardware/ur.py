@@ -111,7 +111,8 @@ def connect(host, *, period, dry_run=False):
             f"the UR at {host} refused RTDE data at {frequency:g} Hz (the robot period {period:g} s): "
             "a CB3 controller runs at 125 Hz (give --period 0.008), an e-Series at up to 500 Hz"
             + _driver_said(said))
-    said = _pass_on(said)             # (connected: its tries' connect lines are no news)
+    _pass_on(said)                    # (connected: its tries' connect lines are no news)
+    said = []
     try:
         with _driver_lines(said):
             control = None if dry_run else rtde_control.RTDEControlInterface(host, frequency)
@@ -124,13 +125,18 @@ def connect(host, *, period, dry_run=False):
     return control, receive
 
 
+def _split(said):
+    """(ur_rtde's ``connect:`` lines, its other lines) of ``said``."""
+    return [line for line in said if line.startswith("connect:")], [line for line in said
+                                                                    if not line.startswith("connect:")]
+
+
 def _pass_on(said):
     """What ur_rtde wrote while an interface connected, to stderr (its
-    ``connect:`` lines left out: the interface connected); returns []."""
-    others = [line for line in said if not line.startswith("connect:")]
+    ``connect:`` lines left out: the interface connected)."""
+    others = _split(said)[1]
     if others:
         print("\n".join(others), file=sys.stderr, flush=True)
-    return []
 
 
 @contextlib.contextmanager
@@ -148,10 +154,8 @@ def _driver_lines(said):
         os.dup2(file.fileno(), 2)
         try:
             yield
-        except Exception:
-            raise
-        except BaseException:
-            stopped = True
+        except BaseException as e:
+            stopped = not isinstance(e, Exception)
             raise
         finally:
             os.dup2(saved, 2)
@@ -169,11 +173,11 @@ def _driver_said(said):
 
 def _cannot_connect(host, error, said=()):
     first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    connect_lines = [line for line in said if line.startswith("connect:")]
+    connect_lines, others = _split(said)
     first = "; ".join([first, *dict.fromkeys(connect_lines)])
     return ConnectionFailed(f"cannot connect to the UR at {host} ({first}): check the address, the network "
                             "(ping it), that the robot is on, in Remote Control and not protective-stopped"
-                            + _driver_said([line for line in said if not line.startswith("connect:")]))
+                            + _driver_said(others))
 
 
 _ABANDONED = []

@@ -1421,7 +1421,8 @@ def check_fits_run(run, duration_field="duration"):
     tick, would cost its length at every tick), and a run of more than
     :data:`MOST_STEPS` steps."""
     period, delay = shortest_wait(run)
-    step = min(run.simulator.max_step_size, run.robot.vendor.period)
+    vendor = run.robot.vendor
+    step = min(run.simulator.max_step_size, vendor.period)
     if run.duration / step > MOST_STEPS:
         raise InputError(f"the run's {duration_field} ({run.duration:g} s) is {run.duration / step:.3g} steps of "
                          f"{step:g} s (the shorter of simulator.max_step_size and robot.vendor.period), more than "
@@ -1429,7 +1430,6 @@ def check_fits_run(run, duration_field="duration"):
     if period >= run.duration:
         raise InputError(f"schedule.period ({period:g} s) must be below the run's {duration_field} "
                          f"({run.duration:g} s): the outer loop would tick only at t = 0")
-    vendor = run.robot.vendor
     if delay >= run.duration:
         raise InputError(f"robot.vendor.command_delay_steps ({vendor.command_delay_steps} vendor ticks = {delay:g} s) "
                          f"must be below the run's {duration_field} ({run.duration:g} s): no command would reach "

@@ -208,15 +208,15 @@ def sized_vendor(plant, vendor, motor_gain, configurations=None):
         return args, report
     args.pop("bandwidth", None)
     check = vendor_stability(plant, args, motor_gain, configurations=configurations)
-    # growth 1 to rounding (every gain > 0: the loop decays, by less than the resolution per tick): the
-    # period's if the same gains at a real servo loop's period are told from 1, else the gains'
-    if 1.0 <= check["radius"] < 1.0 + 1e-12 and period < REAL_PERIOD and vendor_stability(
-            plant, dict(args, period=REAL_PERIOD), motor_gain, configurations=configurations)["radius"] < 1.0 - 1e-12:
-        raise PeriodTooShort(f"vendor period {period:g} s: the vendor loop's growth per tick rounds to 1 at so short "
-                             "a period (its decay per tick is below the floating-point resolution); give the period "
-                             f"of a real servo loop (most run at 0.1-1 ms; at {REAL_PERIOD:g} s these gains are told "
-                             "from 1)")
     if 1.0 <= check["radius"] < 1.0 + 1e-12:
+        # growth 1 to rounding (every gain > 0: the loop decays, by less than the resolution per tick):
+        # the period's if the same gains at a real servo loop's period are told from 1, else the gains'
+        if period < REAL_PERIOD and vendor_stability(plant, dict(args, period=REAL_PERIOD), motor_gain,
+                                                     configurations=configurations)["radius"] < 1.0 - 1e-12:
+            raise PeriodTooShort(f"vendor period {period:g} s: the vendor loop's growth per tick rounds to 1 at so "
+                                 "short a period (its decay per tick is below the floating-point resolution); give "
+                                 f"the period of a real servo loop (most run at 0.1-1 ms; at {REAL_PERIOD:g} s these "
+                                 "gains are told from 1)")
         gains = ", ".join(f"{k} {np.asarray(args[k]).tolist()}" for k in ("K_P", "K_I", "K_D") if k in args)
         raise GainsTooSmall(f"the vendor's {period * 1e3:g} ms loop does not decay within the floating-point "
                             f"resolution (growth per tick 1 to rounding): a gain too small to act in a tick ({gains})")
