@@ -67,6 +67,7 @@ def test_a_stop_asked_for_while_dask_workers_run_ends_the_command_before_their_t
     import time
     import logging
 
+    import distributed  # noqa: F401  (its import sets its logger's level: the level to be kept is that one)
     from dynmod_drake.harness import stopping
     dask_level = logging.getLogger("distributed").level
     with pytest.raises(KeyboardInterrupt):

@@ -263,10 +263,14 @@ def _kill_workers(cluster):
     """End a LocalCluster's worker processes at once (a stop: what they run is
     dropped). Dask's close would wait seconds for each busy worker: a worker in
     a simulation does not answer until its run ends, and the nanny's timeout
-    then kills it; ``dynmod faults`` took 12 s to exit after SIGTERM."""
+    then kills it; ``dynmod faults`` took 12 s to exit after SIGTERM. Each
+    nanny is told first that its worker is not to be restarted (it started a
+    new one, which the close then waited for: about 1.3 s)."""
     for nanny in list(cluster.workers.values()):
         pid = getattr(nanny, "pid", None)
         if pid:
+            with contextlib.suppress(AttributeError):
+                nanny.close_gracefully(reason="dynmod: stopped")
             with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
 
