@@ -37,6 +37,19 @@ def test_in_process_a_task_that_raises_is_a_failed_result_and_the_largest_runs_f
     assert out[-1].startswith("3 runs in") and "1 failed" in out[-1]
 
 
+def test_an_error_names_its_type_with_its_module_when_the_name_alone_says_nothing():
+    import struct
+    try:
+        struct.pack("B", 256)
+    except struct.error as e:
+        line = engine.error_message(e)
+    assert line.startswith("struct.error: ") and "test_engine.py:" in line
+    try:
+        int("x")
+    except ValueError as e:
+        assert engine.error_message(e).startswith("ValueError: invalid literal")
+
+
 @pytest.mark.slow
 def test_on_a_local_cluster_the_same():
     with engine.start(2) as e:

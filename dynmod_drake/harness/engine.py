@@ -89,10 +89,16 @@ class Done:
 
 
 def error_message(exc):
-    """``Type: message (file:line)`` of an exception, where it was raised."""
+    """``Type: message (file:line)`` of an exception, where it was raised.
+
+    A type named in lower case (``struct.error``, ``re.error``) is named with its module,
+    so that the line does not read "error: ...".
+    """
     tb = traceback.extract_tb(exc.__traceback__)
     where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
-    return f"{type(exc).__name__}: {exc}{where}"
+    kind = type(exc)
+    name = kind.__name__ if kind.__name__[:1].isupper() else f"{kind.__module__}.{kind.__name__}"
+    return f"{name}: {exc}{where}"
 
 
 def call(fn, args):
