@@ -133,17 +133,17 @@ def per_joint(name, values, n):
 
 
 def limit_vector(name, value, n):
-    """None, or a positive limit per joint (a scalar is broadcast)."""
+    """None, or a positive limit per joint (a scalar or one entry is broadcast, as in a scenario file)."""
     if value is None:
         return None
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{name} must be None or positive numbers, got {value!r}") from err
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
+    if arr.ndim <= 1 and arr.size == 1:
+        arr = np.full(n, float(arr.ravel()[0]))
     if arr.shape != (n,):
-        raise ValueError(f"{name} must be a scalar or have length {n}, got shape {arr.shape}")
+        raise ValueError(f"{name} must be a scalar or have 1 or {n} entries, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or not np.all(arr > 0):
         raise ValueError(f"{name} must have positive finite entries, got {arr}")
     return arr

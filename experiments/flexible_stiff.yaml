@@ -1,9 +1,9 @@
-# Flexible joints, rotor inertias halved and K_s = 1e8 diag[6, 3, 1]; integration step 0.05 ms as in the paper.
+# Flexible joints, rotor inertias halved and K_s = 1e8 diag[6, 3, 1]; the paper's 0.05 ms step taken as the vendor loop's period (RK3 at 0.025 ms).
 # Integration: The paper decreased the step to 0.05 ms; with a 0.5 ms vendor this case is unstable (growth 1.035 per tick: the 49000 rad/s spring mode is aliased by the 2 kHz loop), so the vendor runs at 0.05 ms too (presumably what the paper's PI evaluated at every integration step did). RK3 at 0.025 ms (2 steps per tick): 10x refinement 7e-9 rad.
 name: flexible_stiff
 figures: "Fig 20"
 description: >-
-  Flexible joints, rotor inertias halved and K_s = 1e8 diag[6, 3, 1]; integration step 0.05 ms as in the paper.
+  Flexible joints, rotor inertias halved and K_s = 1e8 diag[6, 3, 1]; the paper's 0.05 ms step taken as the vendor loop's period (RK3 at 0.025 ms).
 controller: joint_direct
 duration: 20.0
 q0: [0.0, 0.0, 0.0]

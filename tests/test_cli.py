@@ -555,3 +555,24 @@ def test_the_comparisons_show_every_run_of_the_experiment_kept_in_out_of_this_co
     assert figures == on_disk == []
     assert ("The runs mine_kinematic, mine_robust were made from another version of the experiment's file"
             in (out / "report.md").read_text())
+
+
+def test_the_modules_usage_lines_name_every_option_of_each_command():
+    """The usage summary at the top of app/cli.py says what argparse takes."""
+    import argparse
+    from dynmod_drake.app import cli
+    usage = {}
+    for line in cli.__doc__.split("\n\n")[1].splitlines():
+        words = line.split()
+        if words[:2] == ["dynmod", "[--debug]"]:
+            continue
+        if words[0] == "dynmod":
+            command = words[1]
+        usage[command] = usage.get(command, "") + " " + line
+    (sub,) = [a for a in cli.make_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    assert set(sub.choices) == set(usage)
+    for command, parser in sub.choices.items():
+        for action in parser._actions:
+            for option in action.option_strings:
+                if option not in ("-h", "--help"):
+                    assert f"{option}" in usage[command].replace("[", " ").replace("]", " ").split(), (command, option)

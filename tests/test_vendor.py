@@ -308,6 +308,10 @@ def test_voltage_saturation():
     assert_close(got, np.clip(raw, -4.0, 4.0), scale=np.max(np.abs(raw)))
     assert np.any(np.abs(raw) > 4.0) and np.all(np.abs(got) <= 4.0)
     np.testing.assert_allclose(v.voltage_limit, [4.0, 4.0, 4.0])
+    # one entry is broadcast, as a scenario file's [4.0] is; two of three joints are refused
+    np.testing.assert_allclose(make_pid("zero", voltage_limit=[4.0]).voltage_limit, [4.0, 4.0, 4.0])
+    with pytest.raises(ValueError, match=r"voltage_limit must be a scalar or have 1 or 3 entries, got shape \(2,\)"):
+        make_pi(voltage_limit=[4.0, 4.0])
 
 
 @pytest.mark.parametrize("delay", [0, 2])

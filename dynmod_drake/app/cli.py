@@ -5,14 +5,17 @@
     dynmod robots MODEL|SCENARIO.yaml [--joints J1,J2,...]
     dynmod reproduce [NAME ...] [--out DIR] [--jobs N] [--scheduler ADDRESS] [--duration SECONDS]
                      [--no-robustness] [--meshcat] [--force]
-    dynmod robustness [--out DIR] [--jobs N] [--scheduler ADDRESS] [--robust-duration SECONDS]
-    dynmod faults [--out DIR] [--jobs N] [--scheduler ADDRESS] [--quick]
+    dynmod robustness [--out DIR] [--jobs N] [--scheduler ADDRESS] [--robust-duration SECONDS] [--resume]
+    dynmod faults [--out DIR] [--jobs N] [--scheduler ADDRESS] [--quick] [--resume]
     dynmod bench [--out FILE]
     dynmod map NAME [--out DIR] [--quick] [--resume] [--workers N] [--scheduler ADDRESS] [--duration S]
-    dynmod run SCENARIO.yaml --robot sim|ur [--host ADDRESS] [--dry-run] [--out DIR] [--period S] [--duration S]
-               [--speed-acceleration A] [--lockstep] [--force]
-    dynmod ursim SCENARIO.yaml [--version 3.15|5.11] [--name RUN] [--protective-stop-at S] [--joint-speed-limit W]
+               [--no-progress]
+    dynmod run SCENARIO --robot sim|ur [--host ADDRESS] [--dry-run] [--out DIR] [--name RUN] [--period S]
+               [--duration S] [--speed-acceleration A] [--lockstep] [--force]
+    dynmod ursim SCENARIO [--version 3.15|5.11] [--name RUN] [--protective-stop-at S] [--joint-speed-limit W]
     dynmod convert SCENARIO.yaml [--out NEW.yaml]
+
+SCENARIO: a scenario file, a shipped experiment's name or run, or ``FILE::RUN``.
 
 Runs go to the engine of :mod:`dynmod_drake.harness.engine`: one worker process per
 core by default (``--jobs``/``--workers``; 1: in this process), or the

@@ -29,6 +29,7 @@ class KinematicCommand(SampledBlock):
         - q_r_dot (without alpha_bar)
         - state (position mode or alpha_bar: [q; q'])
         - desired (with alpha_bar)
+        - jitter_seed (jittered schedules)
         output_ports:
         - command
         - q_d (with alpha_bar)

@@ -27,7 +27,7 @@ KINEMATICS = ("arm3", "known")
 TASK_FEEDBACK = ("observer", "measured")
 #: the kinematic baseline's q_r over a PID position vendor: integrated q_r', or the q_r of eq. (45)
 BASELINE_Q_R = ("integrated", "eq45")
-#: the vendor loops: PI on the velocity (eq. 24), PID on the position (eq. 42)
+#: the vendor loops: PI on the velocity (eq. 6), PID on the position (eq. 42)
 VENDORS = ("pi_velocity", "pid_position")
 
 

@@ -383,6 +383,7 @@ class DynamicLoop(SampledBlock):
         - q_r_ddot (without alpha_bar)
         - desired (with alpha_bar)
         - tau_extra (optional)
+        - jitter_seed (jittered schedules)
         output_ports:
         - command
         - q_c
@@ -396,6 +397,7 @@ class DynamicLoop(SampledBlock):
         - controller_state
         - q_d (with alpha_bar)
         - error (with alpha_bar)
+        - Lambda_gain, Lambda_I_gain, Gamma_d_gain (CF composite)
 
     ``q_r_dot``, ``q_r_ddot`` are the kinematic loop's reference velocity and
     its derivative (q_r', q_r'' of eqs. (8), (22), (39), (60)). Built with

@@ -20,6 +20,7 @@ class AdaptiveFilter(SampledBlock):
         name: AdaptiveFilter
         input_ports:
         - filter_input
+        - jitter_seed (jittered schedules)
         output_ports:
         - y
         - y_dot
@@ -85,6 +86,7 @@ class TaskSpaceObserver(SampledBlock):
         - J_hat
         - q_r_dot
         - x
+        - jitter_seed (jittered schedules)
         output_ports:
         - x_o
         - x_o_dot

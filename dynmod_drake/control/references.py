@@ -152,6 +152,7 @@ class AdaptiveJacobian(SampledBlock):
         - x
         - x_d
         - x_o (optional)
+        - jitter_seed (jittered schedules)
         output_ports:
         - a_k_hat
         - a_k_hat_dot

@@ -36,8 +36,8 @@ the report gets a "Maps" section (:func:`dynmod_drake.app.report.write_maps_sect
   unknown to the controller), the adaptive controller against the kinematic
   one on the same draw: distribution of the error ratio.
 
-``quick`` shrinks every map to a coarse grid and 10 simulated seconds (all
-three together take about 25 s on two idle cores, 40 cells).
+``quick`` shrinks every map of ``MAPS`` to a coarse grid and 10 simulated
+seconds.
 
 Each worker builds one diagram per structure (``harness.runner.built_for``:
 the cells that differ only in the dynamic loop's gains, the outer_rate map's
