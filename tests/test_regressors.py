@@ -102,6 +102,21 @@ def test_base_parameter_set(arm3, ur10, rng):
     assert DynamicRegressor(arm3).num_params == 19             # 16 inertial (with rotor) + 3 damping
 
 
+def test_the_base_parameters_and_the_sized_gains_do_not_depend_on_the_blas_threads(ur10):
+    """A process of two BLAS threads (the command's own, --jobs 1) and a Dask worker of one
+    compute the same bits: they enter the run and its identity (config_hash)."""
+    from threadpoolctl import threadpool_limits
+    from dynmod_drake.control.sizing import size_gains
+    from dynmod_drake.control.trajectories import swing
+    got = []
+    for threads in (1, 2, 1):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            Y = DynamicRegressor(ur10)
+            fields, _ = size_gains(regressor=Y, desired=swing(np.zeros(6)), period=0.02)
+        got.append((Y.a_true.tobytes(), Y.base_map.tobytes(), repr(fields)))
+    assert got[0] == got[1] == got[2]
+
+
 @pytest.mark.parametrize("model", ["arm3", "ur10"])
 def test_base_regressor_is_the_folded_full_regressor(model, request, rng):
     """The base regressor is the kept columns of full(), and full() = Y base_map

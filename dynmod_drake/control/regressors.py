@@ -80,6 +80,7 @@ import numba
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient
 from pydrake.multibody.tree import BodyIndex, MultibodyForces_, SpatialInertia_, UnitInertia_
+from threadpoolctl import threadpool_limits
 
 from ..validation import checked_flag
 from . import kernel_cache
@@ -523,6 +524,15 @@ class _DrakeSource:
         return np.concatenate([Y.reshape(n, self._nb, 10).transpose(1, 0, 2).ravel(), *extra, [0.0]])
 
 
+def serial_blas():
+    """A context of one BLAS thread, for the numbers of a model that enter a run's
+    configuration (its base parameters, the sized gains): a multithreaded BLAS sums
+    in an order that depends on its thread count, so that a process of two threads
+    and a Dask worker of one (``engine``) gave base parameters that differed in
+    their last bits, and so runs of other identities (docs/reliability.md, section 2)."""
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 class DynamicRegressor:
     """Dynamic regressor Y_d(q, q', zeta, zeta') of a fixed-base MultibodyPlant.
 
@@ -612,7 +622,8 @@ class DynamicRegressor:
         self._full_cols = _Columns(self, np.arange(self.num_full))
 
         if base:
-            self._find_base(n_samples, seed)
+            with serial_blas():
+                self._find_base(n_samples, seed)
         else:
             self._base_idx = np.arange(self.num_full)
             self.names = list(names)

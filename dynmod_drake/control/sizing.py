@@ -36,7 +36,7 @@ import warnings
 import numpy as np
 
 from .config import Gains, LawConfig, ScheduleConfig
-from .regressors import DynamicRegressor
+from .regressors import DynamicRegressor, serial_blas
 from ..validation import positive_scalar
 
 #: The sampled-data index T Lambda_i tau_i^2 the sized Lambda gives on the desired trajectory.
@@ -69,7 +69,8 @@ def size_gains(*, regressor, desired, period):
     metrics. ``regressor``: the DynamicRegressor of the controller's model;
     ``desired``: the joint-space Sinusoid q_d; ``period``: the outer period T."""
     T = float(period)
-    _, tau = compensation_along(regressor, desired)
+    with serial_blas():
+        _, tau = compensation_along(regressor, desired)
     tau_max = np.max(np.abs(tau), axis=0)
     tau_ref = np.maximum(tau_max, TAU_FLOOR * max(float(np.max(tau_max)), 1e-12))
     Lambda = INDEX_TARGET / (T * tau_ref ** 2)
