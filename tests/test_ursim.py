@@ -10,6 +10,7 @@ ursim``), started fresh where the arm must start at q0. The ports are fixed:
 the whole module holds the lock of ``loopback_ur_ports`` (conftest). Runs
 are a few seconds long."""
 import json
+import math
 from pathlib import Path
 import re
 import signal
@@ -607,6 +608,32 @@ class TestOneController:
             control.disconnect()
         with_kick, alone = counts
         assert alone >= 200 and with_kick < 0.5 * 200, counts
+
+
+    def test_a_command_of_an_argument_the_script_cannot_act_on_stops_the_script_not_the_controller(self, ur, q0):
+        """A servoJ to NaN (it reached the simulated arm: Drake's NaN check ended the controller),
+        a watchdog of 0 Hz (a division by zero ended it) or of NaN Hz (a watchdog that never
+        trips), a stop of deceleration 0 (the client's call never returned): each stops the script
+        with a log line, as a script's runtime error does, and the controller serves on."""
+        scn, q_full = q0
+        control = rtde_control.RTDEControlInterface("127.0.0.1", 500.0)
+        try:
+            assert control.servoJ([math.nan] + list(q_full[1:]), 0.0, 0.0, 0.002, 0.1, 300.0) is True   # real time
+            ur.wait_for(r"servoJ \(id 11\) with argument 1 nan, not a finite number: the script stops", 5.0)
+            time.sleep(0.05)
+            assert control.servoStop(10.0) is False       # the script has stopped (and the register holds a stop)
+            for call, line in ((lambda: control.setWatchdog(0.0), r"setWatchdog \(id 35\) with frequency 0, not above 0"),
+                               (lambda: control.setWatchdog(math.nan), r"setWatchdog \(id 35\) with argument 1 nan"),
+                               (lambda: control.servoStop(0.0), r"servoStop \(id 16\) with deceleration 0, not above 0")):
+                assert control.reuploadScript()
+                while not control.isProgramRunning():
+                    time.sleep(0.01)
+                start = time.monotonic()
+                assert call() is False and time.monotonic() - start < 2.0
+                ur.wait_for(line, 5.0)
+        finally:
+            control.disconnect()
+        _serves_on(ur, q_full)
 
 
 def _read(sock, n):

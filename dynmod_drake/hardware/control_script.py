@@ -11,6 +11,7 @@ main loop does: read the command id in ``input_int_register_0`` (plus the
 register offset the script was given: 0, or 24 with the upper-range flag),
 act on it, and answer in ``output_int_register_0``: 1 ready for a command,
 2 done with it. docs/hardware.md has the handshake."""
+import math
 import re
 
 READY, DONE = 1, 2
@@ -26,6 +27,25 @@ NAMES = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK", 6: "forceMode", 7
          27: "getActualJointPositionsHistory", 29: "setTcp", 31: "triggerProtectiveStop", 33: "stopL",
          34: "stopJ", 35: "setWatchdog", 38: "getJointTorques", 41: "jogStart", 42: "jogStop",
          45: "moveJ/moveL path", 47: "isSteady", 51: "moveUntilContact", 52: "freedriveMode", 255: "stopScript"}
+
+# The input double registers each emulated command reads: speedJ's six speeds and acceleration (its
+# time too), servoJ's six positions, a stop's deceleration, the watchdog's frequency.
+ARGUMENTS = {SPEEDJ: 8, SERVOJ: 6, SPEED_STOP: 1, SERVO_STOP: 1, SET_WATCHDOG: 1}
+
+
+def _wrong_argument(cmd, arguments):
+    """What in a command's arguments a script could not act on, or "" (a value that is not
+    finite would reach the simulated arm; a deceleration or a frequency of 0 or less would
+    never end the stop, or divide by zero)."""
+    for i, value in enumerate(arguments):
+        if not math.isfinite(value):
+            return f"argument {i + 1} {value!r}, not a finite number"
+    if cmd in (SPEED_STOP, SERVO_STOP, SET_WATCHDOG) and not arguments[0] > 0:
+        return f"{'frequency' if cmd == SET_WATCHDOG else 'deceleration'} {arguments[0]:g}, not above 0"
+    if cmd == SPEEDJ and not arguments[6] >= 0:
+        return f"acceleration {arguments[6]:g}, below 0"
+    return ""
+
 
 _PROGRAM_START = re.compile(r"(def|sec)\s+(\w+)\s*\(\s*\)\s*:")
 _MARKERS = ("def rtde_cmd():", "def signal_ready():", "def process_cmd(cmd):")
@@ -134,17 +154,24 @@ class ControlScript:
                       f"{'servoJ' if arm.position_mode else 'speedJ'}): the script stops")
             arm.end_script("not emulated", cmd)
             return False
+        arguments = self._doubles(0, ARGUMENTS.get(cmd, 0))
+        wrong = _wrong_argument(cmd, arguments)
+        if wrong:
+            # a URScript runtime error: the script ends, the client's call returns False
+            self._log(f"control script: {command_name(cmd)} (id {cmd}) with {wrong}: the script stops, as on a "
+                      "controller where the script fails on its argument")
+            arm.end_script("invalid argument", cmd)
+            return False
         if cmd == SPEEDJ:
-            d = self._doubles(0, 8)
-            arm.speed_j(d[:6], d[6])
+            arm.speed_j(arguments[:6], arguments[6])
         elif cmd == SERVOJ:
-            arm.servo_j(self._doubles(0, 6))
+            arm.servo_j(arguments)
         elif cmd in (SPEED_STOP, SERVO_STOP):
-            arm.stop(self._doubles(0, 1)[0])
+            arm.stop(arguments[0])
             self._stopping = cmd
             return False
         elif cmd == SET_WATCHDOG:
-            frequency = self._doubles(0, 1)[0]
+            frequency = arguments[0]
             arm.set_watchdog(frequency, now)
             self._log(f"control script: watchdog on {self.command_register} at {frequency:g} Hz "
                       f"(not updated for {1 / frequency:g} s: the script stops the arm)")
