@@ -1131,6 +1131,17 @@ def test_a_lock_file_that_is_a_folder_and_a_dangling_link_are_one_line(tmp_path,
              f"is a symbolic link to {tmp_path / 'missing'}, which does not exist")
 
 
+
+def test_an_out_through_a_loop_of_symbolic_links_is_one_line_for_every_command(tmp_path, capsys):
+    """pathlib's resolve() raised a RuntimeError for such a path (an internal error, exit 1)."""
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    for argv in (["reproduce", "joint_direct_kinematic", *SHORT], ["run", "joint_direct", "--robot", "sim"],
+                 ["map", "outer_rate", "--quick"], ["faults"], ["robustness"]):
+        for out in (tmp_path / "loop", tmp_path / "loop" / "x"):
+            _refused(capsys, [*argv, "--out", out], f"--out {out}: a loop of symbolic links (give a folder)")
+    _refused(capsys, ["bench", "--out", tmp_path / "loop"], "a loop of symbolic links (give a file)")
+    assert (tmp_path / "loop").is_symlink()          # not replaced by a file
+
 @pytest.mark.slow
 def test_a_scenario_file_named_in_the_working_directory_is_a_file_whatever_its_suffix(tmp_path, monkeypatch):
     from dynmod_drake.app.cli import _resolve

@@ -18,6 +18,7 @@
   that is not a run (a file, a symbolic link, a folder of other files),
   which no command replaces.
 """
+import errno
 import fcntl
 import json
 import os
@@ -50,12 +51,23 @@ def _without_parent_steps(path):
     return Path(real if path.is_absolute() else os.path.relpath(real))
 
 
+def _refuse_a_link_loop(path, flag, kind):
+    """An InputError if ``path`` (or a folder on its way) is a loop of symbolic links: pathlib's
+    resolve() raised a RuntimeError for it (Python 3.11), which no check of an OSError caught."""
+    try:
+        os.stat(path)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise InputError(f"{flag} {path}: a loop of symbolic links (give a {kind})") from None
+
+
 def writable_dir(path, flag="--out"):
     """``path`` as a folder that exists (created) and can be written, checked
     by writing a file in it; else an InputError, before any work."""
     if isinstance(path, str) and not path.strip():
         raise InputError(f"{flag}: an empty path (give a folder; '.' for the working directory)")
     path = _without_parent_steps(path)
+    _refuse_a_link_loop(path, flag, "folder")
     # (os.path: a path the file system cannot hold is absent, no OSError; mkdir says it below)
     if os.path.islink(path) and not os.path.exists(path):
         raise InputError(f"{flag} {path}: is a symbolic link to {os.readlink(path)}, which does not exist "
@@ -77,6 +89,7 @@ def writable_file(path, flag="--out"):
     """``path`` as a file that can be written (its folder is checked as for
     :func:`writable_dir`; an existing folder is refused)."""
     path = _without_parent_steps(path)
+    _refuse_a_link_loop(path, flag, "file")
     if os.path.isdir(path):         # (os.path: a name too long is none; the write check says it)
         raise InputError(f"{flag} {path}: is a folder, not a file (give a file name)")
     folder = path.parent if str(path.parent) else Path(".")
@@ -114,6 +127,7 @@ def claim(path, flag="--out", *, files=(), folders=()):
     be overwritten, or removed with the folder when the run is written again."""
     if not (isinstance(path, str) and not path.strip()):
         path = _without_parent_steps(path)
+        _refuse_a_link_loop(path, flag, "folder")
         run = run_folder_around(path)
         if run is not None:
             where = "is" if run == Path(path).resolve() else "lies in"
