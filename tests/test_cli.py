@@ -557,6 +557,37 @@ def test_the_comparisons_show_every_run_of_the_experiment_kept_in_out_of_this_co
             in (out / "report.md").read_text())
 
 
+@pytest.mark.slow           # three commands
+def test_a_kept_run_whose_files_cannot_be_read_is_named_when_the_comparisons_leave_it_out(tmp_path, monkeypatch,
+                                                                                           capsys):
+    """A kept run's log.npz removed or cut short, or its metrics.json damaged: the comparison
+    drawn again left it out without a word (its figure titled "all runs"); now a note names it."""
+    from dynmod_drake.app import plotting
+    from dynmod_drake.harness.scenarios import EXPERIMENTS_DIR
+    compared = []
+    monkeypatch.setattr(plotting, "plot_comparison", lambda runs, **kw: compared.append(sorted(r.name for r in runs)))
+    path = tmp_path / "mine.yaml"
+    path.write_text((EXPERIMENTS_DIR / "joint_direct.yaml").read_text().replace("name: joint_direct", "name: mine")
+                    .replace("models/arm3.sdf", str(Path(__file__).parents[1] / "models" / "arm3.sdf")))
+    out = tmp_path / "out"
+    short = ["--out", str(out), "--jobs", "1", "--duration", "0.05"]
+    names = ["mine", "mine_robust", "mine_fast", "mine_kinematic"]
+    assert main(["reproduce", *(f"{path}::{n}" for n in names[:3])] + short) == 0
+    (out / "mine" / "log.npz").unlink()
+    log = out / "mine_robust" / "log.npz"
+    log.write_bytes(log.read_bytes()[:300])
+    (out / "mine_fast" / "metrics.json").write_text('{"final_err')
+    capsys.readouterr()
+    compared.clear()
+    assert main(["reproduce", f"{path}::mine_kinematic"] + short) == 0
+    err = capsys.readouterr().err
+    assert compared == []               # one run that can be read: nothing to compare it with
+    assert (f"dynmod: note: mine's comparisons leave out mine, mine_fast, mine_robust, kept in {out}: their files "
+            "cannot be read (a dynmod reproduce that names them makes them again)") in err
+    assert main(["reproduce", *(f"{path}::{n}" for n in names[:3])] + short) == 0       # made again
+    assert "leave out" not in capsys.readouterr().err
+    assert compared.pop() == sorted(names)
+
 def test_the_modules_usage_lines_name_every_option_of_each_command():
     """The usage summary at the top of app/cli.py says what argparse takes."""
     import argparse

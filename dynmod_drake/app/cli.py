@@ -526,9 +526,15 @@ def _summarize(args, out, experiments, tasks, pairs, done):
     for path, scn in experiments:
         # this command's runs and those an earlier one kept in --out with the configuration this one
         # would give them: the comparisons show every run of the experiment that is there
-        all_runs = [by_name[n] if n in by_name else _kept(out, n, run, args.duration)
+        unreadable = []
+        all_runs = [by_name[n] if n in by_name else _kept(out, n, run, args.duration, unreadable)
                     for n, run in scenario_runs(path).items()]
         all_runs = [r for r in all_runs if r is not None]
+        if unreadable:
+            one = len(unreadable) == 1
+            _tell(f"dynmod: note: {scn.name}'s comparisons leave out {', '.join(unreadable)}, kept in {out}: "
+                  f"{'its' if one else 'their'} files cannot be read (a dynmod reproduce that names "
+                  f"{'it' if one else 'them'} makes {'it' if one else 'them'} again)")
         # one set of figures per kind of error (a joint-space file's task-space extra run: its own)
         kind = ERROR_KIND[scn.controller]
         kinds = sorted({r.metrics["error_kind"] for r in all_runs}, key=lambda k: k != kind)
@@ -564,12 +570,26 @@ def _summarize(args, out, experiments, tasks, pairs, done):
     print(f"wrote {metrics_file} and {out / 'report.md'}")
 
 
-def _kept(out, name, run, duration):
+def _kept(out, name, run, duration, unreadable):
     """The run ``name`` of scenario ``run`` as an earlier command kept it in ``out``, if of the
-    configuration this command would give it (``duration``: --duration), else None."""
-    if not (out / name / RUN_METRICS).is_file():        # (no run there: its hash is not computed)
+    configuration this command would give it (``duration``: --duration), else None; ``name`` is
+    appended to ``unreadable`` if it is there but its files cannot be read (a metrics.json that is
+    no JSON, or one of this configuration and code whose log is missing or damaged)."""
+    f = out / name / RUN_METRICS
+    if not f.is_file():        # (no run there: its hash is not computed)
         return None
-    return kept_run(out / name, config_hash(at_duration(run, duration)))
+    digest = config_hash(at_duration(run, duration))
+    kept = kept_run(out / name, digest)
+    if kept is None:
+        try:
+            metrics = json.loads(f.read_text())
+            ours = isinstance(metrics, dict) and metrics.get("config_hash") == digest and \
+                metrics.get("code") == code_version()
+        except (OSError, ValueError):
+            ours = True
+        if ours:
+            unreadable.append(name)
+    return kept
 
 
 def _read_metrics(out):
