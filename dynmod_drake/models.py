@@ -556,8 +556,16 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
         raise ModelError("hold", f"cannot hold {both[0]!r}: it is also a driven joint")
     if len(set(model.joints)) != len(model.joints):
         raise ModelError("joints", f"a joint is named twice: {list(model.joints)}")
-    driven = list(model.joints) or [name for name in movable if name not in hold
+    # the default: every revolute and prismatic joint, but those held and both joints of each mimic
+    # pair (a coupler constraint: a driven joint cannot be constrained), which are held
+    in_pairs = {name for pair in mimics for name in pair}
+    driven = list(model.joints) or [name for name in movable if name not in hold and name not in in_pairs
                                     and joints[name].type_name() in DRIVEN_TYPES]
+    held_pairs = [] if model.joints else sorted(name for name in in_pairs if name in joints and name not in hold)
+    if held_pairs:
+        warnings.warn(f"{model.file}: the joints of its mimic pairs {held_pairs} are held at their default "
+                      "positions (robot.joints not given: a driven joint cannot be in a mimic pair)",
+                      ModelWarning, stacklevel=2)
     for name in driven:
         kind = joints[name].type_name()
         if kind not in DRIVEN_TYPES:
@@ -655,7 +663,7 @@ def _body_indices(plant):
 
 def load_plant(model_file, *, time_step=0.0, builder=None, held_joints=None):
     """Parse a model (a :class:`RobotModel`, or a model file with every
-    revolute and prismatic joint driven) into a MultibodyPlant (continuous
+    revolute and prismatic joint driven but mimic pairs) into a MultibodyPlant (continuous
     by default), make it the fixed-base arm the model says
     (:func:`add_model`), finalize it and return it. If ``builder`` is given,
     the plant is added to it (without a SceneGraph).

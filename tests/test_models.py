@@ -87,9 +87,15 @@ def test_panda_gets_actuators_and_a_weld_and_holds_its_fingers():
     efforts = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
     assert efforts == [87.0] * 4 + [12.0] * 3
     assert [info["rotor_inertia"][j] for j in PANDA] == [[assumed_rotor_inertia(e), "assumed"] for e in efforts]
-    # by default every movable joint is driven: the mimic pair of fingers cannot be
+    # by default every revolute and prismatic joint is driven but both joints of a mimic pair, which are
+    # held (they were driven, and the model refused, blaming robot.joints, a field the file did not give)
+    plant, info, notes = quiet_load(erd("panda_description/urdf/panda.urdf"))
+    assert joint_names(plant) == PANDA and info["held"] == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+    assert any("the joints of its mimic pairs ['panda_finger_joint1', 'panda_finger_joint2'] are held" in n
+               for n in notes)
+    # a driven joint of a mimic pair, named, is refused
     with pytest.raises(ModelError, match="mimics") as e:
-        quiet_load(erd("panda_description/urdf/panda.urdf"))
+        quiet_load(RobotModel(erd("panda_description/urdf/panda.urdf"), joints=PANDA + ["panda_finger_joint1"]))
     assert e.value.field == "joints"
 
 

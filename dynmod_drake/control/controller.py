@@ -534,7 +534,7 @@ class OuterLoopController(Diagram):
         "joint_composite_cf", "filter_regulation", "observer_regulation",
         "observer_tracking").
     model : the robot's model: a model file (URDF, SDFormat, MJCF; every
-        revolute and prismatic joint driven) or a ``RobotModel`` (the driven
+        revolute and prismatic joint driven but mimic pairs) or a ``RobotModel`` (the driven
         joints, the held ones, packages, ...): the controller's own plant for
         Y_d and, with known kinematics, J and x (the structure only; never
         the simulated robot's state or true parameters).

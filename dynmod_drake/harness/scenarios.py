@@ -84,7 +84,7 @@ class FlexibleConfig:
 class RobotConfig:
     """The closed-architecture robot."""
     model: str = "models/arm3.sdf"     # URDF, SDFormat or MJCF file (a path or a package:// URI)
-    # the driven joints, base to tip (empty: every revolute and prismatic joint not in hold)
+    # the driven joints, base to tip (empty: every revolute and prismatic joint not in hold nor in a mimic pair)
     joints: List[str] = field(default_factory=list)
     hold: Dict[str, float] = field(default_factory=dict)   # joints not driven, held (welded) at these
                                                            # positions (rad or m); the others at their default
