@@ -252,6 +252,12 @@ def test_protective_stop_ends_the_run():
     assert result.log["t"][-1] < 0.7
 
 
+def test_a_protective_stop_of_dynmod_run_says_what_the_simulated_arm_saw():
+    """The run's stop reason was "protective stop" alone, though the simulated arm knew why."""
+    from dynmod_drake.hardware.session import run_session
+    result, _ = run_session(joint_direct(1.0), robot="sim", sim_options={"faults": {"protective_stop_at": 0.4}})
+    assert result.reason == result.metrics["hardware"]["stop_reason"] == "protective stop (injected at 0.4 s)"
+
 def test_dry_run_sends_nothing():
     from dynmod_drake.hardware.session import run_session
     scn = joint_direct(0.5)

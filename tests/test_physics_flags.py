@@ -38,8 +38,11 @@ def test_joint_limits_of_the_model_file_are_counted_and_warned(tmp_path):
     fast = np.abs(v1) > 1.0
     assert fast.any() and vel["seconds_outside"] == pytest.approx(fast.sum() * period)
     assert vel["max_excess"] == pytest.approx(np.degrees(np.abs(v1).max() - 1.0)) and vel["units"] == "deg/s"
-    assert any(w.startswith(f"joint position limits of {model} exceeded on joints joint1 ") for w in m["warnings"])
-    assert any(w.startswith(f"joint velocity limits of {model} exceeded on joints joint1 ") for w in m["warnings"])
+    assert pos["max_excess_per_joint"] == pytest.approx([pos["max_excess"], 0.0, 0.0])
+    assert f"joint position limits of {model} exceeded for {pos['seconds_outside']:.3g} s: joint1 by up to " \
+           f"{pos['max_excess']:.3g} deg" in m["warnings"]
+    assert f"joint velocity limits of {model} exceeded for {vel['seconds_outside']:.3g} s: joint1 by up to " \
+           f"{vel['max_excess']:.3g} deg/s" in m["warnings"]
 
 
 def test_the_shipped_arm_has_no_limits_and_nothing_is_flagged():
@@ -97,3 +100,4 @@ def test_units_follow_the_joint_type(tmp_path):
                         period=0.5, joint_units=["m", "deg"])
     assert lim["seconds_outside"] == 1.0 and lim["joints"] == [0, 1]
     assert lim["max_excess"] == pytest.approx(max(0.05, np.degrees(0.1)))
+    assert lim["max_excess_per_joint"] == pytest.approx([0.05, np.degrees(0.1)])     # each in its own unit

@@ -150,10 +150,12 @@ class SimulatedArm:
         q, qd = self.x[: self.n], self.x[self.n:]
         j = self.joints
         for i in range(self.n):
+            unit = "m" if j.units[i] == "m" else "rad"        # (a prismatic joint's in m)
             if not j.position_lower[i] <= q[i] <= j.position_upper[i]:
-                return f"{j.moving_names[i]} at {q[i]:+.4f} rad is past its position limit"
+                return f"{j.moving_names[i]} at {q[i]:+.4f} {unit} is past its position limit"
             if abs(qd[i]) > self._speed_limit[i]:
-                return f"{j.moving_names[i]} at {qd[i]:+.3f} rad/s exceeds its speed limit {self._speed_limit[i]:g}"
+                return (f"{j.moving_names[i]} at {qd[i]:+.3f} {unit}/s exceeds its speed limit "
+                        f"{self._speed_limit[i]:g} {unit}/s")
         if self._protective_at is not None and self.time >= self._protective_at:
             at, self._protective_at = self._protective_at, None       # once
             return f"injected at {at:g} s"

@@ -123,6 +123,10 @@ def run_session(scn, *, robot, host=None, dry_run=False, sim_options=None):
         if failure and failure != "interrupted":
             result.reason = f"the simulated robot failed: {failure}"
             result.metrics["hardware"]["stop_reason"] = result.reason
+        why = next((c[2] for c in calls or [] if c[1] == "protective stop" and len(c) > 2), None)
+        if result.reason == "protective stop" and why:      # what the simulated arm saw (a UR's log says it)
+            result.reason = f"protective stop ({why})"
+            result.metrics["hardware"]["stop_reason"] = result.reason
         return result, calls
     if robot != "ur":
         raise InputError(f"--robot must be sim or ur, got {robot!r}")

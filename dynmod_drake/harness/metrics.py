@@ -122,8 +122,9 @@ def limit_metrics(values, lower, upper, *, period, joint_units):
     file: ``seconds_outside`` (samples with any joint outside, times the
     period), ``max_excess`` (the largest distance beyond a limit, in the
     joints' units: deg or deg/s for a revolute joint, m or m/s for a
-    prismatic one), ``joints`` (the indices of those that went outside) and
-    ``units``. Non-finite samples (a diverged run) are left out."""
+    prismatic one), ``max_excess_per_joint`` (each joint's, in its own unit),
+    ``joints`` (the indices of those that went outside) and ``units``.
+    Non-finite samples (a diverged run) are left out."""
     x = np.asarray(values, float)
     x = x[np.all(np.isfinite(x), axis=1)] if x.size else x.reshape(0, len(lower))
     with np.errstate(invalid="ignore"):
@@ -132,6 +133,7 @@ def limit_metrics(values, lower, upper, *, period, joint_units):
     outside = np.any(excess > 0, axis=1)
     return {"seconds_outside": float(np.count_nonzero(outside) * period),
             "max_excess": float(excess.max()) if excess.size else 0.0,
+            "max_excess_per_joint": [float(e) for e in excess.max(axis=0)] if excess.size else [0.0] * len(lower),
             "joints": [int(j) for j in np.nonzero(np.any(excess > 0, axis=0))[0]],
             "units": units_of("joint", joint_units)}
 

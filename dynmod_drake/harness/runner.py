@@ -285,11 +285,11 @@ def _flag_physics(scn, plant, period, log, metrics, units):
             lim = limit_metrics(state[:, cols], lower, upper, period=period, joint_units=units)
             lim["units"] += rate
             metrics["joint_limits"][kind] = lim
-            if lim["seconds_outside"] > 0:
-                joints = ", ".join(names[i] for i in lim["joints"])
-                warnings.warn(f"joint {kind} limits of {scn.robot.model} exceeded on joints {joints} "
-                              f"for {lim['seconds_outside']:.3g} s (by up to {lim['max_excess']:.3g} "
-                              f"{lim['units']})")
+            if lim["seconds_outside"] > 0:       # each joint by its own excess, in its own unit
+                each = ", ".join(f"{names[i]} by up to {lim['max_excess_per_joint'][i]:.3g} "
+                                 f"{units[i] if units else 'deg'}{rate}" for i in lim["joints"])
+                warnings.warn(f"joint {kind} limits of {scn.robot.model} exceeded for "
+                              f"{lim['seconds_outside']:.3g} s: {each}")
     if "voltage" in log and scn.robot.vendor.voltage_limit:
         limit = np.resize(np.asarray(scn.robot.vendor.voltage_limit, float), log["voltage"].shape[1])
         fraction, per_joint = saturation_metrics(log["voltage"], limit)
