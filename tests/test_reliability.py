@@ -1142,6 +1142,14 @@ def test_an_out_through_a_loop_of_symbolic_links_is_one_line_for_every_command(t
     _refused(capsys, ["bench", "--out", tmp_path / "loop"], "a loop of symbolic links (give a file)")
     assert (tmp_path / "loop").is_symlink()          # not replaced by a file
 
+
+def test_an_empty_out_is_refused_by_every_command_that_takes_one(capsys):
+    """convert printed its result (--out "" taken as no --out) and bench named the working folder."""
+    for argv in (["reproduce", "joint_direct_kinematic", *SHORT], ["run", "joint_direct", "--robot", "sim"],
+                 ["map", "outer_rate", "--quick"], ["faults"], ["robustness"], ["bench"],
+                 ["convert", str(EXPERIMENTS_DIR / "joint_direct.yaml")]):
+        _refused(capsys, [*argv, "--out", ""], "dynmod: error: --out: an empty path (give a ")
+
 @pytest.mark.slow
 def test_a_scenario_file_named_in_the_working_directory_is_a_file_whatever_its_suffix(tmp_path, monkeypatch):
     from dynmod_drake.app.cli import _resolve

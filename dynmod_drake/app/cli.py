@@ -387,6 +387,8 @@ def cmd_convert(args):
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: cannot read the scenario file ({getattr(e, 'strerror', None) or e})") from None
+    if args.out is not None and not args.out.strip():
+        raise InputError("--out: an empty path (give a new file name, or leave --out out to print the result)")
     out = Path(args.out) if args.out else None
     if out is not None and os.path.lexists(out):         # (os.path: a name too long is none; writing says it)
         raise InputError(f"--out {out}: exists already (give a new file: nothing is overwritten)")

@@ -88,6 +88,8 @@ def writable_dir(path, flag="--out"):
 def writable_file(path, flag="--out"):
     """``path`` as a file that can be written (its folder is checked as for
     :func:`writable_dir`; an existing folder is refused)."""
+    if isinstance(path, str) and not path.strip():
+        raise InputError(f"{flag}: an empty path (give a file name)")
     path = _without_parent_steps(path)
     _refuse_a_link_loop(path, flag, "file")
     if os.path.isdir(path):         # (os.path: a name too long is none; the write check says it)
