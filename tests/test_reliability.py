@@ -566,6 +566,8 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
     ("desired: {bias: [0, 0, 0], amplitude: [1, 1], omega: 1}\n", "desired.amplitude must be 3 finite numbers"),
     ("desired: {bias: [0, 0, 0], amplitude: [1e300, 1, 1], omega: 1}\n",
      "the outer loop's gains sized from the model and desired are not finite"),
+    ("desired: {bias: [0, 0, 0], amplitude: [0.1, 0.1, 0.1], omega: 1.0e+200}\n",    # (no numpy warning first)
+     "the outer loop's gains sized from the model and desired are not finite"),
     (JOINT_DIRECT + "faults: {missed_tick_probability: 1.0}\n", "faults.missed_tick_probability"),
     (JOINT_DIRECT + "faults: {drop_probability: 0.1, drop_burst: 0}\n", "faults.drop_burst must be an integer >= 1"),
     (JOINT_DIRECT + "faults: {command_delay_max: 0.05}\n", "faults.command_delay_max (0.05 s) must be below"),

@@ -69,11 +69,13 @@ def size_gains(*, regressor, desired, period):
     metrics. ``regressor``: the DynamicRegressor of the controller's model;
     ``desired``: the joint-space Sinusoid q_d; ``period``: the outer period T."""
     T = float(period)
-    with serial_blas():
+    # (a trajectory too fast for numbers, omega 1e200: gains that are not finite, which the caller refuses,
+    # without numpy's overflow warning before its line)
+    with serial_blas(), np.errstate(over="ignore", invalid="ignore"):
         _, tau = compensation_along(regressor, desired)
-    tau_max = np.max(np.abs(tau), axis=0)
-    tau_ref = np.maximum(tau_max, TAU_FLOOR * max(float(np.max(tau_max)), 1e-12))
-    Lambda = INDEX_TARGET / (T * tau_ref ** 2)
+        tau_max = np.max(np.abs(tau), axis=0)
+        tau_ref = np.maximum(tau_max, TAU_FLOOR * max(float(np.max(tau_max)), 1e-12))
+        Lambda = INDEX_TARGET / (T * tau_ref ** 2)
     fields = dict(gains=dict(Lambda=Lambda.tolist(), a_d0=regressor.a_true.tolist(), Gamma_d=[GAMMA_D]),
                   law=dict(type="robust"))
     report = dict(rule="T Lambda_i tau_i^2 = index_target, tau_i = max |Y_d a_d of the model| along q_d",
