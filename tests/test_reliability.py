@@ -1076,6 +1076,9 @@ def test_from_scenario_takes_a_keyword_in_place_of_the_scenarios(monkeypatch):
     (b"", "the scenario file is empty"), (b"# only a comment\n", "the scenario file is empty"),
     (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "is a binary file"),
     (b"name: caf\xe9\n", "is not UTF-8 text (byte 0xe9 at offset 9)"),
+    ("name: mine\n".encode("utf-16"), "is UTF-16 text (its byte order mark says so); a scenario file is "
+                                             "read as UTF-8: save it so"),
+    ("name: mine\n".encode("utf-32"), "is UTF-32 text"),
     (b"description: " + b"[" * 5000 + b"]" * 5000 + b"\n", "malformed YAML: nested too deeply"),
     (b"schedule: {jitter_seed: 1" + b"0" * 5000 + b"}\n", "malformed YAML"),
 ])

@@ -20,6 +20,7 @@ One scenario file defines one experiment; ``variants`` derives its six runs
   measurement at ``multirate_period`` (``schedule.adaptation_period``,
   docs/two_rate.md), the command at the paper's period.
 """
+import codecs
 import copy
 import copyreg
 import functools
@@ -795,6 +796,12 @@ def _loaded(path):
             raw = path.read_bytes()
         except OSError as e:
             raise InputError(f"{path}: cannot read the scenario file ({e.strerror or e})") from None
+        wide = next((name for bom, name in ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
+                                            (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16"))
+                     if raw.startswith(bom)), None)
+        if wide:
+            raise InputError(f"{path}: is {wide} text (its byte order mark says so); a scenario file is read "
+                             "as UTF-8: save it so")
         if b"\0" in raw:
             raise InputError(f"{path}: is a binary file, not a YAML text")
         try:
