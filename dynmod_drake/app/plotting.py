@@ -19,7 +19,8 @@ def _series(ax, t, y, label, ylabel, units=""):
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel + (f" ({units})" if units else ""))
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    # in columns of at most 8 for many joints: one column of 32 was taller than the figure
+    ax.legend(loc="best", fontsize=8 if y.shape[1] <= 8 else 6, ncol=-(-y.shape[1] // 8))
 
 
 def plot_run(log, *, title, error_kind, outdir, joint_units=None):
