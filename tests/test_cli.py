@@ -582,8 +582,8 @@ def test_a_kept_run_whose_files_cannot_be_read_is_named_when_the_comparisons_lea
     assert main(["reproduce", f"{path}::mine_kinematic"] + short) == 0
     err = capsys.readouterr().err
     assert compared == []               # one run that can be read: nothing to compare it with
-    assert (f"dynmod: note: mine's comparisons leave out mine, mine_fast, mine_robust, kept in {out}: their files "
-            "cannot be read (a dynmod reproduce that names them makes them again)") in err
+    assert (f"dynmod: note: mine's comparisons leave out mine, mine_fast, mine_robust, kept in {out}: their "
+            "metrics.json or log.npz cannot be read (a dynmod reproduce that names them makes them again)") in err
     assert main(["reproduce", *(f"{path}::{n}" for n in names[:3])] + short) == 0       # made again
     assert "leave out" not in capsys.readouterr().err
     assert compared.pop() == sorted(names)

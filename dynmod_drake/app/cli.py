@@ -535,7 +535,7 @@ def _summarize(args, out, experiments, tasks, pairs, done):
         if unreadable:
             one = len(unreadable) == 1
             _tell(f"dynmod: note: {scn.name}'s comparisons leave out {', '.join(unreadable)}, kept in {out}: "
-                  f"{'its' if one else 'their'} files cannot be read (a dynmod reproduce that names "
+                  f"{'its' if one else 'their'} metrics.json or log.npz cannot be read (a dynmod reproduce that names "
                   f"{'it' if one else 'them'} makes {'it' if one else 'them'} again)")
         # one set of figures per kind of error (a joint-space file's task-space extra run: its own)
         kind = ERROR_KIND[scn.controller]
