@@ -103,7 +103,8 @@ class RobotModel:
         folder; ``~`` and ``$VARIABLE`` expanded) or a ``package://NAME/...``
         URI.
     joints : the driven joints, base to tip (empty: every revolute and
-        prismatic joint not in ``hold``). Each is revolute or prismatic.
+        prismatic joint not in ``hold`` nor in a mimic pair, whose joints are
+        held). Each is revolute or prismatic.
     hold : {joint: position} of joints that are not driven (rad or m);
         every other joint that is not driven is held at its default
         position. A held joint becomes a weld joint at that position.
@@ -414,7 +415,7 @@ def _hold(plant, joint, position):
     return plant.AddJoint(WeldJoint(name=name, frame_on_parent_F=F, frame_on_child_M=M, X_FM=X_FM))
 
 
-def _check_held_position(file, joint, position):
+def _check_held_position(file, joint, position, by="robot.hold holds"):
     """A ModelWarning if ``joint`` (revolute or prismatic) is held outside
     the position limits of the file (a q0 outside them is flagged by the
     run; a held joint is not in the run's state)."""
@@ -423,7 +424,7 @@ def _check_held_position(file, joint, position):
     low, high = float(joint.position_lower_limits()[0]), float(joint.position_upper_limits()[0])
     if not low <= position <= high:
         unit = "rad" if joint.type_name() == "revolute" else "m"
-        warnings.warn(f"{file}: robot.hold holds joint {joint.name()!r} at {position:g} {unit}, outside its "
+        warnings.warn(f"{file}: {by} joint {joint.name()!r} at {position:g} {unit}, outside its "
                       f"limits [{low:g}, {high:g}] {unit} in the file", ModelWarning, stacklevel=3)
 
 
@@ -594,6 +595,8 @@ def add_model(plant, model, *, held_joints=None, visual_only=False):
                                 if joints[name].num_positions() == 1 else 0.0)
             if name in hold:
                 _check_held_position(model.file, joints[name], position)
+            elif name in held_pairs:
+                _check_held_position(model.file, joints[name], position, by="the default (a mimic pair) holds")
             _hold(plant, joints[name], position)
             held[name] = position
     joints = {j.name(): j for j in _joints(plant)}

@@ -482,3 +482,40 @@ def test_periods_the_robot_clock_passed_are_counted_as_missed_also_at_the_end(at
     else:
         assert hw["missed_at_end"] >= 1, hw
     assert result.metrics["sim_seconds"] == pytest.approx(0.1)
+
+
+def test_a_mimic_pair_is_held_by_default_and_a_default_outside_its_limits_is_said(tmp_path):
+    """With robot.joints not given, both fingers of the pair are held (not driven: that was refused,
+    blaming --joints); held at their default 0, below the lower limit 0.01 the file gives them,
+    as an explicit robot.hold there is, the warnings say so."""
+    import warnings
+
+    from dynmod_drake.models import ModelWarning, load_plant
+    path = tmp_path / "narrow.urdf"
+    path.write_text(Path(_gripper_arm(tmp_path)).read_text().replace('lower="0" upper="0.04"',
+                                                                       'lower="0.01" upper="0.04"'))
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        plant = load_plant(RobotModel(str(path)))
+    said = [str(w.message) for w in said if issubclass(w.category, ModelWarning)]
+    assert plant.num_velocities() == 2 and plant.num_constraints() == 0
+    assert any("the joints of its mimic pairs ['g1', 'g2'] are held at their default positions" in w for w in said)
+    for g in ("g1", "g2"):
+        assert any(f"the default (a mimic pair) holds joint '{g}' at 0 m, outside its limits [0.01, 0.04] m" in w
+                   for w in said), said
+
+
+def test_a_command_that_is_not_finite_is_never_sent():
+    """The command limits clamp with np.clip, which lets NaN through: the runner ends the run as
+    diverged before the loop sends it."""
+    from types import SimpleNamespace
+
+    from dynmod_drake.hardware.loop import ControllerRunner
+    from dynmod_drake.validation import DivergedError
+    runner = ControllerRunner(joint_direct(1.0))
+    q0 = np.zeros(runner.n)
+    runner.start(q0, q0)
+    assert np.all(np.isfinite(runner.step(0.0, 0.002, q0, q0)))
+    runner._command = SimpleNamespace(Eval=lambda context: np.array([0.1, np.nan, 0.0]))
+    with pytest.raises(DivergedError, match=r"the controller's command is not finite \(\[0.1 nan 0. \]\)"):
+        runner.step(0.002, 0.004, q0, q0)

@@ -1,4 +1,6 @@
 """Oracle tests of the regressors against the plant's own dynamics and kinematics."""
+import os
+
 import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
@@ -102,6 +104,8 @@ def test_base_parameter_set(arm3, ur10, rng):
     assert DynamicRegressor(arm3).num_params == 19             # 16 inertial (with rotor) + 3 damping
 
 
+@pytest.mark.skipif((os.cpu_count() or 1) < 2,
+                    reason="one core: OpenBLAS runs one thread whatever it is asked")
 def test_the_base_parameters_and_the_sized_gains_do_not_depend_on_the_blas_threads(ur10):
     """A process of two BLAS threads (the command's own, --jobs 1) and a Dask worker of one
     compute the same bits: they enter the run and its identity (config_hash)."""

@@ -568,6 +568,8 @@ UR10_ALL_HELD = "hold: {shoulder_pan_joint: 0.0, shoulder_lift_joint: 0.0, elbow
      "the outer loop's gains sized from the model and desired are not finite"),
     ("desired: {bias: [0, 0, 0], amplitude: [0.1, 0.1, 0.1], omega: 1.0e+200}\n",    # (no numpy warning first)
      "the outer loop's gains sized from the model and desired are not finite"),
+    ("desired: {bias: [0, 0, 0], amplitude: [0.1, 0.1, 0.1], omega: 1.0e+100}\n",    # (a Lambda of 0, not a
+     "the outer loop's gains sized from the model and desired are not finite"),         # retuned.gains line)
     (JOINT_DIRECT + "faults: {missed_tick_probability: 1.0}\n", "faults.missed_tick_probability"),
     (JOINT_DIRECT + "faults: {drop_probability: 0.1, drop_burst: 0}\n", "faults.drop_burst must be an integer >= 1"),
     (JOINT_DIRECT + "faults: {command_delay_max: 0.05}\n", "faults.command_delay_max (0.05 s) must be below"),
@@ -1145,6 +1147,9 @@ def test_an_out_through_a_loop_of_symbolic_links_is_one_line_for_every_command(t
         for out in (tmp_path / "loop", tmp_path / "loop" / "x"):
             _refused(capsys, [*argv, "--out", out], f"--out {out}: a loop of symbolic links (give a folder)")
     _refused(capsys, ["bench", "--out", tmp_path / "loop"], "a loop of symbolic links (give a file)")
+    _refused(capsys, ["reproduce", "joint_direct_kinematic", *SHORT, "--out", tmp_path / "loop" / ".." / "x"],
+             "a loop of symbolic links")          # (its .. taken as the system takes it: through the loop)
+    assert not (tmp_path / "x").exists()
     assert (tmp_path / "loop").is_symlink()          # not replaced by a file
 
 

@@ -613,8 +613,9 @@ class TestOneController:
     def test_a_command_of_an_argument_the_script_cannot_act_on_stops_the_script_not_the_controller(self, ur, q0):
         """A servoJ to NaN (it reached the simulated arm: Drake's NaN check ended the controller),
         a watchdog of 0 Hz (a division by zero ended it) or of NaN Hz (a watchdog that never
-        trips), a stop of deceleration 0 (the client's call never returned): each stops the script
-        with a log line, as a script's runtime error does, and the controller serves on."""
+        trips): each stops the script
+        with a log line, as a script's runtime error does, and the controller serves on (a velocity
+        arm's stop of deceleration 0: test_the_arguments_a_script_cannot_act_on)."""
         scn, q_full = q0
         control = rtde_control.RTDEControlInterface("127.0.0.1", 500.0)
         try:
@@ -623,18 +624,33 @@ class TestOneController:
             time.sleep(0.05)
             assert control.servoStop(10.0) is False       # the script has stopped (and the register holds a stop)
             for call, line in ((lambda: control.setWatchdog(0.0), r"setWatchdog \(id 35\) with frequency 0, not above 0"),
-                               (lambda: control.setWatchdog(math.nan), r"setWatchdog \(id 35\) with argument 1 nan"),
-                               (lambda: control.servoStop(0.0), r"servoStop \(id 16\) with deceleration 0, not above 0")):
+                               (lambda: control.setWatchdog(math.nan), r"setWatchdog \(id 35\) with argument 1 nan")):
                 assert control.reuploadScript()
                 while not control.isProgramRunning():
                     time.sleep(0.01)
                 start = time.monotonic()
                 assert call() is False and time.monotonic() - start < 2.0
                 ur.wait_for(line, 5.0)
+            assert control.reuploadScript()
+            while not control.isProgramRunning():
+                time.sleep(0.01)
+            assert control.servoStop(0.0) is True       # a position arm's stop ends at once, whatever its deceleration
         finally:
             control.disconnect()
         _serves_on(ur, q_full)
 
+
+def test_the_arguments_a_script_cannot_act_on():
+    """speedStop(0) on a velocity arm never ended (the client's call hung); on a position arm a
+    stop ends at once whatever its deceleration."""
+    from dynmod_drake.hardware.control_script import SERVOJ, SET_WATCHDOG, SPEED_STOP, SPEEDJ, _wrong_argument
+    assert _wrong_argument(SPEED_STOP, [0.0]) == "deceleration 0, not above 0"
+    assert _wrong_argument(SPEED_STOP, [0.0], position_mode=True) == ""
+    assert _wrong_argument(SPEED_STOP, [2.0]) == ""
+    assert _wrong_argument(SET_WATCHDOG, [-1.0]) == "frequency -1, not above 0"
+    assert _wrong_argument(SPEEDJ, [0.0] * 6 + [-1.0, 0.002]) == "acceleration -1, below 0"
+    assert _wrong_argument(SPEEDJ, [0.0] * 6 + [0.0, 0.002]) == ""
+    assert _wrong_argument(SERVOJ, [0.0, math.inf, 0, 0, 0, 0]) == "argument 2 inf, not a finite number"
 
 def _read(sock, n):
     data = b""

@@ -585,8 +585,8 @@ def _kept(out, name, run, duration, unreadable):
     if kept is None:
         try:
             metrics = json.loads(f.read_text())
-            ours = isinstance(metrics, dict) and metrics.get("config_hash") == digest and \
-                metrics.get("code") == code_version()
+            ours = not isinstance(metrics, dict) or (metrics.get("config_hash") == digest and
+                                                     metrics.get("code") == code_version())
         except (OSError, ValueError):
             ours = True
         if ours:
@@ -978,7 +978,7 @@ def make_parser():
     rb = sub.add_parser("robots", help="what a model file offers: joints, actuators, limits, frames, sizing inertia")
     rb.add_argument("model", help="a URDF, SDFormat or MJCF file (a path or package:// URI), or a scenario .yaml")
     rb.add_argument("--joints", default=None, help="the driven joints, comma-separated (default: every revolute "
-                                                     "and prismatic joint)")
+                                                     "and prismatic joint but those of mimic pairs)")
     rb.set_defaults(func=cmd_robots)
     rep = sub.add_parser("reproduce", help="run experiments and write plots, metrics and a report")
     rep.add_argument("names", nargs="*", help="experiments, single runs or FILE::RUN (one run of a scenario file; default: all)")

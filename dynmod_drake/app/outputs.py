@@ -66,8 +66,8 @@ def writable_dir(path, flag="--out"):
     by writing a file in it; else an InputError, before any work."""
     if isinstance(path, str) and not path.strip():
         raise InputError(f"{flag}: an empty path (give a folder; '.' for the working directory)")
+    _refuse_a_link_loop(path, flag, "folder")          # (as given: the steps below drop a looping one before ..)
     path = _without_parent_steps(path)
-    _refuse_a_link_loop(path, flag, "folder")
     # (os.path: a path the file system cannot hold is absent, no OSError; mkdir says it below)
     if os.path.islink(path) and not os.path.exists(path):
         raise InputError(f"{flag} {path}: is a symbolic link to {os.readlink(path)}, which does not exist "
@@ -90,8 +90,8 @@ def writable_file(path, flag="--out"):
     :func:`writable_dir`; an existing folder is refused)."""
     if isinstance(path, str) and not path.strip():
         raise InputError(f"{flag}: an empty path (give a file name)")
-    path = _without_parent_steps(path)
     _refuse_a_link_loop(path, flag, "file")
+    path = _without_parent_steps(path)
     if os.path.isdir(path):         # (os.path: a name too long is none; the write check says it)
         raise InputError(f"{flag} {path}: is a folder, not a file (give a file name)")
     folder = path.parent if str(path.parent) else Path(".")
@@ -128,8 +128,8 @@ def claim(path, flag="--out", *, files=(), folders=()):
     that is or lies in one run's folder is refused: that run's files would
     be overwritten, or removed with the folder when the run is written again."""
     if not (isinstance(path, str) and not path.strip()):
-        path = _without_parent_steps(path)
         _refuse_a_link_loop(path, flag, "folder")
+        path = _without_parent_steps(path)
         run = run_folder_around(path)
         if run is not None:
             where = "is" if run == Path(path).resolve() else "lies in"

@@ -76,6 +76,9 @@ How it is computed (no symbolic algebra, no hand-typed model):
   incremental Gram-Schmidt: a column is kept iff its residual off the span of
   the columns kept so far is not negligible, i.e. iff it increases the rank.
 """
+import contextlib
+import threading
+
 import numba
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient
@@ -524,13 +527,19 @@ class _DrakeSource:
         return np.concatenate([Y.reshape(n, self._nb, 10).transpose(1, 0, 2).ravel(), *extra, [0.0]])
 
 
+@contextlib.contextmanager
 def serial_blas():
     """A context of one BLAS thread, for the numbers of a model that enter a run's
     configuration (its base parameters, the sized gains): a multithreaded BLAS sums
     in an order that depends on its thread count, so that a process of two threads
     and a Dask worker of one (``engine``) gave base parameters that differed in
-    their last bits, and so runs of other identities (docs/reliability.md, section 2)."""
-    return threadpool_limits(limits=1, user_api="blas")
+    their last bits, and so runs of other identities (docs/reliability.md, section 2).
+    The limit is the process's: a lock keeps two threads from undoing each other's."""
+    with _SERIAL_BLAS, threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+_SERIAL_BLAS = threading.RLock()
 
 
 class DynamicRegressor:

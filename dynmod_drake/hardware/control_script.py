@@ -33,15 +33,18 @@ NAMES = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK", 6: "forceMode", 7
 ARGUMENTS = {SPEEDJ: 8, SERVOJ: 6, SPEED_STOP: 1, SERVO_STOP: 1, SET_WATCHDOG: 1}
 
 
-def _wrong_argument(cmd, arguments):
+def _wrong_argument(cmd, arguments, position_mode=False):
     """What in a command's arguments a script could not act on, or "" (a value that is not
-    finite would reach the simulated arm; a deceleration or a frequency of 0 or less would
-    never end the stop, or divide by zero)."""
+    finite would reach the simulated arm; a velocity arm's stop of deceleration 0 or less
+    would never end, a watchdog of 0 Hz or less divide by zero; a position arm's stop ends
+    at once whatever its deceleration)."""
     for i, value in enumerate(arguments):
         if not math.isfinite(value):
             return f"argument {i + 1} {value!r}, not a finite number"
-    if cmd in (SPEED_STOP, SERVO_STOP, SET_WATCHDOG) and not arguments[0] > 0:
-        return f"{'frequency' if cmd == SET_WATCHDOG else 'deceleration'} {arguments[0]:g}, not above 0"
+    if cmd == SET_WATCHDOG and not arguments[0] > 0:
+        return f"frequency {arguments[0]:g}, not above 0"
+    if cmd in (SPEED_STOP, SERVO_STOP) and not position_mode and not arguments[0] > 0:
+        return f"deceleration {arguments[0]:g}, not above 0"
     if cmd == SPEEDJ and not arguments[6] >= 0:
         return f"acceleration {arguments[6]:g}, below 0"
     return ""
@@ -155,7 +158,7 @@ class ControlScript:
             arm.end_script("not emulated", cmd)
             return False
         arguments = self._doubles(0, ARGUMENTS.get(cmd, 0))
-        wrong = _wrong_argument(cmd, arguments)
+        wrong = _wrong_argument(cmd, arguments, arm.position_mode)
         if wrong:
             # a URScript runtime error: the script ends, the client's call returns False
             self._log(f"control script: {command_name(cmd)} (id {cmd}) with {wrong}: the script stops, as on a "

@@ -121,7 +121,10 @@ class ControllerRunner:
                 raise DivergedError(*stop) from None
             self._next_sample = (math.floor(t / self.sample_period + 1e-9) + 1) * self.sample_period
         self.simulator.AdvanceTo(t_next)
-        return self._command.Eval(self._controller_context)
+        command = self._command.Eval(self._controller_context)
+        if not np.all(np.isfinite(command)):     # never sent: the limits' clamps let NaN through to a robot
+            raise DivergedError(t, f"the controller's command is not finite ({np.array2string(command)[:120]})")
+        return command
 
     def log(self):
         return self.signals.log(self.context)

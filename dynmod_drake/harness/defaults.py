@@ -72,7 +72,8 @@ def apply_defaults(scn, data, source):
         numbers = [v for changes in fields.values() for value in changes.values()
                    for v in (value if isinstance(value, (list, tuple)) else [value])
                    if isinstance(v, float)]
-        if not np.all(np.isfinite(numbers)):
+        if not np.all(np.isfinite(numbers)) or not all(v > 0 for v in fields["gains"]["Lambda"]):
+            # (tau finite but tau^2 beyond a float, omega or amplitude 1e100: a Lambda of 0)
             raise InputError(f"{source}: the outer loop's gains sized from the model and desired are not finite "
                              f"(desired: amplitude {scn.desired.amplitude}, omega {scn.desired.omega:g}): give a "
                              "desired trajectory the robot can follow, or the gains")

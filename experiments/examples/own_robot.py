@@ -7,7 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from dynmod_drake import ClosedArchitectureRobot, OuterLoopController, RobotModel, load_plant, sized_controller, swing
 
-model = RobotModel(sys.argv[1], joints=sys.argv[3:])  # the driven joints (default: all); the others are held
+model = RobotModel(sys.argv[1], joints=sys.argv[3:])  # the driven joints (default: all but mimic pairs); the others are held
 plant = load_plant(model)
 q0 = plant.GetDefaultPositions()
 desired = swing(q0, lower=plant.GetPositionLowerLimits(), upper=plant.GetPositionUpperLimits())
