@@ -252,6 +252,7 @@ def test_protective_stop_ends_the_run():
     assert result.log["t"][-1] < 0.7
 
 
+@pytest.mark.slow                     # seconds of real time
 def test_a_protective_stop_of_dynmod_run_says_what_the_simulated_arm_saw():
     """The run's stop reason was "protective stop" alone, though the simulated arm knew why."""
     from dynmod_drake.hardware.session import run_session

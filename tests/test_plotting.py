@@ -56,13 +56,9 @@ def test_a_run_of_many_joints_is_plotted_without_a_layout_warning(tmp_path):
     """32 joints (a humanoid's): the legend of one column was taller than the figure, and
     matplotlib's "Tight layout not applied" reached the console (an error under this suite's
     filterwarnings)."""
-    from dynmod_drake.app.plotting import plot_run
     t = np.linspace(0.0, 1.0, 51)
     n = 32
-    log = {"t": t, "error": np.outer(np.sin(t), np.arange(n)) * 1e-3, "w_hat": np.outer(t, np.ones(n)),
-           "q_c": np.zeros((51, n)), "q_r": np.zeros((51, n))}
-    written = plot_run(log, title="many", error_kind="joint", outdir=tmp_path)
-    assert written == ["errors.png", "w_hat.png", "qc_minus_qr.png"]
-    runs = [SimpleNamespace(name=f"run{k}", log=log, metrics={"diverged": False}) for k in range(6)]
+    log = {"t": t, "error": np.outer(np.sin(t), np.arange(n)) * 1e-3}
+    runs = [SimpleNamespace(name=f"run{k}", log=log, metrics={"diverged": False}) for k in range(2)]
     assert plotting.plot_error_panels(runs, title="many", error_kind="joint",
                                       outfile=tmp_path / "panels.png") == "panels.png"

@@ -610,6 +610,7 @@ class TestOneController:
         assert alone >= 200 and with_kick < 0.5 * 200, counts
 
 
+    @pytest.mark.slow                 # three scripts uploaded, seconds of real time
     def test_a_command_of_an_argument_the_script_cannot_act_on_stops_the_script_not_the_controller(self, ur, q0):
         """A servoJ to NaN (it reached the simulated arm: Drake's NaN check ended the controller),
         a watchdog of 0 Hz (a division by zero ended it) or of NaN Hz (a watchdog that never
