@@ -101,3 +101,25 @@ def test_units_follow_the_joint_type(tmp_path):
     assert lim["seconds_outside"] == 1.0 and lim["joints"] == [0, 1]
     assert lim["max_excess"] == pytest.approx(max(0.05, np.degrees(0.1)))
     assert lim["max_excess_per_joint"] == pytest.approx([0.05, np.degrees(0.1)])     # each in its own unit
+
+
+def test_a_limit_warning_names_each_joint_with_its_own_unit(tmp_path):
+    """A prismatic joint's excess in m (m/s), a revolute one's in deg (deg/s): the warning had
+    printed the model's union of units ("deg, m") after one number."""
+    from types import SimpleNamespace
+
+    from dynmod_drake.harness.runner import _flag_physics
+    urdf = tmp_path / "slider_arm.urdf"
+    urdf.write_text(PRISMATIC_URDF)
+    with pytest.warns(ModelWarning):
+        plant = load_plant(urdf)
+    scn = SimpleNamespace(robot=SimpleNamespace(model=str(urdf), vendor=SimpleNamespace(voltage_limit=None)))
+    state = np.array([[0.0, 0.0, 0.0, 0.0], [0.35, 0.0, 0.7, 0.0], [0.0, 3.1, 0.0, 2.5]])     # slide, turn; rates
+    metrics = {}
+    with pytest.warns(UserWarning) as said:
+        _flag_physics(scn, plant, 0.5, {"state": state}, metrics, velocity_units(plant))
+    lines = [str(w.message) for w in said]
+    assert f"joint position limits of {urdf} exceeded for 1 s: slide by up to 0.05 m, turn by up to " \
+           f"{np.degrees(0.1):.3g} deg" in lines
+    assert f"joint velocity limits of {urdf} exceeded for 1 s: slide by up to 0.2 m/s, turn by up to " \
+           f"{np.degrees(0.5):.3g} deg/s" in lines

@@ -38,6 +38,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Rgba
 
+from ..validation import type_name
+
 FPS = 32.0          # about 30 frames per second; 1/32 s is exact in binary, so frame k is at t = k / FPS
 MAX_FRAMES = 2048   # longer runs: FPS halved until the frames fit (a 450 s run: 4 fps, 1801 frames)
 MAX_LINE_POINTS = 8192   # the same rule for the points of each path line
@@ -228,7 +230,7 @@ class LiveView:
                 self._diagram.ForcedPublish(self._context)
         except Exception as e:       # the view, not the run: warn once and stop showing
             self._interval = None
-            warnings.warn(f"the live Meshcat view stopped at t = {t:g} s: {type(e).__name__}: {e}",
+            warnings.warn(f"the live Meshcat view stopped at t = {t:g} s: {type_name(e)}: {e}",
                           RuntimeWarning, stacklevel=2)
             return
         self.frames += 1

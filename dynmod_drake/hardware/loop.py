@@ -45,7 +45,7 @@ from ..harness.recipes import ERROR_KIND, LOG_PERIOD, controller_model
 from ..harness.recording import add_signal_log
 from ..models import PlantKinematics, RobotModel
 from ..harness.scenarios import validate
-from ..validation import DivergedError, InputError
+from ..validation import DivergedError, InputError, type_name
 from .joints import JointMap
 from .realtime import ordinary, real_time
 
@@ -351,7 +351,7 @@ def run_on_robot(scn, control, receive, *, dry_run=False, duration=None, on_peri
     except KeyboardInterrupt:
         reason = stopping.interruption()
     except Exception as e:                    # noqa: BLE001  (stop the arm whatever happened)
-        reason = f"exception: {type(e).__name__}: {e}"
+        reason = f"exception: {type_name(e)}: {e}"
     finally:
         gc.enable()
         gc.unfreeze()

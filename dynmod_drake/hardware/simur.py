@@ -30,6 +30,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 
 from ..models import ModelWarning
+from ..validation import type_name
 
 
 class _State:
@@ -53,7 +54,7 @@ def _server(scn_yaml, state, conn, t0_value, q_start, faults):
     except BaseException as e:             # noqa: BLE001  (Ctrl-C of the terminal too: the parent reports)
         state.flags[0] = 0                 # the control script no longer runs: commands return False
         state.flags[3] = 1                 # and the parent, if it waits for the start, stops waiting
-        message = "interrupted" if isinstance(e, KeyboardInterrupt) else f"{type(e).__name__}: {e}"
+        message = "interrupted" if isinstance(e, KeyboardInterrupt) else f"{type_name(e)}: {e}"
         calls.append((-1, "server error", " ".join(message.split())[:300]))
     try:
         conn.send(calls)                   # what it received, its stops and its timing, on every way out

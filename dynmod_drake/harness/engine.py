@@ -37,6 +37,7 @@ from typing import Any, Callable
 from ..version import code_version
 from . import stopping
 from .files import write_json
+from ..validation import type_name
 
 
 #: where a local cluster listens: loopback only, a free port
@@ -96,9 +97,7 @@ def error_message(exc):
     """
     tb = traceback.extract_tb(exc.__traceback__)
     where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
-    kind = type(exc)
-    name = kind.__name__ if kind.__name__[:1].isupper() else f"{kind.__module__}.{kind.__name__}"
-    return f"{name}: {exc}{where}"
+    return f"{type_name(exc)}: {exc}{where}"
 
 
 def call(fn, args):

@@ -27,6 +27,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
 from . import stopping
+from ..validation import type_name
 
 
 class SampleHookError(Exception):
@@ -185,6 +186,6 @@ def sample_monitor(signals, on_sample):
                 on_sample(t, signals.latest(root_context))
             except Exception as e:      # not the simulation's failure: never read as a divergence
                 raise SampleHookError(f"the on_sample hook failed at t = {t:g} s: "
-                                      f"{type(e).__name__}: {e}") from e
+                                      f"{type_name(e)}: {e}") from e
         return None
     return monitor
