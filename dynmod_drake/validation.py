@@ -31,12 +31,12 @@ class DivergedError(RuntimeError):
         self.reason = reason
 
 
-
 def type_name(exc):
     """The name of an exception's type for a message: one named in lower case (``struct.error``,
     ``re.error``) with its module, so that a line does not read "error: ..."."""
     kind = type(exc)
     return kind.__name__ if kind.__name__[:1].isupper() else f"{kind.__module__}.{kind.__name__}"
+
 
 def positive_scalar(name, value):
     """A positive finite number (bools refused)."""

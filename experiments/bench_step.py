@@ -35,10 +35,10 @@ def main(argv=None):
     parser.add_argument("--duration", type=float, default=20.0)
     args = parser.parse_args(argv)
     scn = load_scenario(args.scenario)
-    runs = variants(scn)
-    if (args.name or scn.name) not in runs:
-        parser.error(f"--name {args.name}: no such run of {args.scenario} (its runs: {', '.join(runs)})")
-    scn, notes = prepare(runs[args.name or scn.name], period=args.period, duration=args.duration)
+    runs, name = variants(scn), args.name or scn.name
+    if name not in runs:
+        parser.error(f"--name {name}: no such run of {args.scenario} (its runs: {', '.join(runs)})")
+    scn, notes = prepare(runs[name], period=args.period, duration=args.duration)
     for note in notes:
         print("note:", note)
     log = run(scn).log

@@ -527,6 +527,9 @@ class _DrakeSource:
         return np.concatenate([Y.reshape(n, self._nb, 10).transpose(1, 0, 2).ravel(), *extra, [0.0]])
 
 
+_SERIAL_BLAS = threading.RLock()
+
+
 @contextlib.contextmanager
 def serial_blas():
     """A context of one BLAS thread, for the numbers of a model that enter a run's
@@ -537,9 +540,6 @@ def serial_blas():
     The limit is the process's: a lock keeps two threads from undoing each other's."""
     with _SERIAL_BLAS, threadpool_limits(limits=1, user_api="blas"):
         yield
-
-
-_SERIAL_BLAS = threading.RLock()
 
 
 class DynamicRegressor:

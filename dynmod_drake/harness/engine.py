@@ -90,11 +90,8 @@ class Done:
 
 
 def error_message(exc):
-    """``Type: message (file:line)`` of an exception, where it was raised.
-
-    A type named in lower case (``struct.error``, ``re.error``) is named with its module,
-    so that the line does not read "error: ...".
-    """
+    """``Type: message (file:line)`` of an exception, where it was raised
+    (the type as :func:`~dynmod_drake.validation.type_name` names it)."""
     tb = traceback.extract_tb(exc.__traceback__)
     where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
     return f"{type_name(exc)}: {exc}{where}"
